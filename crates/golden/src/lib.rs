@@ -1,0 +1,211 @@
+//! # golden — conformance-test support
+//!
+//! The golden vectors produced by the reference implementation (cbfinn/gps @ 82fa6cc) live,
+//! unchanged, in this crate's `data/` folder. Conformance tests find them **by prefix**
+//! (`dyn_lr_`, `dyn_gmm_`, `fwd_kl_`, …) in the folder named by the environment variable
+//! `PILQR_GOLDEN_DIR` (default: `crates/golden/data`), so the suite can be pointed at any
+//! other reference output of the same format:
+//!
+//! * a prefix with no file in that folder is reported on stderr and skipped;
+//! * a folder with no golden file at all (no `*.json`) is an error, so a wrong path cannot
+//!   silently skip the whole suite.
+//!
+//! Comparisons ([`assert_close`] and friends) are elementwise `|a − e| ≤ abs + rel·|e|` and
+//! report the worst element with its index path.
+
+use std::path::{Path, PathBuf};
+
+pub use serde_json::Value;
+
+/// Environment variable naming the folder of golden files.
+pub const GOLDEN_DIR_VAR: &str = "PILQR_GOLDEN_DIR";
+
+/// The folder of golden files: `$PILQR_GOLDEN_DIR`, or this crate's `data/`.
+pub fn dir() -> PathBuf {
+    match std::env::var_os(GOLDEN_DIR_VAR) {
+        Some(d) if !d.is_empty() => PathBuf::from(d),
+        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("data"),
+    }
+}
+
+/// Every `PREFIX*.json` in [`dir`], sorted by name, parsed.
+///
+/// Panics (this is test support) when the folder has no JSON file at all or a file does
+/// not parse; returns an empty list, after saying so on stderr, when only this prefix has
+/// no file.
+pub fn files(prefix: &str) -> Vec<(PathBuf, Value)> {
+    let d = dir();
+    let entries = std::fs::read_dir(&d)
+        .unwrap_or_else(|e| panic!("golden folder {} ({GOLDEN_DIR_VAR}): {e}", d.display()));
+    let mut all: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    assert!(
+        !all.is_empty(),
+        "golden folder {} ({GOLDEN_DIR_VAR}) holds no golden file (*.json)",
+        d.display()
+    );
+    all.sort();
+    let chosen: Vec<PathBuf> = all
+        .into_iter()
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix))
+        })
+        .collect();
+    if chosen.is_empty() {
+        eprintln!(
+            "golden: no file with prefix `{prefix}` in {}; skipped",
+            d.display()
+        );
+    }
+    chosen
+        .into_iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(&p)
+                .unwrap_or_else(|e| panic!("reading {}: {e}", p.display()));
+            let v: Value = serde_json::from_str(&text)
+                .unwrap_or_else(|e| panic!("parsing {}: {e}", p.display()));
+            (p, v)
+        })
+        .collect()
+}
+
+/// Follows a `/`-separated path of object keys and array indices, panicking with the path
+/// when a step is missing.
+pub fn get<'a>(v: &'a Value, path: &str) -> &'a Value {
+    let mut cur = v;
+    for key in path.split('/').filter(|k| !k.is_empty()) {
+        cur = match cur {
+            Value::Array(a) => key
+                .parse::<usize>()
+                .ok()
+                .and_then(|i| a.get(i))
+                .unwrap_or_else(|| panic!("golden path `{path}`: no index `{key}`")),
+            _ => cur
+                .get(key)
+                .unwrap_or_else(|| panic!("golden path `{path}`: no key `{key}`")),
+        };
+    }
+    cur
+}
+
+/// A number (panics with `what` if not a number).
+pub fn f64_of(v: &Value, what: &str) -> f64 {
+    v.as_f64()
+        .unwrap_or_else(|| panic!("golden `{what}`: not a number: {v}"))
+}
+
+/// Flattens a nested numeric array (any depth, C order) with its shape.
+pub fn flat(v: &Value) -> (Vec<f64>, Vec<usize>) {
+    fn rec(v: &Value, depth: usize, shape: &mut Vec<usize>, out: &mut Vec<f64>) {
+        match v {
+            Value::Array(a) => {
+                if shape.len() == depth {
+                    shape.push(a.len());
+                }
+                for x in a {
+                    rec(x, depth + 1, shape, out);
+                }
+            }
+            Value::Number(n) => out.push(n.as_f64().unwrap_or(f64::NAN)),
+            other => panic!("golden: expected a number or an array, found {other}"),
+        }
+    }
+    let (mut shape, mut out) = (Vec::new(), Vec::new());
+    rec(v, 0, &mut shape, &mut out);
+    (out, shape)
+}
+
+fn index_path(mut i: usize, shape: &[usize]) -> String {
+    let mut idx = vec![0; shape.len()];
+    for d in (0..shape.len()).rev() {
+        let s = shape[d].max(1);
+        idx[d] = i % s;
+        i /= s;
+    }
+    format!("{idx:?}")
+}
+
+/// Worst elementwise violation of `|a − e| ≤ abs + rel·|e|`, as (index, actual, expected, ratio),
+/// where `ratio = |a − e| / (abs + rel·|e|)`; `None` when the lengths differ.
+pub fn worst(actual: &[f64], expected: &[f64], rel: f64, abs: f64) -> Option<(usize, f64, f64, f64)> {
+    if actual.len() != expected.len() {
+        return None;
+    }
+    let mut w = (0, 0.0, 0.0, 0.0_f64);
+    for (i, (&a, &e)) in actual.iter().zip(expected).enumerate() {
+        let r = if a.is_nan() || e.is_nan() {
+            f64::INFINITY
+        } else {
+            (a - e).abs() / (abs + rel * e.abs())
+        };
+        if r > w.3 || i == 0 {
+            w = (i, a, e, r);
+        }
+    }
+    Some(w)
+}
+
+/// Asserts `actual` (flattened in C order) matches the golden array `expected` elementwise
+/// within `abs + rel·|e|`, reporting the worst element and its index.
+#[track_caller]
+pub fn assert_close(what: &str, actual: &[f64], expected: &Value, rel: f64, abs: f64) {
+    let (e, shape) = flat(expected);
+    assert_close_flat(what, actual, &e, &shape, rel, abs);
+}
+
+/// As [`assert_close`] with an already flattened expectation and its shape.
+#[track_caller]
+pub fn assert_close_flat(what: &str, actual: &[f64], expected: &[f64], shape: &[usize], rel: f64, abs: f64) {
+    assert_eq!(
+        actual.len(),
+        expected.len(),
+        "{what}: {} values computed, golden has {} (shape {shape:?})",
+        actual.len(),
+        expected.len()
+    );
+    if let Some((i, a, e, r)) = worst(actual, expected, rel, abs) {
+        assert!(
+            r <= 1.0,
+            "{what}: worst element {} (flat {i}): got {a:e}, golden {e:e}, |diff| = {:e} > {abs:e} + {rel:e}·|golden|",
+            index_path(i, shape),
+            (a - e).abs()
+        );
+    }
+}
+
+/// Asserts a scalar within `abs + rel·|e|`.
+#[track_caller]
+pub fn assert_close_scalar(what: &str, actual: f64, expected: f64, rel: f64, abs: f64) {
+    assert_close_flat(what, &[actual], &[expected], &[1], rel, abs);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_folder_has_every_golden_prefix() {
+        for p in ["costs", "lin_gauss_init", "dyn_lr_", "dyn_gmm_", "fwd_kl_"] {
+            assert!(!files(p).is_empty(), "prefix {p}");
+        }
+    }
+
+    #[test]
+    fn worst_reports_index_and_ratio() {
+        let (i, _, _, r) = worst(&[1.0, 2.0, 3.5], &[1.0, 2.0, 3.0], 0.1, 0.0).unwrap();
+        assert_eq!(i, 2);
+        assert!((r - 0.5 / 0.3).abs() < 1e-12);
+        assert_eq!(index_path(5, &[2, 3]), "[1, 2]");
+    }
+
+    #[test]
+    #[should_panic(expected = "worst element [1]")]
+    fn assert_close_fails_outside_tolerance() {
+        let v: Value = serde_json::from_str("[1.0, 2.0]").unwrap();
+        assert_close("x", &[1.0, 2.1], &v, 1e-6, 1e-9);
+    }
+}

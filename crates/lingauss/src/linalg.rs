@@ -1,0 +1,227 @@
+//! Small dense helpers shared by the whole workspace: validation (shape, finiteness,
+//! symmetry, positive-definiteness), the upper Cholesky factor the reference uses,
+//! symmetrisation, and conversion between faer matrices and the nested-list JSON form.
+//!
+//! These allocate and are meant for constructors and I/O, not for per-time-step hot loops.
+
+use faer::linalg::solvers::DenseSolveCore;
+use faer::{Col, ColRef, Mat, MatMut, MatRef, Side};
+
+use crate::error::{LinGaussError, Result};
+
+/// Relative tolerance used by [`check_symmetric`]: scipy's `inv` output is not exactly symmetric.
+pub const SYMMETRY_TOL: f64 = 1e-9;
+
+/// Checks that `a` is `rows × cols`.
+pub fn check_shape(what: &str, a: MatRef<'_, f64>, rows: usize, cols: usize) -> Result<()> {
+    if a.nrows() != rows || a.ncols() != cols {
+        return Err(LinGaussError::Shape {
+            what: what.to_owned(),
+            expected: format!("[{rows}, {cols}]"),
+            found: format!("[{}, {}]", a.nrows(), a.ncols()),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that a vector has length `n`.
+pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
+    if len != n {
+        return Err(LinGaussError::Shape {
+            what: what.to_owned(),
+            expected: format!("[{n}]"),
+            found: format!("[{len}]"),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that every entry of `a` is finite.
+pub fn check_finite(what: &str, a: MatRef<'_, f64>) -> Result<()> {
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            let value = a[(i, j)];
+            if !value.is_finite() {
+                return Err(LinGaussError::NonFinite {
+                    what: what.to_owned(),
+                    row: i,
+                    col: j,
+                    value,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks that every entry of a vector is finite.
+pub fn check_finite_col(what: &str, a: ColRef<'_, f64>) -> Result<()> {
+    check_finite(what, a.as_mat())
+}
+
+/// Checks that a square matrix is symmetric to [`SYMMETRY_TOL`] relative to its largest entry.
+pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
+    check_shape(what, a, a.nrows(), a.nrows())?;
+    let scale = max_abs(a).max(1e-300);
+    let (mut worst, mut wi, mut wj) = (0.0_f64, 0, 0);
+    for j in 0..a.ncols() {
+        for i in 0..j {
+            let diff = (a[(i, j)] - a[(j, i)]).abs();
+            if diff > worst {
+                (worst, wi, wj) = (diff, i, j);
+            }
+        }
+    }
+    if worst > SYMMETRY_TOL * scale {
+        return Err(LinGaussError::NotSymmetric {
+            what: what.to_owned(),
+            row: wi,
+            col: wj,
+            diff: worst,
+        });
+    }
+    Ok(())
+}
+
+/// Largest absolute entry (0 for an empty matrix).
+pub fn max_abs(a: MatRef<'_, f64>) -> f64 {
+    let mut m = 0.0_f64;
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            m = m.max(a[(i, j)].abs());
+        }
+    }
+    m
+}
+
+/// Replaces `a` by `(a + aᵀ) / 2`, as the reference does after every covariance update.
+pub fn symmetrize_in_place(mut a: MatMut<'_, f64>) {
+    let n = a.nrows();
+    for j in 0..n {
+        for i in 0..j {
+            let s = 0.5 * (a[(i, j)] + a[(j, i)]);
+            a[(i, j)] = s;
+            a[(j, i)] = s;
+        }
+    }
+}
+
+/// Upper Cholesky factor `U` with `a = Uᵀ U` (scipy's `cholesky` default, the reference's convention).
+///
+/// Fails with [`LinGaussError::NotPositiveDefinite`] naming the first failing pivot.
+pub fn chol_upper(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    check_shape(what, a, a.nrows(), a.nrows())?;
+    check_finite(what, a)?;
+    let llt = a
+        .llt(Side::Lower)
+        .map_err(|faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
+            LinGaussError::NotPositiveDefinite {
+                what: what.to_owned(),
+                pivot: index,
+            }
+        })?;
+    Ok(llt.L().transpose().to_owned())
+}
+
+/// Inverse of a symmetric positive-definite matrix, symmetrised.
+pub fn spd_inverse(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    check_shape(what, a, a.nrows(), a.nrows())?;
+    check_finite(what, a)?;
+    let llt = a
+        .llt(Side::Lower)
+        .map_err(|faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
+            LinGaussError::NotPositiveDefinite {
+                what: what.to_owned(),
+                pivot: index,
+            }
+        })?;
+    let mut inv = llt.inverse();
+    symmetrize_in_place(inv.as_mut());
+    Ok(inv)
+}
+
+/// Checks that a symmetric matrix is positive semi-definite: its smallest eigenvalue is not
+/// below `-1e-9` times its largest absolute eigenvalue (round-off of a PSD matrix).
+pub fn check_psd(what: &str, a: MatRef<'_, f64>) -> Result<()> {
+    check_symmetric(what, a)?;
+    if a.nrows() == 0 {
+        return Ok(());
+    }
+    let eig = a
+        .self_adjoint_eigenvalues(Side::Lower)
+        .map_err(|_| LinGaussError::Invalid {
+            what: what.to_owned(),
+            reason: "eigenvalue iteration did not converge".to_owned(),
+        })?;
+    let lo = eig.first().copied().unwrap_or(0.0);
+    let hi = eig.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if lo < -1e-9 * hi.max(1e-300) {
+        return Err(LinGaussError::Invalid {
+            what: what.to_owned(),
+            reason: format!("not positive semi-definite (smallest eigenvalue {lo:e})"),
+        });
+    }
+    Ok(())
+}
+
+/// Relative difference `‖a − b‖_max / max(‖b‖_max, tiny)`.
+pub fn rel_diff(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+    let mut d = 0.0_f64;
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            d = d.max((a[(i, j)] - b[(i, j)]).abs());
+        }
+    }
+    d / max_abs(b).max(1e-300)
+}
+
+/// Builds a `rows × cols` matrix from nested rows (the JSON form), checking the shape.
+pub fn mat_from_rows(what: &str, data: &[Vec<f64>], rows: usize, cols: usize) -> Result<Mat<f64>> {
+    check_len(what, data.len(), rows)?;
+    for (i, r) in data.iter().enumerate() {
+        check_len(&format!("{what}[{i}]"), r.len(), cols)?;
+    }
+    Ok(Mat::from_fn(rows, cols, |i, j| data[i][j]))
+}
+
+/// Nested rows of a matrix (the JSON form).
+pub fn mat_to_rows(a: MatRef<'_, f64>) -> Vec<Vec<f64>> {
+    (0..a.nrows())
+        .map(|i| (0..a.ncols()).map(|j| a[(i, j)]).collect())
+        .collect()
+}
+
+/// Builds a vector of length `n` from a slice, checking the length.
+pub fn col_from_slice(what: &str, data: &[f64], n: usize) -> Result<Col<f64>> {
+    check_len(what, data.len(), n)?;
+    Ok(Col::from_fn(n, |i| data[i]))
+}
+
+/// The entries of a vector (the JSON form).
+pub fn col_to_vec(a: ColRef<'_, f64>) -> Vec<f64> {
+    (0..a.nrows()).map(|i| a[i]).collect()
+}
+
+/// Builds `T` matrices from a `[T][rows][cols]` nested array, checking every shape.
+pub fn mats_from_nested(
+    what: &str,
+    data: &[Vec<Vec<f64>>],
+    t_len: usize,
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<Mat<f64>>> {
+    check_len(what, data.len(), t_len)?;
+    data.iter()
+        .enumerate()
+        .map(|(t, m)| mat_from_rows(&format!("{what}[{t}]"), m, rows, cols))
+        .collect()
+}
+
+/// Builds `T` vectors from a `[T][n]` nested array, checking every length.
+pub fn cols_from_nested(what: &str, data: &[Vec<f64>], t_len: usize, n: usize) -> Result<Vec<Col<f64>>> {
+    check_len(what, data.len(), t_len)?;
+    data.iter()
+        .enumerate()
+        .map(|(t, v)| col_from_slice(&format!("{what}[{t}]"), v, n))
+        .collect()
+}
