@@ -1,0 +1,2 @@
+// placeholder: replaced by the helper writing this benchmark
+fn main() {}
