@@ -1,0 +1,48 @@
+# pilqr — the two commands: `make demo` and `make test`. Both install what they need first.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+# Debian packages the workspace needs (the physics backends link libbullet and libode; bindgen needs libclang).
+DEB_PACKAGES := libbullet-dev libode-dev libclang-dev pkg-config clang
+FUZZ_SECONDS ?= 30
+
+.PHONY: help deps toolchain demo test lint bench fuzz
+
+help:
+	@echo "make demo   - run the main job on built-in defaults"
+	@echo "make test   - formatting, clippy and the whole test suite (what CI runs)"
+	@echo "make lint   - formatting and clippy only"
+	@echo "make bench  - criterion benchmarks (benches/)"
+	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
+
+# Install the Debian packages that are missing (apt-get, through sudo when not root).
+deps:
+	@missing=""; \
+	for p in $(DEB_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' "$$p" 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  sudo=""; [ "$$(id -u)" -ne 0 ] && sudo="sudo"; \
+	  echo "installing Debian packages:$$missing"; \
+	  $$sudo apt-get update -qq && \
+	  $$sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+toolchain:
+	@command -v cargo >/dev/null || { echo "cargo not found: install a Rust toolchain (rustup, Rust >= 1.85)"; exit 1; }
+
+demo: deps toolchain
+	cargo run --release -p dynfit --example prior_demo
+
+lint: toolchain
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+
+test: deps lint
+	cargo test --workspace
+
+bench: deps toolchain
+	cargo bench -p pilqr-benches
+
+fuzz: deps toolchain
+	FUZZ_SECONDS=$(FUZZ_SECONDS) bash fuzz/run.sh
