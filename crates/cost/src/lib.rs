@@ -1,0 +1,76 @@
+//! # cost — loss shapes and cost terms for trajectory-centric RL
+//!
+//! Costs `Σ_t ℓ_t(x_t, u_t)` with analytic first and second derivatives per time step, as
+//! the trajectory optimisers of pilqr (LQR-FLM, PI², PILQR) consume them through
+//! [`lingauss::CostDerivatives`]. This restates the reference's `algorithm/cost/`
+//! (REFERENCE.md §1) and the PILQR paper's appendix 8.3 (Chebotar et al., ICML 2017).
+//!
+//! ## Loss shapes ([`loss`], REFERENCE.md §1, paper Eq. 8)
+//! On a residual `d ∈ ℝ^Dd` with weights `wp ∈ ℝ^Dd` (≥ 0), `q = alpha + Σ_i (wp_i d_i)²`:
+//!
+//! * sqrt ([`LossShape::L1L2`], the reference's `evall1l2term`):
+//!   `ℓ = ½ l2 Σ_i wp_i d_i² + l1 √q`;
+//! * log ([`LossShape::LogL2`], `evallogl2term`): `ℓ = ½ l2 Σ_i wp_i d_i² + ½ l1 log q`.
+//!
+//! `wp` appears linearly in the l2 part and squared in the l1 part: that is the reference's
+//! definition and is reproduced (REFERENCE.md §13 row 3). Paper Eq. 8,
+//! `ℓ(z) = ½ α ‖z‖² + β √(γ + ‖z‖²)`, is the sqrt shape with `wp = 1` and
+//! `l2 ↔ α`, `l1 ↔ β`, `alpha ↔ γ`.
+//!
+//! With `s = wp ⊙ wp ⊙ d`: `∂ℓ/∂d = l2 wp ⊙ d + l1 g s` and
+//! `∂²ℓ/∂d² = diag(l2 wp + l1 g wp²) − l1 c s sᵀ`, where `g = q^{-1/2}`, `c = q^{-3/2}` (sqrt)
+//! and `g = 1/q`, `c = 2/q²` (log). The reference's log Hessian has `c = 1/q²`
+//! (REFERENCE.md §13 row 4); [`LogHessian::Exact`] is the default and
+//! [`LogHessian::Reference`] reproduces the reference. Through a residual `d(x)` with
+//! Jacobian `Jd` (`Dd × Dx`) and second derivatives `Jdd` (`Dd × Dx × Dx`):
+//! `lx = Jdᵀ ∂ℓ/∂d`, `lxx = Jdᵀ (∂²ℓ/∂d²) Jd + ½ Σ_i (∂ℓ/∂d_i)(Jdd_i + Jdd_iᵀ)`.
+//! Trajectory form: [`evall1l2term`] / [`evallogl2term`] / [`Loss::eval_trajectory`] take
+//! `wp`, `d` as `T × Dd`, `Jd` as `T` matrices `Dd × Dx`, `Jdd` as `T × Dd` matrices
+//! `Dx × Dx`, and return [`LossDerivatives`] `l[T]`, `lx` `T × Dx`, `lxx[T]` `Dx × Dx`.
+//! [`Loss::eval_step`] is the allocation-free per-step kernel.
+//!
+//! ## Ramps ([`ramp`])
+//! [`ramp_multiplier`]`(ramp, T, wp_final_multiplier)` → `[T]`: constant 1, linear
+//! `(t+1)/T`, quadratic `((t+1)/T)²`, final-only `[t = T−1]`; the last entry is then
+//! multiplied by `wp_final_multiplier`. f64 (the reference uses float32; ≤ 2e-7 relative).
+//!
+//! ## Cost terms ([`terms`])
+//! Input of every term: one trajectory, `X` `T × dX` (row t = `x_t`) and `U` `T × dU`.
+//! Output ([`CostFunction::eval`]): [`lingauss::CostDerivatives`] with `l[T]`, `lx[T][dX]`,
+//! `lu[T][dU]`, `lxx[T][dX×dX]`, `luu[T][dU×dU]`, `lux[T][dU×dX]`.
+//!
+//! | term | `ℓ_t` |
+//! |---|---|
+//! | [`CostAction`] | `½ Σ_j wu_j u_j²` |
+//! | [`CostState`] | `loss(wp·r_t; x_t[idx] − target)` (reference `CostState`, `r_t` the ramp) |
+//! | [`CostWaypoint`] | as `CostState` with a target piecewise linear in t between knots |
+//! | [`CostBilinear`] | `u_tᵀ S_t (x_t − target)`, `S` `[T][dU][dX]` |
+//! | [`CostTimeWeighted`] | `r_t · ℓ'_t` for an inner term and a ramp |
+//! | [`CostSum`] | `Σ_k w_k ℓ^k_t` (reference `CostSum`) |
+//!
+//! [`CostConfig`] is the serde-tagged union of all terms (unknown fields rejected), so a task
+//! or a config file can describe a cost; [`eval_samples`] evaluates a cost on every sample of
+//! a [`lingauss::TrajectorySamples`] (`N` results) and [`sampled_costs`] stacks their values
+//! into `cs[N × T]`. [`SyntheticCostParams`] reads the golden files' `cost_params`.
+//!
+//! ## Errors
+//! Every failure is a [`CostError`] naming the field and, where relevant, the time step and
+//! index: shape mismatches, NaN/Inf, out-of-range indices, negative weights, `alpha ≤ 0`.
+#![deny(missing_docs)]
+#![allow(non_snake_case)]
+
+pub mod error;
+pub mod loss;
+pub mod ramp;
+pub mod terms;
+
+pub use error::{CostError, Result};
+pub use loss::{
+    evall1l2term, evallogl2term, LogHessian, Loss, LossDerivatives, LossShape, LossWorkspace,
+};
+pub use ramp::{ramp_multiplier, Ramp};
+pub use terms::{
+    check_trajectory, eval_samples, sampled_costs, CostAccumulator, CostAction, CostBilinear,
+    CostConfig, CostFunction, CostState, CostSum, CostTimeWeighted, CostWaypoint, StepMut,
+    SyntheticCostParams, Waypoint, WeightedCost,
+};
