@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{LinGaussError, Result};
 use crate::linalg::{
-    check_finite, check_finite_col, check_len, check_psd, check_shape, col_from_slice, col_to_vec,
-    cols_from_nested, mat_from_rows, mat_to_rows, mats_from_nested,
+    check_finite, check_finite_col, check_len, check_psd, check_shape, check_symmetric,
+    col_from_slice, col_to_vec, cols_from_nested, mat_from_rows, mat_to_rows, mats_from_nested,
 };
 
 /// Fitted (or true) linear-Gaussian dynamics over `T` steps, time-major:
@@ -68,6 +68,65 @@ impl LinGaussDynamics {
         check_shape("dynamics.x0sigma", x0sigma.as_ref(), dx, dx)?;
         check_finite("dynamics.x0sigma", x0sigma.as_ref())?;
         check_psd("dynamics.x0sigma", x0sigma.as_ref())?;
+        Ok(Self {
+            Fm,
+            fv,
+            dyn_covar,
+            x0mu,
+            x0sigma,
+        })
+    }
+
+    /// As [`new`](Self::new), but the covariances are only checked to be finite and symmetric,
+    /// not positive semi-definite (no eigenvalue test).
+    ///
+    /// For fitters whose covariances are PSD by construction up to round-off (e.g. a Schur
+    /// complement `Σ_x'x' − Vᵀ V`) and which check definiteness against the scale of their own
+    /// data: a fitted `dyn_covar` of a (nearly) deterministic system is zero up to round-off, and
+    /// the relative eigenvalue test of [`new`](Self::new) would reject it. What breaks if the
+    /// caller is wrong: a forward pass may produce an indefinite state covariance.
+    pub fn new_psd_unchecked(
+        Fm: Vec<Mat<f64>>,
+        fv: Vec<Col<f64>>,
+        dyn_covar: Vec<Mat<f64>>,
+        x0mu: Col<f64>,
+        x0sigma: Mat<f64>,
+    ) -> Result<Self> {
+        if Fm.is_empty() {
+            return Err(LinGaussError::Invalid {
+                what: "dynamics.Fm".to_owned(),
+                reason: "dynamics need at least one time step".to_owned(),
+            });
+        }
+        let t_len = Fm.len();
+        let dx = Fm[0].nrows();
+        let dxu = Fm[0].ncols();
+        if dxu < dx {
+            return Err(LinGaussError::Shape {
+                what: "dynamics.Fm[0]".to_owned(),
+                expected: format!("[{dx}, {dx} + dU]"),
+                found: format!("[{dx}, {dxu}]"),
+            });
+        }
+        check_len("dynamics.fv", fv.len(), t_len)?;
+        check_len("dynamics.dyn_covar", dyn_covar.len(), t_len)?;
+        for t in 0..t_len {
+            let w = format!("dynamics.Fm[{t}]");
+            check_shape(&w, Fm[t].as_ref(), dx, dxu)?;
+            check_finite(&w, Fm[t].as_ref())?;
+            let w = format!("dynamics.fv[{t}]");
+            check_len(&w, fv[t].nrows(), dx)?;
+            check_finite_col(&w, fv[t].as_ref())?;
+            let w = format!("dynamics.dyn_covar[{t}]");
+            check_shape(&w, dyn_covar[t].as_ref(), dx, dx)?;
+            check_finite(&w, dyn_covar[t].as_ref())?;
+            check_symmetric(&w, dyn_covar[t].as_ref())?;
+        }
+        check_len("dynamics.x0mu", x0mu.nrows(), dx)?;
+        check_finite_col("dynamics.x0mu", x0mu.as_ref())?;
+        check_shape("dynamics.x0sigma", x0sigma.as_ref(), dx, dx)?;
+        check_finite("dynamics.x0sigma", x0sigma.as_ref())?;
+        check_symmetric("dynamics.x0sigma", x0sigma.as_ref())?;
         Ok(Self {
             Fm,
             fv,

@@ -71,5 +71,61 @@ pub enum LinGaussError {
     Json(#[from] serde_json::Error),
 }
 
+impl LinGaussError {
+    /// The same error with `prefix` put in front of the field path it names (e.g. the sample
+    /// index when a per-sample constructor fails: `cost_derivs[3]` + `cost.lxx[2]`).
+    #[must_use]
+    pub fn at(self, prefix: &str) -> Self {
+        let join = |what: String| format!("{prefix}: {what}");
+        match self {
+            Self::Shape {
+                what,
+                expected,
+                found,
+            } => Self::Shape {
+                what: join(what),
+                expected,
+                found,
+            },
+            Self::NonFinite {
+                what,
+                row,
+                col,
+                value,
+            } => Self::NonFinite {
+                what: join(what),
+                row,
+                col,
+                value,
+            },
+            Self::NotSymmetric {
+                what,
+                row,
+                col,
+                diff,
+            } => Self::NotSymmetric {
+                what: join(what),
+                row,
+                col,
+                diff,
+            },
+            Self::NotPositiveDefinite { what, pivot } => Self::NotPositiveDefinite {
+                what: join(what),
+                pivot,
+            },
+            Self::Inconsistent { what, with, error } => Self::Inconsistent {
+                what: join(what),
+                with,
+                error,
+            },
+            Self::Invalid { what, reason } => Self::Invalid {
+                what: join(what),
+                reason,
+            },
+            Self::Json(e) => Self::Json(e),
+        }
+    }
+}
+
 /// Result alias of this crate.
 pub type Result<T, E = LinGaussError> = core::result::Result<T, E>;

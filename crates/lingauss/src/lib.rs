@@ -13,6 +13,22 @@
 //! * [`CostDerivatives`] and [`QuadraticCost`] — per-sample cost derivatives and the
 //!   quadratic expansion `c_t(y) ≈ cc_t + cv_tᵀ y + ½ yᵀ Cm_t y`, `y = [x; u]`.
 //!
+//! ## Gaussian machinery
+//! Shapes: `T` steps, `N` samples, state `dX`, action `dU`, `y = [x; u]` (`dX+dU`).
+//!
+//! | module | implements | inputs → outputs |
+//! |---|---|---|
+//! | [`replay`] | paper Eq. 7 with stored noise: `u_t = K_t x_t + k_t + cholᵀ ε_t` at the samples' own states, and the feedforward replay `k_t + cholᵀ ε_t` (REFERENCE.md §0, §6) | samples, policy → `N × [T×dU]` |
+//! | [`forward`](mod@forward) | forward pass `μ_t`, `Σ_t` of the state–action marginal (REFERENCE.md §3) | policy, dynamics → [`TrajDistribution`] `mu[T][dX+dU]`, `sigma[T][(dX+dU)²]` |
+//! | [`kl`] | `traj_distr_kl` (quadratic forms M, v, c under the new marginal) and `traj_distr_kl_alt` (closed form under any state marginal), nats, clamped at 0 per step (REFERENCE.md §3) | marginal, new, prev → [`KlDivergence`] `per_t[T]`, total |
+//! | [`cost_estimate`] | Laplace cost `cc + ½tr(ΣCm) + ½μᵀCmμ + μᵀcv`; the PILQR model ĉ by noise replay through the mean dynamics from `x0mu` (or each sample's `x0`, [`CHatStart`]) (REFERENCE.md §3, §13 row 22) | marginal, cost → `[T]`; samples, policy, dynamics, cost → `mu_all[N][T×(dX+dU)]`, `ĉ[N×T]` |
+//! | [`expansion`] | the cost model `cc, cv, Cm` re-expanded about the origin from per-sample derivatives, averaged over samples, and `cs` (REFERENCE.md §1) | samples, `N` [`CostDerivatives`] → [`QuadraticCost`], `cs[N×T]` |
+//! | [`init`] | initial controllers `init_lqr` (guessed dynamics + LQR) and `init_pd`, on explicit actuated position/velocity indices (REFERENCE.md §9, §13 row 18) | params, `x0[dX]`, `dU`, `T` → [`LinGaussPolicy`] |
+//! | `strategies` | (feature `proptest-strategies`) proptest strategies for SPD matrices, policies, dynamics, samples and costs | sizes → strategies |
+//!
+//! The per-step loops (forward pass, KLs, cost estimates) allocate once per call; the
+//! `_in_place` forms with [`ForwardWorkspace`] / [`KlWorkspace`] do not allocate at all.
+//!
 //! ## JSON forms
 //! Arrays are nested lists in C order. Policies, dynamics and cost expansions are time-major;
 //! samples are sample-major, then time:
@@ -24,21 +40,40 @@
 //! | samples | `X[N][T][dX]`, `U[N][T][dU]`, optional `noise[N][T][dU]`, optional `cs[N][T]` |
 //! | cost derivatives | `l[T]`, `lx[T][dX]`, `lu[T][dU]`, `lxx[T][dX][dX]`, `luu[T][dU][dU]`, `lux[T][dU][dX]` |
 //! | quadratic cost | `cc[T]`, `cv[T][dX+dU]`, `Cm[T][dX+dU][dX+dU]` |
+//! | stacked cost derivatives | `l[N][T]`, `lx[N][T][dX]`, … (as the golden files store them) |
+//! | trajectory distribution | `dX`, `mu[T][dX+dU]`, `sigma[T][dX+dU][dX+dU]` |
+//! | initialiser params | `init_var`, `stiffness`, …, optional `indices {positions, velocities}` (reference defaults when absent) |
 //!
 //! Unknown fields are rejected; every validation failure names the field and its index.
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 
+pub mod cost_estimate;
 pub mod error;
+pub mod expansion;
+pub mod forward;
+pub mod init;
+pub mod kl;
 pub mod linalg;
+pub mod replay;
+#[cfg(feature = "proptest-strategies")]
+pub mod strategies;
 
 mod dynamics;
 mod policy;
 mod quadcost;
 mod samples;
 
+pub use cost_estimate::{
+    approximated_cost, estimate_cost, estimate_cost_of, ApproximatedCost, CHatStart,
+};
 pub use dynamics::{DynamicsJson, LinGaussDynamics};
 pub use error::{LinGaussError, Result};
+pub use expansion::{expand_cost, CostExpansion, StackedCostDerivativesJson};
+pub use forward::{forward, forward_in_place, ForwardWorkspace, TrajDistribution};
+pub use init::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams};
+pub use kl::{traj_distr_kl, traj_distr_kl_alt, KlDivergence, KlWorkspace};
 pub use policy::{LinGaussPolicy, PolicyJson, CONSISTENCY_TOL};
 pub use quadcost::{CostDerivatives, CostDerivativesJson, QuadraticCost, QuadraticCostJson};
+pub use replay::{feedforward_controls, replay_controls};
 pub use samples::{SamplesJson, TrajectorySamples};

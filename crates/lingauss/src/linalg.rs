@@ -112,14 +112,14 @@ pub fn symmetrize_in_place(mut a: MatMut<'_, f64>) {
 pub fn chol_upper(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
     check_shape(what, a, a.nrows(), a.nrows())?;
     check_finite(what, a)?;
-    let llt = a
-        .llt(Side::Lower)
-        .map_err(|faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
+    let llt = a.llt(Side::Lower).map_err(
+        |faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
             LinGaussError::NotPositiveDefinite {
                 what: what.to_owned(),
                 pivot: index,
             }
-        })?;
+        },
+    )?;
     Ok(llt.L().transpose().to_owned())
 }
 
@@ -127,14 +127,14 @@ pub fn chol_upper(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
 pub fn spd_inverse(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
     check_shape(what, a, a.nrows(), a.nrows())?;
     check_finite(what, a)?;
-    let llt = a
-        .llt(Side::Lower)
-        .map_err(|faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
+    let llt = a.llt(Side::Lower).map_err(
+        |faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
             LinGaussError::NotPositiveDefinite {
                 what: what.to_owned(),
                 pivot: index,
             }
-        })?;
+        },
+    )?;
     let mut inv = llt.inverse();
     symmetrize_in_place(inv.as_mut());
     Ok(inv)
@@ -218,7 +218,12 @@ pub fn mats_from_nested(
 }
 
 /// Builds `T` vectors from a `[T][n]` nested array, checking every length.
-pub fn cols_from_nested(what: &str, data: &[Vec<f64>], t_len: usize, n: usize) -> Result<Vec<Col<f64>>> {
+pub fn cols_from_nested(
+    what: &str,
+    data: &[Vec<f64>],
+    t_len: usize,
+    n: usize,
+) -> Result<Vec<Col<f64>>> {
     check_len(what, data.len(), t_len)?;
     data.iter()
         .enumerate()

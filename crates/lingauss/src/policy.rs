@@ -131,7 +131,10 @@ impl LinGaussPolicy {
                     if c[(i, j)] != 0.0 {
                         return Err(LinGaussError::Invalid {
                             what: wc,
-                            reason: format!("not upper triangular: entry [{i}, {j}] = {}", c[(i, j)]),
+                            reason: format!(
+                                "not upper triangular: entry [{i}, {j}] = {}",
+                                c[(i, j)]
+                            ),
                         });
                     }
                 }
@@ -209,7 +212,13 @@ impl LinGaussPolicy {
     /// Writes `u = K_t x + k_t + cholᵀ ε` into `out` (Eq. 7 of the paper with the reference's
     /// square root). `x` has length `dX`, `noise` and `out` length `dU`; shapes are the
     /// caller's contract (checked in debug builds).
-    pub fn act_into(&self, t: usize, x: ColRef<'_, f64>, noise: ColRef<'_, f64>, mut out: ColMut<'_, f64>) {
+    pub fn act_into(
+        &self,
+        t: usize,
+        x: ColRef<'_, f64>,
+        noise: ColRef<'_, f64>,
+        mut out: ColMut<'_, f64>,
+    ) {
         debug_assert_eq!(x.nrows(), self.dx());
         debug_assert_eq!(noise.nrows(), self.du());
         let (K, k, c) = (&self.K[t], &self.k[t], &self.chol_pol_covar[t]);

@@ -148,8 +148,15 @@ impl TryFrom<SamplesJson> for TrajectorySamples {
         };
         let X = per_sample("samples.X", &j.X, dx)?;
         let U = per_sample("samples.U", &j.U, du)?;
-        let noise = j.noise.as_deref().map(|e| per_sample("samples.noise", e, du)).transpose()?;
-        let cs = j.cs.as_deref().map(|c| mat_from_rows("samples.cs", c, n, t_len)).transpose()?;
+        let noise = j
+            .noise
+            .as_deref()
+            .map(|e| per_sample("samples.noise", e, du))
+            .transpose()?;
+        let cs =
+            j.cs.as_deref()
+                .map(|c| mat_from_rows("samples.cs", c, n, t_len))
+                .transpose()?;
         Self::new(X, U, noise, cs)
     }
 }
@@ -165,4 +172,3 @@ impl From<TrajectorySamples> for SamplesJson {
         }
     }
 }
-

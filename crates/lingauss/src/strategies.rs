@@ -1,0 +1,143 @@
+//! Shared [`proptest`] strategies for the property tests of the workspace (feature
+//! `proptest-strategies`): SPD matrices, TVLG policies, dynamics, sample sets and cost models of
+//! given sizes. Every random number is drawn by proptest, so failures shrink and replay.
+//!
+//! * [`spd_matrix`]`(n, eps)` — `A Aᵀ + eps·I`, entries of `A` in `[−1, 1]` (`n × n`);
+//! * [`policy`]`(T, dX, dU)` — gains and offsets in `[−1, 1]`, `Σ_t = A Aᵀ/dU + 0.1 I`;
+//! * [`dynamics`]`(T, dX, dU)` — `Fm_t = [I + 0.2 R | 0.5 R']`, `fv_t`, `Σ_dyn = 0.01 (A Aᵀ/dX +
+//!   0.1 I)`, `x0sigma` likewise; the horizon is short enough for these to stay bounded;
+//! * [`samples`]`(N, T, dX, dU)` — states, actions, noise and costs in `[−1, 1]`;
+//! * [`cost_derivatives`]`(T, dX, dU)`, [`quadratic_cost`]`(T, n)` — symmetric Hessians
+//!   (PSD + small ridge), all other terms in `[−1, 1]`.
+
+use faer::{Col, Mat};
+use proptest::collection::vec;
+use proptest::prelude::*;
+
+use crate::dynamics::LinGaussDynamics;
+use crate::policy::LinGaussPolicy;
+use crate::quadcost::{CostDerivatives, QuadraticCost};
+use crate::samples::TrajectorySamples;
+
+/// A `rows × cols` matrix with entries uniform in `[lo, hi]`.
+pub fn matrix(rows: usize, cols: usize, lo: f64, hi: f64) -> impl Strategy<Value = Mat<f64>> {
+    vec(lo..=hi, rows * cols).prop_map(move |v| Mat::from_fn(rows, cols, |i, j| v[i * cols + j]))
+}
+
+/// A vector of length `n` with entries uniform in `[lo, hi]`.
+pub fn vector(n: usize, lo: f64, hi: f64) -> impl Strategy<Value = Col<f64>> {
+    vec(lo..=hi, n).prop_map(move |v| Col::from_fn(n, |i| v[i]))
+}
+
+/// `scale · A Aᵀ + eps·I` for `A` (`n × n`) uniform in `[−1, 1]`.
+fn spd_scaled(n: usize, scale: f64, eps: f64) -> impl Strategy<Value = Mat<f64>> {
+    matrix(n, n, -1.0, 1.0).prop_map(move |a| {
+        let mut s = &a * a.transpose();
+        for j in 0..n {
+            for i in 0..n {
+                s[(i, j)] *= scale;
+            }
+        }
+        crate::linalg::symmetrize_in_place(s.as_mut());
+        for i in 0..n {
+            s[(i, i)] += eps;
+        }
+        s
+    })
+}
+
+/// A symmetric positive-definite `n × n` matrix `A Aᵀ + eps·I`, `A` uniform in `[−1, 1]`.
+pub fn spd_matrix(n: usize, eps: f64) -> impl Strategy<Value = Mat<f64>> {
+    spd_scaled(n, 1.0, eps)
+}
+
+/// A TVLG policy of `T` steps (module docs).
+pub fn policy(t_len: usize, dx: usize, du: usize) -> impl Strategy<Value = LinGaussPolicy> {
+    (
+        vec(matrix(du, dx, -1.0, 1.0), t_len),
+        vec(vector(du, -1.0, 1.0), t_len),
+        vec(spd_scaled(du, 1.0 / du.max(1) as f64, 0.1), t_len),
+    )
+        // ok: SPD by construction.
+        .prop_map(|(K, k, S)| LinGaussPolicy::new(K, k, S).expect("ok: SPD by construction"))
+}
+
+/// Linear-Gaussian dynamics of `T` steps (module docs).
+pub fn dynamics(t_len: usize, dx: usize, du: usize) -> impl Strategy<Value = LinGaussDynamics> {
+    (
+        vec(matrix(dx, dx + du, -1.0, 1.0), t_len),
+        vec(vector(dx, -1.0, 1.0), t_len),
+        vec(spd_scaled(dx, 0.01 / dx.max(1) as f64, 0.001), t_len),
+        vector(dx, -1.0, 1.0),
+        spd_scaled(dx, 0.01 / dx.max(1) as f64, 0.001),
+    )
+        .prop_map(move |(R, fv, W, x0mu, x0sigma)| {
+            let Fm = R
+                .into_iter()
+                .map(|r| {
+                    Mat::from_fn(dx, dx + du, |i, j| {
+                        if j < dx {
+                            (if i == j { 1.0 } else { 0.0 }) + 0.2 * r[(i, j)]
+                        } else {
+                            0.5 * r[(i, j)]
+                        }
+                    })
+                })
+                .collect();
+            // ok: PSD by construction.
+            LinGaussDynamics::new(Fm, fv, W, x0mu, x0sigma).expect("ok: PSD by construction")
+        })
+}
+
+/// `N` samples of `T` steps with noise and costs, entries in `[−1, 1]`.
+pub fn samples(
+    n: usize,
+    t_len: usize,
+    dx: usize,
+    du: usize,
+) -> impl Strategy<Value = TrajectorySamples> {
+    (
+        vec(matrix(t_len, dx, -1.0, 1.0), n),
+        vec(matrix(t_len, du, -1.0, 1.0), n),
+        vec(matrix(t_len, du, -1.0, 1.0), n),
+        matrix(n, t_len, -1.0, 1.0),
+    )
+        // ok: finite, consistent shapes.
+        .prop_map(|(X, U, e, cs)| {
+            TrajectorySamples::new(X, U, Some(e), Some(cs)).expect("ok: finite, consistent shapes")
+        })
+}
+
+/// Cost derivatives along one trajectory of `T` steps (module docs).
+pub fn cost_derivatives(
+    t_len: usize,
+    dx: usize,
+    du: usize,
+) -> impl Strategy<Value = CostDerivatives> {
+    (
+        vec(-1.0..=1.0f64, t_len),
+        vec(vector(dx, -1.0, 1.0), t_len),
+        vec(vector(du, -1.0, 1.0), t_len),
+        vec(spd_scaled(dx, 1.0, 0.01), t_len),
+        vec(spd_scaled(du, 1.0, 0.01), t_len),
+        vec(matrix(du, dx, -0.3, 0.3), t_len),
+    )
+        .prop_map(|(l, lx, lu, lxx, luu, lux)| {
+            // ok: symmetric, finite by construction.
+            CostDerivatives::new(l, lx, lu, lxx, luu, lux)
+                .expect("ok: symmetric, finite by construction")
+        })
+}
+
+/// A quadratic cost of `T` steps over `y` of dimension `n` (module docs).
+pub fn quadratic_cost(t_len: usize, n: usize) -> impl Strategy<Value = QuadraticCost> {
+    (
+        vec(-1.0..=1.0f64, t_len),
+        vec(vector(n, -1.0, 1.0), t_len),
+        vec(spd_scaled(n, 1.0, 0.01), t_len),
+    )
+        // ok: symmetric, finite by construction.
+        .prop_map(|(cc, cv, Cm)| {
+            QuadraticCost::new(cc, cv, Cm).expect("ok: symmetric, finite by construction")
+        })
+}

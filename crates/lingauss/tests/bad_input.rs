@@ -1,0 +1,265 @@
+//! Bad input gives typed errors naming the field and the index: mismatched sizes between
+//! policy, dynamics, samples and cost; replay without stored noise; malformed JSON (truncated,
+//! unknown field, ragged arrays, NaN written as null); bad initialiser layouts.
+
+use faer::{Col, Mat};
+use lingauss::strategies;
+use lingauss::{
+    approximated_cost, estimate_cost, expand_cost, forward, replay_controls, traj_distr_kl,
+    traj_distr_kl_alt, ActuatedIndices, CHatStart, InitLqrParams, InitPdParams, LinGaussError,
+    LinGaussPolicy, QuadraticCost, StackedCostDerivativesJson, TrajDistribution, TrajectorySamples,
+};
+use proptest::strategy::{Strategy, ValueTree};
+use proptest::test_runner::TestRunner;
+
+fn draw<S: Strategy>(s: S) -> S::Value {
+    let mut runner = TestRunner::deterministic();
+    s.new_tree(&mut runner).unwrap().current()
+}
+
+fn what_of(e: &LinGaussError) -> String {
+    e.to_string()
+}
+
+#[test]
+fn mismatched_sizes_are_rejected_with_the_offending_object_named() {
+    let p = draw(strategies::policy(5, 3, 2));
+    let p_short = draw(strategies::policy(4, 3, 2));
+    let d = draw(strategies::dynamics(5, 3, 2));
+    let d_wide = draw(strategies::dynamics(5, 4, 2));
+    let e = forward(&p, &d_wide).unwrap_err();
+    assert!(matches!(e, LinGaussError::Shape { .. }), "{e}");
+    assert!(what_of(&e).contains("dynamics"), "{e}");
+    assert!(
+        what_of(&e).contains("(5, 3, 2)") && what_of(&e).contains("(5, 4, 2)"),
+        "{e}"
+    );
+
+    let m = forward(&p, &d).unwrap();
+    for e in [
+        traj_distr_kl(&m, &p, &p_short).unwrap_err(),
+        traj_distr_kl_alt(&m, &p, &p_short).unwrap_err(),
+    ] {
+        assert!(what_of(&e).contains("prev policy"), "{e}");
+    }
+    let m_short = forward(&p_short, &draw(strategies::dynamics(4, 3, 2))).unwrap();
+    let e = traj_distr_kl(&m_short, &p, &p).unwrap_err();
+    assert!(what_of(&e).contains("marginal"), "{e}");
+
+    let cost = draw(strategies::quadratic_cost(5, 4));
+    let e = estimate_cost(&m, &cost).unwrap_err();
+    assert!(what_of(&e).contains("cost (T, dX+dU)"), "{e}");
+
+    let s = draw(strategies::samples(3, 5, 3, 1));
+    let e = replay_controls(&s, &p).unwrap_err();
+    assert!(what_of(&e).contains("samples (T, dX, dU)"), "{e}");
+    let good_cost = draw(strategies::quadratic_cost(5, 5));
+    let e = approximated_cost(&s, &p, &d, &good_cost, CHatStart::X0Mu).unwrap_err();
+    assert!(what_of(&e).contains("samples"), "{e}");
+}
+
+#[test]
+fn replay_without_noise_names_the_missing_field() {
+    let p = draw(strategies::policy(3, 2, 1));
+    let d = draw(strategies::dynamics(3, 2, 1));
+    let cost = draw(strategies::quadratic_cost(3, 3));
+    let s = TrajectorySamples::new(
+        vec![Mat::zeros(3, 2); 2],
+        vec![Mat::zeros(3, 1); 2],
+        None,
+        None,
+    )
+    .unwrap();
+    for e in [
+        replay_controls(&s, &p).unwrap_err(),
+        lingauss::feedforward_controls(&s, &p).unwrap_err(),
+        approximated_cost(&s, &p, &d, &cost, CHatStart::X0Mu).unwrap_err(),
+    ] {
+        assert!(
+            matches!(&e, LinGaussError::Invalid { what, .. } if what == "samples.noise[0]"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn cost_expansion_checks_one_derivative_set_per_sample() {
+    let s = draw(strategies::samples(3, 4, 2, 1));
+    let d = draw(proptest::collection::vec(
+        strategies::cost_derivatives(4, 2, 1),
+        2,
+    ));
+    let e = expand_cost(&s, &d).unwrap_err();
+    assert!(what_of(&e).contains("cost_derivs (one per sample)"), "{e}");
+    let mut d3 = draw(proptest::collection::vec(
+        strategies::cost_derivatives(4, 2, 1),
+        3,
+    ));
+    d3[2] = draw(strategies::cost_derivatives(5, 2, 1));
+    let e = expand_cost(&s, &d3).unwrap_err();
+    assert!(what_of(&e).contains("cost_derivs[2]"), "{e}");
+}
+
+fn policy_json() -> serde_json::Value {
+    serde_json::json!({
+        "K": [[[1.0, 0.0]], [[0.5, 0.5]]],
+        "k": [[0.0], [1.0]],
+        "pol_covar": [[[2.0]], [[1.0]]]
+    })
+}
+
+#[test]
+fn malformed_json_is_a_typed_error() {
+    // Sanity: the well-formed document parses.
+    let ok: LinGaussPolicy = serde_json::from_value(policy_json()).unwrap();
+    assert_eq!((ok.horizon(), ok.dx(), ok.du()), (2, 2, 1));
+
+    let text = policy_json().to_string();
+    let e = serde_json::from_str::<LinGaussPolicy>(&text[..text.len() / 2]).unwrap_err();
+    assert!(e.is_eof(), "truncated: {e}");
+
+    let mut v = policy_json();
+    v["gain"] = serde_json::json!(1.0);
+    let e = serde_json::from_value::<LinGaussPolicy>(v).unwrap_err();
+    assert!(e.to_string().contains("unknown field `gain`"), "{e}");
+
+    let mut v = policy_json();
+    v["K"][1][0] = serde_json::json!([0.5]);
+    let e = serde_json::from_value::<LinGaussPolicy>(v).unwrap_err();
+    assert!(e.to_string().contains("policy.K[1][0]"), "ragged: {e}");
+
+    let mut v = policy_json();
+    v["k"][1] = serde_json::json!([1.0, 2.0]);
+    let e = serde_json::from_value::<LinGaussPolicy>(v).unwrap_err();
+    assert!(e.to_string().contains("policy.k[1]"), "ragged: {e}");
+
+    // NaN is written as null by most JSON writers.
+    let nan_text = text.replacen("2.0", "null", 1);
+    let e = serde_json::from_str::<LinGaussPolicy>(&nan_text).unwrap_err();
+    assert!(
+        e.to_string().contains("null") && e.line() == 1 && e.column() > 0,
+        "{e}"
+    );
+
+    // The same through the lingauss error type.
+    let e: LinGaussError = serde_json::from_str::<LinGaussPolicy>(&nan_text)
+        .unwrap_err()
+        .into();
+    assert!(matches!(e, LinGaussError::Json(_)));
+
+    // Stacked cost derivatives: ragged per-sample arrays name the sample.
+    let stacked = serde_json::json!({
+        "l": [[0.0, 0.0], [0.0, 0.0]],
+        "lx": [[[0.0], [0.0]], [[0.0], [0.0]]],
+        "lu": [[[0.0], [0.0]], [[0.0], [0.0]]],
+        "lxx": [[[[1.0]], [[1.0]]], [[[1.0]], [[1.0, 2.0]]]],
+        "luu": [[[[1.0]], [[1.0]]], [[[1.0]], [[1.0]]]],
+        "lux": [[[[0.0]], [[0.0]]], [[[0.0]], [[0.0]]]]
+    });
+    let s: StackedCostDerivativesJson = serde_json::from_value(stacked).unwrap();
+    let e = s.into_per_sample().unwrap_err();
+    assert!(
+        e.to_string().contains("cost_derivs[1]: cost.lxx[1][0]"),
+        "{e}"
+    );
+
+    // Trajectory distributions: dX beyond dX+dU and asymmetric covariances.
+    let e = serde_json::from_value::<TrajDistribution>(serde_json::json!({
+        "dX": 3, "mu": [[0.0, 0.0]], "sigma": [[[1.0, 0.0], [0.0, 1.0]]]
+    }))
+    .unwrap_err();
+    assert!(e.to_string().contains("traj_distr.dX"), "{e}");
+    let e = serde_json::from_value::<TrajDistribution>(serde_json::json!({
+        "dX": 1, "mu": [[0.0, 0.0]], "sigma": [[[1.0, 0.5], [0.0, 1.0]]]
+    }))
+    .unwrap_err();
+    assert!(e.to_string().contains("traj_distr.sigma[0]"), "{e}");
+}
+
+#[test]
+fn trajectory_distribution_json_round_trips() {
+    let p = draw(strategies::policy(3, 2, 2));
+    let d = draw(strategies::dynamics(3, 2, 2));
+    let m = forward(&p, &d).unwrap();
+    let text = serde_json::to_string(&m).unwrap();
+    let back: TrajDistribution = serde_json::from_str(&text).unwrap();
+    // serde_json's default float parser may be off by one ulp.
+    for (a, b) in back
+        .mu_flat()
+        .iter()
+        .chain(&back.sigma_flat())
+        .zip(m.mu_flat().iter().chain(&m.sigma_flat()))
+    {
+        assert!((a - b).abs() <= 4.0 * f64::EPSILON * b.abs(), "{a} vs {b}");
+    }
+    assert_eq!(back.horizon(), 3);
+    assert_eq!(back.dx(), 2);
+}
+
+#[test]
+fn initialisers_reject_bad_layouts_and_parameters() {
+    let x0 = [0.1, 0.2, 0.3, 0.4];
+    let dup = InitPdParams {
+        indices: Some(ActuatedIndices {
+            positions: vec![0, 1],
+            velocities: vec![1, 3],
+        }),
+        ..InitPdParams::default()
+    };
+    let e = lingauss::init_pd(&dup, &x0, 2, 3).unwrap_err();
+    assert!(
+        matches!(&e, LinGaussError::Invalid { what, .. } if what == "indices.velocities[0]"),
+        "{e}"
+    );
+    let out = InitLqrParams {
+        indices: Some(ActuatedIndices {
+            positions: vec![0, 4],
+            velocities: vec![2, 3],
+        }),
+        ..InitLqrParams::default()
+    };
+    let e = lingauss::init_lqr(&out, &x0, 2, 0.05, 3).unwrap_err();
+    assert!(
+        matches!(&e, LinGaussError::Invalid { what, .. } if what == "indices.positions[1]"),
+        "{e}"
+    );
+    // The contiguous default needs dX ≥ 2 dU.
+    let e = lingauss::init_pd(&InitPdParams::default(), &x0, 3, 3).unwrap_err();
+    assert!(what_of(&e).contains("indices.velocities"), "{e}");
+    let e = lingauss::init_lqr(
+        &InitLqrParams {
+            init_var: 0.0,
+            ..InitLqrParams::default()
+        },
+        &x0,
+        2,
+        0.05,
+        3,
+    )
+    .unwrap_err();
+    assert!(what_of(&e).contains("init_lqr.init_var"), "{e}");
+    let e = lingauss::init_lqr(
+        &InitLqrParams {
+            init_gains: vec![1.0],
+            ..InitLqrParams::default()
+        },
+        &x0,
+        2,
+        0.05,
+        3,
+    )
+    .unwrap_err();
+    assert!(what_of(&e).contains("init_lqr.init_gains"), "{e}");
+    let e =
+        lingauss::init_pd(&InitPdParams::default(), &[0.0, f64::NAN, 0.0, 0.0], 2, 3).unwrap_err();
+    assert!(
+        matches!(&e, LinGaussError::NonFinite { what, .. } if what == "x0[1]"),
+        "{e}"
+    );
+    let e = lingauss::init_pd(&InitPdParams::default(), &x0, 2, 0).unwrap_err();
+    assert!(what_of(&e).starts_with("T:"), "{e}");
+    let _ = (
+        Col::<f64>::zeros(1),
+        QuadraticCost::new(vec![0.0], vec![Col::zeros(1)], vec![Mat::identity(1, 1)]).unwrap(),
+    );
+}
