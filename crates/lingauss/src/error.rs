@@ -66,9 +66,24 @@ pub enum LinGaussError {
         /// Why it cannot be used.
         reason: String,
     },
-    /// Malformed JSON.
-    #[error("malformed JSON: {0}")]
-    Json(#[from] serde_json::Error),
+    /// Malformed JSON (syntax, a wrong type, or a value that fails validation).
+    #[error("malformed JSON at `{path}`: {source}")]
+    Json {
+        /// Path of the offending entry in the document (e.g. `K[1][0][2]`; `.` for the root).
+        path: String,
+        /// The parser's error, with line and column.
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+impl From<serde_json::Error> for LinGaussError {
+    fn from(source: serde_json::Error) -> Self {
+        Self::Json {
+            path: ".".to_owned(),
+            source,
+        }
+    }
 }
 
 impl LinGaussError {
@@ -122,7 +137,10 @@ impl LinGaussError {
                 what: join(what),
                 reason,
             },
-            Self::Json(e) => Self::Json(e),
+            Self::Json { path, source } => Self::Json {
+                path: join(path),
+                source,
+            },
         }
     }
 }

@@ -44,7 +44,9 @@
 //! | trajectory distribution | `dX`, `mu[T][dX+dU]`, `sigma[T][dX+dU][dX+dU]` |
 //! | initialiser params | `init_var`, `stiffness`, …, optional `indices {positions, velocities}` (reference defaults when absent) |
 //!
-//! Unknown fields are rejected; every validation failure names the field and its index.
+//! Unknown fields are rejected; every validation failure names the field and its index. Read
+//! files with [`json::from_str`] / [`json::from_reader`]: their errors also carry the path of a
+//! malformed entry (`K[1][0][2]`), and numbers read back bit-for-bit.
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 
@@ -53,6 +55,7 @@ pub mod error;
 pub mod expansion;
 pub mod forward;
 pub mod init;
+pub mod json;
 pub mod kl;
 pub mod linalg;
 pub mod replay;

@@ -141,11 +141,15 @@ fn malformed_json_is_a_typed_error() {
         "{e}"
     );
 
-    // The same through the lingauss error type.
-    let e: LinGaussError = serde_json::from_str::<LinGaussPolicy>(&nan_text)
-        .unwrap_err()
-        .into();
-    assert!(matches!(e, LinGaussError::Json(_)));
+    // Through `lingauss::json`, the error names the path of the null entry.
+    let e = lingauss::json::from_str::<LinGaussPolicy>(&nan_text).unwrap_err();
+    match &e {
+        LinGaussError::Json { path, .. } => assert!(path.ends_with("][0]"), "{e}"),
+        other => panic!("expected a JSON error, got {other}"),
+    }
+    // Trailing garbage after the document is rejected too.
+    let e = lingauss::json::from_str::<LinGaussPolicy>(&format!("{text} x")).unwrap_err();
+    assert!(matches!(e, LinGaussError::Json { .. }), "{e}");
 
     // Stacked cost derivatives: ragged per-sample arrays name the sample.
     let stacked = serde_json::json!({
@@ -183,15 +187,9 @@ fn trajectory_distribution_json_round_trips() {
     let m = forward(&p, &d).unwrap();
     let text = serde_json::to_string(&m).unwrap();
     let back: TrajDistribution = serde_json::from_str(&text).unwrap();
-    // serde_json's default float parser may be off by one ulp.
-    for (a, b) in back
-        .mu_flat()
-        .iter()
-        .chain(&back.sigma_flat())
-        .zip(m.mu_flat().iter().chain(&m.sigma_flat()))
-    {
-        assert!((a - b).abs() <= 4.0 * f64::EPSILON * b.abs(), "{a} vs {b}");
-    }
+    // Numbers are written with round-trip precision and parsed with correct rounding.
+    assert_eq!(back.mu_flat(), m.mu_flat());
+    assert_eq!(back.sigma_flat(), m.sigma_flat());
     assert_eq!(back.horizon(), 3);
     assert_eq!(back.dx(), 2);
 }
