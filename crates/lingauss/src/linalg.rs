@@ -120,7 +120,21 @@ pub fn chol_upper(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
             }
         },
     )?;
-    Ok(llt.L().transpose().to_owned())
+    let upper = llt.L().transpose().to_owned();
+    check_finite_result(what, "Cholesky factor", upper.as_ref())?;
+    Ok(upper)
+}
+
+/// A derived matrix (factor, inverse) that overflowed or underflowed into a non-finite value:
+/// the input is numerically singular even though its Cholesky pivots were positive.
+fn check_finite_result(what: &str, derived: &str, a: MatRef<'_, f64>) -> Result<()> {
+    if a.col_iter().all(|c| c.iter().all(|v| v.is_finite())) {
+        return Ok(());
+    }
+    Err(LinGaussError::Invalid {
+        what: what.to_owned(),
+        reason: format!("numerically singular: its {derived} is not finite"),
+    })
 }
 
 /// Inverse of a symmetric positive-definite matrix, symmetrised.
@@ -137,6 +151,7 @@ pub fn spd_inverse(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
     )?;
     let mut inv = llt.inverse();
     symmetrize_in_place(inv.as_mut());
+    check_finite_result(what, "inverse", inv.as_ref())?;
     Ok(inv)
 }
 

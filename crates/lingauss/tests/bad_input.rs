@@ -261,3 +261,13 @@ fn initialisers_reject_bad_layouts_and_parameters() {
         QuadraticCost::new(vec![0.0], vec![Col::zeros(1)], vec![Mat::identity(1, 1)]).unwrap(),
     );
 }
+
+/// Regression (found by the `parse_policy` fuzz target): a subnormal covariance passed the
+/// Cholesky test but its precision overflowed to infinity, so the policy wrote JSON (`null`)
+/// that it could not read back. It is now rejected as numerically singular.
+#[test]
+fn regression_subnormal_covariance_is_rejected() {
+    let text = r#"{"K":[[[0.0]]],"k":[[0.0]],"pol_covar":[[[1e-310]]]}"#;
+    let e = lingauss::json::from_str::<LinGaussPolicy>(text).unwrap_err();
+    assert!(e.to_string().contains("numerically singular"), "{e}");
+}
