@@ -131,7 +131,12 @@ fn index_path(mut i: usize, shape: &[usize]) -> String {
 
 /// Worst elementwise violation of `|a − e| ≤ abs + rel·|e|`, as (index, actual, expected, ratio),
 /// where `ratio = |a − e| / (abs + rel·|e|)`; `None` when the lengths differ.
-pub fn worst(actual: &[f64], expected: &[f64], rel: f64, abs: f64) -> Option<(usize, f64, f64, f64)> {
+pub fn worst(
+    actual: &[f64],
+    expected: &[f64],
+    rel: f64,
+    abs: f64,
+) -> Option<(usize, f64, f64, f64)> {
     if actual.len() != expected.len() {
         return None;
     }
@@ -159,7 +164,14 @@ pub fn assert_close(what: &str, actual: &[f64], expected: &Value, rel: f64, abs:
 
 /// As [`assert_close`] with an already flattened expectation and its shape.
 #[track_caller]
-pub fn assert_close_flat(what: &str, actual: &[f64], expected: &[f64], shape: &[usize], rel: f64, abs: f64) {
+pub fn assert_close_flat(
+    what: &str,
+    actual: &[f64],
+    expected: &[f64],
+    shape: &[usize],
+    rel: f64,
+    abs: f64,
+) {
     assert_eq!(
         actual.len(),
         expected.len(),
