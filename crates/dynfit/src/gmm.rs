@@ -1,0 +1,720 @@
+//! Gaussian mixture model over `D`-vectors fitted by EM (REFERENCE.md §2.2 "EM" and "Inference";
+//! `utility/gmm.py`), with the reference's initialisation, warm start, frozen `N_gmm`, reboot of
+//! tiny clusters, and a switchable stop rule (§13 rows 7 and 9).
+//!
+//! Data are `Npts × D` (one point per row). The E-step and M-step run as large faer kernels:
+//!
+//! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ`; `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ`, one triangular solve for
+//!   all points; `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² + log π_k`;
+//!   `ll = Σ_n logsumexp_k log p_nk`.
+//! * M-step: `r_nk = exp(log p_nk − lse_n)`; `w_nk = r_nk / Σ_n r_nk` (in log space);
+//!   `log π_k = log Σ_n r_nk` normalised; clusters with `π_k < 1e-4/K` get `w_nk = 1/Npts`;
+//!   `μ = Wᵀ Y` (one product for all clusters); `Σ_k = Σ_n w_nk (y_n−μ_k)(y_n−μ_k)ᵀ + 1e-6 I` as a
+//!   weighted Gram product (lower triangle, mirrored). Centring first is the same as the
+//!   reference's `Σ w y yᵀ − μμᵀ` in exact arithmetic and loses fewer digits.
+//!
+//! FLOPs per EM iteration ≈ `2·K·Npts·D²` (triangular solve `K·Npts·D²` + Gram `K·Npts·D²`),
+//! i.e. 0.44 GFLOP at `K = 20`, `Npts = 1881`, `D = 76`.
+
+use faer::dyn_stack::MemBuffer;
+use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::reborrow::ReborrowMut;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+use lingauss::linalg::{mat_from_rows, mat_to_rows};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DynFitError, Result};
+use crate::niw::NiwPrior;
+use crate::params::{EmParams, EmStop};
+use crate::util::{check_finite, check_shape, chol_buffer, chol_in_place, logsumexp, mirror_lower};
+
+/// Diagonal added to every initial cluster covariance (the reference's `2e-6 I`).
+pub const INIT_SIGMA_REG: f64 = 2e-6;
+/// Diagonal added to every M-step cluster covariance (the reference's `1e-6 I`).
+pub const MSTEP_SIGMA_REG: f64 = 1e-6;
+/// Clusters with mass below `REBOOT_MASS / K` are rebooted (uniform weights).
+pub const REBOOT_MASS: f64 = 1e-4;
+/// Random initial assignments are redrawn (from the same seeded stream) at most this many times
+/// when a cluster comes out empty.
+pub const MAX_INIT_DRAWS: usize = 1000;
+
+/// How a GMM is initialised when there is no previous GMM or `K` changed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ClusterInit {
+    /// Uniform random cluster per point from `ChaCha8Rng::seed_from_u64(seed)` (the reference
+    /// draws `np.random.randint(0, K, N)`). A draw leaving a cluster empty is redrawn from the
+    /// same stream (the reference would produce NaN).
+    Seeded(u64),
+    /// An explicit assignment, one cluster index `< K` per point, points in data order
+    /// (sample-major for the dynamics prior). Used to replay the reference's recorded
+    /// `gmm_init_cluster_idx`.
+    Assignment(Vec<usize>),
+}
+
+/// Why EM stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EmStopReason {
+    /// The convergence test of the stop rule fired.
+    Converged,
+    /// The log-likelihood decreased.
+    Decreased,
+    /// `max_iterations` reached (the last M-step was applied).
+    MaxIterations,
+}
+
+/// What an EM run did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EmInfo {
+    /// Whether the GMM was (re-)initialised before EM (false: warm start).
+    pub initialized: bool,
+    /// Number of clusters `K`.
+    pub num_clusters: usize,
+    /// Number of data points.
+    pub num_points: usize,
+    /// Number of E-steps (= `log_likelihoods.len()`; the reference's stopping `itr` + 1 when it
+    /// stops early).
+    pub iterations: usize,
+    /// Number of M-steps applied (`iterations − 1` on an early stop, `iterations` at the cap).
+    pub m_steps: usize,
+    /// Log-likelihood `Σ_n logsumexp_k log p_nk` of every E-step.
+    pub log_likelihoods: Vec<f64>,
+    /// Why EM stopped.
+    pub stop: EmStopReason,
+}
+
+/// A Gaussian mixture: means `μ_k` (`K × D`), covariances `Σ_k` (`D × D`), log masses
+/// `log π_k` (`K`), and `N_gmm`, the number of points at initialisation, kept across warm starts
+/// (it normalises `n0` in [`Gmm::inference`]).
+///
+/// JSON form: `{"mu": [K][D], "sigma": [K][D][D], "logmass": [K], "N": N_gmm}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GmmJson", into = "GmmJson")]
+pub struct Gmm {
+    mu: Mat<f64>,
+    /// `D² × K`: column `k` is `Σ_k` in column-major order.
+    sigma: Mat<f64>,
+    logmass: Vec<f64>,
+    n_init: usize,
+}
+
+/// Cholesky factors of every cluster, stacked like [`Gmm::sigma`].
+pub(crate) struct Factors {
+    L: Mat<f64>,
+    half_logdet: Vec<f64>,
+    buf: MemBuffer,
+}
+
+impl Factors {
+    pub(crate) fn new(k: usize, d: usize) -> Self {
+        Self {
+            L: Mat::zeros(d * d, k),
+            half_logdet: vec![0.0; k],
+            buf: chol_buffer(d),
+        }
+    }
+}
+
+/// Scratch of the EM loop for `Npts` points, `K` clusters, dimension `D`; made once per run.
+struct EmWorkspace {
+    Z: Mat<f64>,
+    logobs: Mat<f64>,
+    W: Mat<f64>,
+    lse: Vec<f64>,
+    sq: Vec<f64>,
+    sw: Vec<f64>,
+    lmass: Vec<f64>,
+    Mu: Mat<f64>,
+    factors: Factors,
+}
+
+impl Gmm {
+    /// Builds a GMM from its parts, checking shapes, finiteness and `N_gmm ≥ 1`:
+    /// `mu` `K × D`, `sigma[k]` `D × D`, `logmass` `K`.
+    pub fn from_parts(
+        mu: Mat<f64>,
+        sigma: Vec<Mat<f64>>,
+        logmass: Vec<f64>,
+        n_init: usize,
+    ) -> Result<Self> {
+        let (k, d) = (mu.nrows(), mu.ncols());
+        if k == 0 || d == 0 {
+            return Err(DynFitError::Shape {
+                what: "gmm.mu".to_owned(),
+                expected: "[K ≥ 1, D ≥ 1]".to_owned(),
+                found: format!("[{k}, {d}]"),
+            });
+        }
+        check_finite(|| "gmm.mu".to_owned(), mu.as_ref())?;
+        if sigma.len() != k || logmass.len() != k {
+            return Err(DynFitError::Shape {
+                what: "gmm.sigma / gmm.logmass".to_owned(),
+                expected: format!("[{k}]"),
+                found: format!("[{}] / [{}]", sigma.len(), logmass.len()),
+            });
+        }
+        let mut stacked = Mat::zeros(d * d, k);
+        for (c, s) in sigma.iter().enumerate() {
+            check_shape(|| format!("gmm.sigma[{c}]"), s.as_ref(), d, d)?;
+            check_finite(|| format!("gmm.sigma[{c}]"), s.as_ref())?;
+            sigma_view_mut(&mut stacked, c, d).copy_from(s);
+        }
+        for (c, &l) in logmass.iter().enumerate() {
+            if l.is_nan() || l == f64::INFINITY {
+                return Err(DynFitError::NonFinite {
+                    what: "gmm.logmass".to_owned(),
+                    row: c,
+                    col: 0,
+                    value: l,
+                });
+            }
+        }
+        if n_init == 0 {
+            return Err(DynFitError::InvalidParameter {
+                name: "gmm.N",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        Ok(Self {
+            mu,
+            sigma: stacked,
+            logmass,
+            n_init,
+        })
+    }
+
+    /// Initialises a `K`-cluster GMM on `data` (`Npts × D`) from a cluster assignment
+    /// (REFERENCE.md §2.2 "Initialisation"): `μ_k` = mean of its points,
+    /// `Σ_k = (1/K) Σ (y−μ_k)(y−μ_k)ᵀ + 2e-6 I` (note `1/K`, not `1/n_k`), `π_k = 1/K`,
+    /// `N_gmm = Npts`.
+    pub fn initialize(data: MatRef<'_, f64>, k: usize, init: &ClusterInit) -> Result<Self> {
+        let (npts, d) = (data.nrows(), data.ncols());
+        check_finite(|| "gmm data".to_owned(), data)?;
+        if k == 0 {
+            return Err(DynFitError::InvalidParameter {
+                name: "K",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if npts < k {
+            return Err(DynFitError::TooFewSamples {
+                what: format!("GMM data points for K = {k}"),
+                found: npts,
+                min: k,
+            });
+        }
+        let assign = match init {
+            ClusterInit::Assignment(a) => {
+                if a.len() != npts {
+                    return Err(DynFitError::Shape {
+                        what: "ClusterInit::Assignment".to_owned(),
+                        expected: format!("[{npts}]"),
+                        found: format!("[{}]", a.len()),
+                    });
+                }
+                if let Some((index, &cluster)) = a.iter().enumerate().find(|(_, &c)| c >= k) {
+                    return Err(DynFitError::AssignmentOutOfRange {
+                        what: "ClusterInit::Assignment".to_owned(),
+                        index,
+                        cluster,
+                        k,
+                    });
+                }
+                if let Some(cluster) = first_empty(a, k) {
+                    return Err(DynFitError::EmptyCluster {
+                        what: "ClusterInit::Assignment".to_owned(),
+                        cluster,
+                        k,
+                    });
+                }
+                a.clone()
+            }
+            ClusterInit::Seeded(seed) => {
+                let mut rng = ChaCha8Rng::seed_from_u64(*seed);
+                let mut a = vec![0usize; npts];
+                let mut empty = Some(0);
+                for _ in 0..MAX_INIT_DRAWS {
+                    for v in a.iter_mut() {
+                        *v = rng.random_range(0..k);
+                    }
+                    empty = first_empty(&a, k);
+                    if empty.is_none() {
+                        break;
+                    }
+                }
+                if let Some(cluster) = empty {
+                    return Err(DynFitError::EmptyCluster {
+                        what: "ClusterInit::Seeded".to_owned(),
+                        cluster,
+                        k,
+                    });
+                }
+                a
+            }
+        };
+        let mut mu = Mat::<f64>::zeros(k, d);
+        let mut sigma = Mat::<f64>::zeros(d * d, k);
+        let kf = k as f64;
+        for c in 0..k {
+            let idx: Vec<usize> = (0..npts).filter(|&n| assign[n] == c).collect();
+            let nc = idx.len() as f64;
+            let mut diff = Mat::<f64>::zeros(idx.len(), d);
+            for j in 0..d {
+                let m = idx.iter().map(|&n| data[(n, j)]).sum::<f64>() / nc;
+                mu[(c, j)] = m;
+                for (r, &n) in idx.iter().enumerate() {
+                    diff[(r, j)] = data[(n, j)] - m;
+                }
+            }
+            let mut s = sigma_view_mut(&mut sigma, c, d);
+            triangular::matmul(
+                s.rb_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Replace,
+                diff.transpose(),
+                BlockStructure::Rectangular,
+                diff.as_ref(),
+                BlockStructure::Rectangular,
+                1.0 / kf,
+                Par::Seq,
+            );
+            mirror_lower(s.rb_mut());
+            for j in 0..d {
+                s[(j, j)] += INIT_SIGMA_REG;
+            }
+        }
+        Ok(Self {
+            mu,
+            sigma,
+            logmass: vec![(1.0 / kf).ln(); k],
+            n_init: npts,
+        })
+    }
+
+    /// Number of clusters `K`.
+    pub fn num_clusters(&self) -> usize {
+        self.mu.nrows()
+    }
+    /// Dimension `D`.
+    pub fn dim(&self) -> usize {
+        self.mu.ncols()
+    }
+    /// Means, `K × D` (row `k` = `μ_k`).
+    pub fn means(&self) -> MatRef<'_, f64> {
+        self.mu.as_ref()
+    }
+    /// Covariance `Σ_k` (`D × D`).
+    pub fn sigma(&self, k: usize) -> MatRef<'_, f64> {
+        let d = self.dim();
+        MatRef::from_column_major_slice(self.sigma.col_as_slice(k), d, d)
+    }
+    /// Log masses `log π_k` (`K`).
+    pub fn logmass(&self) -> &[f64] {
+        &self.logmass
+    }
+    /// `N_gmm`: the number of points at initialisation (frozen across warm starts).
+    pub fn n_init(&self) -> usize {
+        self.n_init
+    }
+
+    /// Runs EM on `data` (`Npts × D`) from the current parameters (warm start), see the module
+    /// docs. Stops by `params.stop` after an E-step, or after `params.max_iterations`
+    /// E-/M-steps. On error the GMM may be left partly updated (the dynamics prior only commits a
+    /// successful run).
+    pub fn em(&mut self, data: MatRef<'_, f64>, params: &EmParams) -> Result<EmInfo> {
+        params.validate()?;
+        check_shape(|| "gmm data".to_owned(), data, data.nrows(), self.dim())?;
+        check_finite(|| "gmm data".to_owned(), data)?;
+        if data.nrows() == 0 {
+            return Err(DynFitError::TooFewSamples {
+                what: "GMM data points".to_owned(),
+                found: 0,
+                min: 1,
+            });
+        }
+        let owned = data.to_owned();
+        self.em_owned(&owned, params, false)
+    }
+
+    /// EM on validated, owned data.
+    pub(crate) fn em_owned(
+        &mut self,
+        data: &Mat<f64>,
+        params: &EmParams,
+        initialized: bool,
+    ) -> Result<EmInfo> {
+        let (npts, d, k) = (data.nrows(), self.dim(), self.num_clusters());
+        let mut ws = EmWorkspace {
+            Z: Mat::zeros(npts, d),
+            logobs: Mat::zeros(npts, k),
+            W: Mat::zeros(npts, k),
+            lse: vec![0.0; npts],
+            sq: vec![0.0; npts],
+            sw: vec![0.0; npts],
+            lmass: vec![0.0; k],
+            Mu: Mat::zeros(k, d),
+            factors: Factors::new(k, d),
+        };
+        let mut lls = Vec::with_capacity(params.max_iterations);
+        let mut prev = f64::NEG_INFINITY;
+        let mut stop = EmStopReason::MaxIterations;
+        let mut m_steps = 0;
+        for itr in 0..params.max_iterations {
+            // E-step.
+            self.factor(&mut ws.factors, Some(itr))?;
+            self.log_obs(&ws.factors, data, &mut ws.Z, ws.logobs.as_mut(), &mut ws.sq);
+            let mut ll = 0.0;
+            for n in 0..npts {
+                let l = row_logsumexp(ws.logobs.as_ref(), n);
+                ws.lse[n] = l;
+                ll += l;
+            }
+            if !ll.is_finite() {
+                return Err(DynFitError::NonFiniteLogLikelihood {
+                    iteration: itr,
+                    value: ll,
+                });
+            }
+            lls.push(ll);
+            let tol = params.tolerance;
+            let fire = match params.stop {
+                EmStop::Never => None,
+                EmStop::Reference | EmStop::Fixed if ll < prev => Some(EmStopReason::Decreased),
+                EmStop::Reference if (ll - prev).abs() < tol * prev => {
+                    Some(EmStopReason::Converged)
+                }
+                EmStop::Fixed if (ll - prev).abs() < tol * prev.abs() => {
+                    Some(EmStopReason::Converged)
+                }
+                _ => None,
+            };
+            if let Some(reason) = fire {
+                stop = reason;
+                break;
+            }
+            prev = ll;
+            // M-step.
+            self.m_step(data, &mut ws);
+            m_steps += 1;
+        }
+        Ok(EmInfo {
+            initialized,
+            num_clusters: k,
+            num_points: npts,
+            iterations: lls.len(),
+            m_steps,
+            log_likelihoods: lls,
+            stop,
+        })
+    }
+
+    /// Cholesky factors and half log-determinants of every cluster.
+    pub(crate) fn factor(&self, f: &mut Factors, iteration: Option<usize>) -> Result<()> {
+        let d = self.dim();
+        for c in 0..self.num_clusters() {
+            let mut L = sigma_view_mut(&mut f.L, c, d);
+            L.copy_from(self.sigma(c));
+            chol_in_place(
+                || match iteration {
+                    Some(i) => format!("gmm.sigma[{c}] (EM iteration {i})"),
+                    None => format!("gmm.sigma[{c}]"),
+                },
+                L.rb_mut(),
+                &mut f.buf,
+                None,
+            )?;
+            f.half_logdet[c] = (0..d).map(|j| L[(j, j)].ln()).sum();
+        }
+        Ok(())
+    }
+
+    /// `logobs[n, k] = log N(y_n; μ_k, Σ_k) + log π_k` for every row of `data` (`Npts × D`);
+    /// `Z` (`Npts × D`) and `sq` (`Npts`) are scratch. The whitening `Z ← Z L_k⁻ᵀ` is one
+    /// triangular solve with all points as right-hand sides (rows of `Z` contiguous per
+    /// coordinate, which faer's solve vectorises over).
+    pub(crate) fn log_obs(
+        &self,
+        f: &Factors,
+        data: &Mat<f64>,
+        Z: &mut Mat<f64>,
+        mut logobs: MatMut<'_, f64>,
+        sq: &mut [f64],
+    ) {
+        let (npts, d) = (data.nrows(), self.dim());
+        let c0 = -0.5 * d as f64 * (2.0 * core::f64::consts::PI).ln();
+        for c in 0..self.num_clusters() {
+            for j in 0..d {
+                let m = self.mu[(c, j)];
+                for (z, &y) in Z.col_as_slice_mut(j).iter_mut().zip(data.col_as_slice(j)) {
+                    *z = y - m;
+                }
+            }
+            let L = MatRef::from_column_major_slice(f.L.col_as_slice(c), d, d);
+            solve_lower_triangular_in_place(L, Z.as_mut().transpose_mut(), Par::Seq);
+            sq.fill(0.0);
+            for j in 0..d {
+                for (s, &z) in sq.iter_mut().zip(Z.col_as_slice(j)) {
+                    *s += z * z;
+                }
+            }
+            let base = c0 - f.half_logdet[c] + self.logmass[c];
+            for n in 0..npts {
+                logobs[(n, c)] = base - 0.5 * sq[n];
+            }
+        }
+    }
+
+    fn m_step(&mut self, data: &Mat<f64>, ws: &mut EmWorkspace) {
+        let (npts, d, k) = (data.nrows(), self.dim(), self.num_clusters());
+        // log responsibilities, per-cluster log mass, normalised weights.
+        for c in 0..k {
+            let logobs = ws.logobs.col_as_slice(c);
+            let w = ws.W.col_as_slice_mut(c);
+            for n in 0..npts {
+                w[n] = logobs[n] - ws.lse[n];
+            }
+            let l = logsumexp(w);
+            ws.lmass[c] = l;
+            for v in w.iter_mut() {
+                *v = (*v - l).exp();
+            }
+        }
+        let total = logsumexp(&ws.lmass);
+        let kf = k as f64;
+        for c in 0..k {
+            self.logmass[c] = ws.lmass[c] - total;
+            if self.logmass[c].exp() < REBOOT_MASS / kf {
+                ws.W.col_as_slice_mut(c).fill(1.0 / npts as f64);
+            }
+        }
+        // Means of all clusters at once: Mu = Wᵀ Y.
+        matmul(
+            ws.Mu.as_mut(),
+            Accum::Replace,
+            ws.W.transpose(),
+            data.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        self.mu.copy_from(&ws.Mu);
+        // Covariances: weighted Gram of the centred points.
+        for c in 0..k {
+            for (s, &w) in ws.sw.iter_mut().zip(ws.W.col_as_slice(c)) {
+                *s = w.sqrt();
+            }
+            for j in 0..d {
+                let m = self.mu[(c, j)];
+                for ((z, &y), &s) in
+                    ws.Z.col_as_slice_mut(j)
+                        .iter_mut()
+                        .zip(data.col_as_slice(j))
+                        .zip(&ws.sw)
+                {
+                    *z = (y - m) * s;
+                }
+            }
+            let mut S = sigma_view_mut(&mut self.sigma, c, d);
+            triangular::matmul(
+                S.rb_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Replace,
+                ws.Z.transpose(),
+                BlockStructure::Rectangular,
+                ws.Z.as_ref(),
+                BlockStructure::Rectangular,
+                1.0,
+                Par::Seq,
+            );
+            mirror_lower(S.rb_mut());
+            for j in 0..d {
+                S[(j, j)] += MSTEP_SIGMA_REG;
+            }
+        }
+    }
+
+    /// The prior moments for a set of query points (`N × D`), REFERENCE.md §2.2 "Inference":
+    /// cluster weights `w_k` = responsibilities averaged over the points (in probability space),
+    /// `μ0 = Σ w_k μ_k`, `Φ = Σ w_k (Σ_k + (μ_k−μ0)(μ_k−μ0)ᵀ)`, `m = 1`,
+    /// `n0 = (N_gmm − 2 − D)/N_gmm`. No strength scaling (see
+    /// [`crate::DynamicsPriorGmm::eval`]).
+    pub fn inference(&self, pts: MatRef<'_, f64>) -> Result<NiwPrior> {
+        let (n, d, k) = (pts.nrows(), self.dim(), self.num_clusters());
+        check_shape(|| "gmm inference points".to_owned(), pts, n, d)?;
+        check_finite(|| "gmm inference points".to_owned(), pts)?;
+        if n == 0 {
+            return Err(DynFitError::TooFewSamples {
+                what: "GMM inference points".to_owned(),
+                found: 0,
+                min: 1,
+            });
+        }
+        let data = pts.to_owned();
+        let mut f = Factors::new(k, d);
+        self.factor(&mut f, None)?;
+        let mut Z = Mat::zeros(n, d);
+        let mut logobs = Mat::zeros(n, k);
+        let mut sq = vec![0.0; n];
+        self.log_obs(&f, &data, &mut Z, logobs.as_mut(), &mut sq);
+        let mut out = NiwPrior::vanishing(d);
+        let mut scratch = MomentScratch::new(n, k, d);
+        self.moments_into(logobs.as_ref(), 0, n, &mut scratch, &mut out);
+        Ok(out)
+    }
+
+    /// Prior moments from the rows `r0..r0+n` of `logobs`, written into `out`
+    /// (`m = 1`, `n0 = (N_gmm − 2 − D)/N_gmm`).
+    pub(crate) fn moments_into(
+        &self,
+        logobs: MatRef<'_, f64>,
+        r0: usize,
+        n: usize,
+        s: &mut MomentScratch,
+        out: &mut NiwPrior,
+    ) {
+        let (d, k) = (self.dim(), self.num_clusters());
+        for r in 0..n {
+            s.lse[r] = row_logsumexp(logobs, r0 + r);
+        }
+        for c in 0..k {
+            for r in 0..n {
+                s.col[r] = logobs[(r0 + r, c)] - s.lse[r];
+            }
+            s.w[c] = (logsumexp(&s.col[..n]) - (n as f64).ln()).exp();
+        }
+        for j in 0..d {
+            out.mu0[j] = (0..k).map(|c| s.w[c] * self.mu[(c, j)]).sum();
+        }
+        // Σ_k w_k Σ_k as one matrix-vector product over the stacked covariances.
+        let wcol = MatRef::from_column_major_slice(&s.w, k, 1);
+        let dst = MatMut::from_column_major_slice_mut(&mut s.phi, d * d, 1);
+        matmul(
+            dst,
+            Accum::Replace,
+            self.sigma.as_ref(),
+            wcol,
+            1.0,
+            Par::Seq,
+        );
+        out.Phi
+            .copy_from(MatRef::from_column_major_slice(&s.phi, d, d));
+        // + Σ_k w_k d_k d_kᵀ, d_k = μ_k − μ0, as a Gram product of sqrt(w_k)·d_k.
+        for c in 0..k {
+            let sw = s.w[c].sqrt();
+            for j in 0..d {
+                s.dk[(c, j)] = sw * (self.mu[(c, j)] - out.mu0[j]);
+            }
+        }
+        triangular::matmul(
+            out.Phi.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            s.dk.transpose(),
+            BlockStructure::Rectangular,
+            s.dk.as_ref(),
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
+        mirror_lower(out.Phi.as_mut());
+        let ng = self.n_init as f64;
+        out.m = 1.0;
+        out.n0 = (ng - 2.0 - d as f64) / ng;
+    }
+}
+
+/// Scratch of [`Gmm::moments_into`] for up to `n` query points.
+pub(crate) struct MomentScratch {
+    lse: Vec<f64>,
+    col: Vec<f64>,
+    w: Vec<f64>,
+    phi: Vec<f64>,
+    dk: Mat<f64>,
+}
+
+impl MomentScratch {
+    pub(crate) fn new(n: usize, k: usize, d: usize) -> Self {
+        Self {
+            lse: vec![0.0; n],
+            col: vec![0.0; n],
+            w: vec![0.0; k],
+            phi: vec![0.0; d * d],
+            dk: Mat::zeros(k, d),
+        }
+    }
+}
+
+fn sigma_view_mut(stacked: &mut Mat<f64>, c: usize, d: usize) -> MatMut<'_, f64> {
+    MatMut::from_column_major_slice_mut(stacked.col_as_slice_mut(c), d, d)
+}
+
+fn row_logsumexp(a: MatRef<'_, f64>, r: usize) -> f64 {
+    let k = a.ncols();
+    let mut m = f64::NEG_INFINITY;
+    for c in 0..k {
+        m = m.max(a[(r, c)]);
+    }
+    if m == f64::NEG_INFINITY {
+        m = 0.0;
+    }
+    let mut s = 0.0;
+    for c in 0..k {
+        s += (a[(r, c)] - m).exp();
+    }
+    s.ln() + m
+}
+
+fn first_empty(a: &[usize], k: usize) -> Option<usize> {
+    let mut count = vec![0usize; k];
+    for &c in a {
+        if c < k {
+            count[c] += 1;
+        }
+    }
+    count.iter().position(|&n| n == 0)
+}
+
+/// JSON form of [`Gmm`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct GmmJson {
+    pub mu: Vec<Vec<f64>>,
+    pub sigma: Vec<Vec<Vec<f64>>>,
+    pub logmass: Vec<f64>,
+    pub N: usize,
+}
+
+impl TryFrom<GmmJson> for Gmm {
+    type Error = DynFitError;
+    fn try_from(j: GmmJson) -> Result<Self> {
+        let k = j.mu.len();
+        let d = j.mu.first().map_or(0, |r| r.len());
+        let mu = mat_from_rows("gmm.mu", &j.mu, k, d)?;
+        let sigma = j
+            .sigma
+            .iter()
+            .enumerate()
+            .map(|(c, s)| mat_from_rows(&format!("gmm.sigma[{c}]"), s, d, d))
+            .collect::<core::result::Result<Vec<_>, _>>()?;
+        Gmm::from_parts(mu, sigma, j.logmass, j.N)
+    }
+}
+
+impl From<Gmm> for GmmJson {
+    fn from(g: Gmm) -> Self {
+        let sigma = (0..g.num_clusters())
+            .map(|c| mat_to_rows(g.sigma(c)))
+            .collect();
+        Self {
+            mu: mat_to_rows(g.mu.as_ref()),
+            sigma,
+            logmass: g.logmass.clone(),
+            N: g.n_init,
+        }
+    }
+}

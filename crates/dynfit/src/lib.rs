@@ -1,0 +1,72 @@
+//! # dynfit — fitting time-varying linear-Gaussian dynamics `p(x_{t+1} | x_t, u_t)`
+//!
+//! Implements REFERENCE.md §2 (the cbfinn/gps `DynamicsLR`, `DynamicsLRPrior`,
+//! `DynamicsPriorGMM`, `utility/gmm.GMM`, `gauss_fit_joint_prior`, and the initial-state part of
+//! `Algorithm._update_dynamics`), with the switches of §13 rows 6–10. The PILQR paper
+//! (Chebotar et al. 2017, §4.1) fits "time-varying linear-Gaussian dynamics … with a GMM prior"
+//! following Levine et al. 2016 (appendix A.3); this crate is that fit.
+//!
+//! ## Shapes
+//! `T` steps, `N` samples, state `dX`, action `dU`, `y = [x; u]` (`dX+dU`), joint points
+//! `p = [x_t; u_t; x_{t+1}]` of dimension `D = 2dX + dU`.
+//!
+//! | quantity | shape |
+//! |---|---|
+//! | input samples ([`lingauss::TrajectorySamples`]) | `X[N][T×dX]`, `U[N][T×dU]` |
+//! | output ([`lingauss::LinGaussDynamics`]) | `Fm[T][dX×(dX+dU)]`, `fv[T][dX]`, `dyn_covar[T][dX×dX]` (slice `T−1` zero), `x0mu[dX]`, `x0sigma[dX×dX]` |
+//! | per-step prior ([`NiwPrior`]) | `μ0[D]`, `Φ[D×D]`, scalars `m`, `n0` (`D = dX` for the initial state) |
+//! | GMM ([`Gmm`]) | `μ[K×D]`, `Σ[K][D×D]`, `log π[K]`, `N_gmm` |
+//! | GMM data | `Npts × D`, `Npts = N_traj (T−1)`, sample-major rows `n (T−1) + t` |
+//!
+//! ## Equations
+//! * **Plain regression** (§2.1, [`fit_lr`]). Per `t < T−1`: empirical mean `μ̂` and covariance
+//!   `Ŝ` (ddof 0) of the `N` points; `Σ = Ŝ`; `Σ_yy += reg·11ᵀ` (rank one, the reference,
+//!   [`Regularization::RankOne`]) or `reg·I` ([`Regularization::Diagonal`]);
+//!   `Fm = (Σ_yy⁻¹ Σ_yx')ᵀ`, `fv = μ̂_x' − Fm μ̂_y`, `dyn_covar = Σ_x'x' − Fm Σ_yy Fmᵀ`.
+//!   `N = 1` is an error; with `N ≤ dX+dU` the rank-one regulariser leaves `Σ_yy` singular,
+//!   reported as [`DynFitError::Singular`].
+//! * **NIW posterior** (§2.2 "Posterior", [`fit_posterior`]): as above with
+//!   `Σ = (N Ŝ + Φ + (N m/(N+m)) (μ̂−μ0)(μ̂−μ0)ᵀ)/(N + n0)`; the mean stays `μ̂`.
+//! * **Initial state** (§2.2, [`initial_state`]): `x0mu = mean X[:,0]`,
+//!   `x0sigma = diag(max(var X[:,0], initial_state_var))`; with the prior `(μ0, Φ0, m0, n0)`,
+//!   `x0sigma += Φ0 + (N m0/(N+m0)) d dᵀ/(N+n0)`, `d = x0mu − μ0` (reference, §13 row 10) or the
+//!   proper posterior ([`X0Prior::Posterior`]).
+//! * **GMM prior** (§2.2, [`DynamicsPriorGmm`], [`Gmm`]): window of the last `max_samples − 1`
+//!   trajectories ([`Window`], §13 row 8); `K = max(2, min(max_clusters,
+//!   ⌊Npts/min_samples_per_cluster⌋))`; initialisation by random (seeded) or injected
+//!   assignment with `Σ_k = (1/K) Σ (y−μ_k)(y−μ_k)ᵀ + 2e-6 I`, re-initialised only if `K` changed;
+//!   warm-started EM (≤ `max_iterations`, stop rule [`EmStop`], §13 row 9); inference
+//!   `w_k = mean_n r_nk`, `μ0 = Σ w_k μ_k`, `Φ = Σ w_k (Σ_k + (μ_k−μ0)(μ_k−μ0)ᵀ)`, `m = 1`,
+//!   `n0 = (N_gmm − 2 − D)/N_gmm`, then `m, n0 ×= strength`, `Φ ×= m` — the prior is worth about
+//!   one sample (§13 row 7).
+//!
+//! ## Entry points
+//! * [`fit_lr`] — plain regression; [`fit_posterior`] — posterior from given per-step priors;
+//!   [`fit_with_prior`] — posterior from a [`DynamicsPriorGmm`]; [`initial_state`].
+//! * [`DynamicsPriorGmm::update`] → [`EmInfo`]; [`DynamicsPriorGmm::eval`] /
+//!   [`eval_samples`](DynamicsPriorGmm::eval_samples) / [`initial_state`](DynamicsPriorGmm::initial_state).
+//! * Parameters: [`FitParams`], [`GmmPriorParams`], [`EmParams`] (reference defaults).
+//!
+//! All kernels are sequential faer (`Par::Seq`) with workspaces made once per call.
+#![deny(missing_docs)]
+#![allow(non_snake_case)]
+
+pub mod error;
+pub mod params;
+
+mod gmm;
+mod niw;
+mod prior;
+mod regress;
+mod util;
+
+pub use error::{DynFitError, Result};
+pub use gmm::{
+    ClusterInit, EmInfo, EmStopReason, Gmm, GmmJson, INIT_SIGMA_REG, MAX_INIT_DRAWS,
+    MSTEP_SIGMA_REG, REBOOT_MASS,
+};
+pub use niw::{NiwPrior, NiwPriorJson};
+pub use params::{EmParams, EmStop, FitParams, GmmPriorParams, Regularization, Window, X0Prior};
+pub use prior::{fit_with_prior, DynamicsPriorGmm, PriorStateJson};
+pub use regress::{fit_lr, fit_posterior, initial_state};
+pub use util::{PSD_TOL, SINGULAR_RATIO};

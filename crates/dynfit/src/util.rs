@@ -1,0 +1,160 @@
+//! Small numerical helpers: checks mapped to [`DynFitError`], the in-place Cholesky used by every
+//! kernel, log-sum-exp, and triangle mirroring.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{
+    cholesky_in_place, cholesky_in_place_scratch, LltError, LltRegularization,
+};
+use faer::reborrow::ReborrowMut;
+use faer::{MatMut, MatRef, Par};
+
+use crate::error::{DynFitError, Result};
+
+/// Ratio `L_jj² / A_jj` below which a Cholesky pivot counts as numerical rank deficiency
+/// (see [`DynFitError::Singular`]). Round-off pivots of a singular PSD matrix are
+/// `O(n·ε) ≈ 1e-14`; a genuine pivot this small means a variable is reproduced by the others
+/// to a relative standard deviation of `1e-6`, beyond which the regression is meaningless.
+pub const SINGULAR_RATIO: f64 = 1e-12;
+
+/// Scratch buffer large enough for an in-place Cholesky of an `n × n` matrix.
+pub(crate) fn chol_buffer(n: usize) -> MemBuffer {
+    MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        n,
+        Par::Seq,
+        Default::default(),
+    ))
+}
+
+/// In-place lower Cholesky `A = L Lᵀ` (reads and overwrites the lower triangle; the strict upper
+/// triangle is left as it was and must be ignored). With `singular_check`, also fails with
+/// [`DynFitError::Singular`] when a pivot ratio `L_jj²/A_jj` is below [`SINGULAR_RATIO`]; `diag`
+/// receives the original diagonal (length ≥ n).
+pub(crate) fn chol_in_place(
+    what: impl FnOnce() -> String,
+    mut a: MatMut<'_, f64>,
+    buf: &mut MemBuffer,
+    diag: Option<&mut [f64]>,
+) -> Result<()> {
+    let n = a.nrows();
+    if let Some(d) = diag.as_deref() {
+        debug_assert!(d.len() >= n);
+    }
+    let mut diag = diag;
+    if let Some(d) = diag.as_deref_mut() {
+        for j in 0..n {
+            d[j] = a[(j, j)];
+        }
+    }
+    let stack = MemStack::new(buf);
+    match cholesky_in_place(
+        a.rb_mut(),
+        LltRegularization::default(),
+        Par::Seq,
+        stack,
+        Default::default(),
+    ) {
+        Ok(_) => {}
+        Err(LltError::NonPositivePivot { index }) => {
+            return Err(DynFitError::NotPositiveDefinite {
+                what: what(),
+                pivot: index,
+            });
+        }
+    }
+    if let Some(d) = diag {
+        for j in 0..n {
+            let l = a[(j, j)];
+            let ratio = l * l / d[j];
+            if ratio.is_nan() || ratio < SINGULAR_RATIO {
+                return Err(DynFitError::Singular {
+                    what: what(),
+                    pivot: j,
+                    ratio,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Copies the lower triangle onto the upper one.
+pub(crate) fn mirror_lower(mut a: MatMut<'_, f64>) {
+    let n = a.nrows();
+    for j in 0..n {
+        for i in 0..j {
+            a[(i, j)] = a[(j, i)];
+        }
+    }
+}
+
+/// `log Σ exp(v)`, stable; `−∞` for an empty slice or all `−∞` (the reference's `logsum`).
+pub(crate) fn logsumexp(v: &[f64]) -> f64 {
+    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let m = if m == f64::NEG_INFINITY { 0.0 } else { m };
+    let s: f64 = v.iter().map(|&x| (x - m).exp()).sum();
+    s.ln() + m
+}
+
+/// Fails with [`DynFitError::NonFinite`] at the first non-finite entry.
+pub(crate) fn check_finite(what: impl FnOnce() -> String, a: MatRef<'_, f64>) -> Result<()> {
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            let value = a[(i, j)];
+            if !value.is_finite() {
+                return Err(DynFitError::NonFinite {
+                    what: what(),
+                    row: i,
+                    col: j,
+                    value,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Fails with [`DynFitError::Shape`] unless `a` is `rows × cols`.
+pub(crate) fn check_shape(
+    what: impl FnOnce() -> String,
+    a: MatRef<'_, f64>,
+    rows: usize,
+    cols: usize,
+) -> Result<()> {
+    if a.nrows() != rows || a.ncols() != cols {
+        return Err(DynFitError::Shape {
+            what: what(),
+            expected: format!("[{rows}, {cols}]"),
+            found: format!("[{}, {}]", a.nrows(), a.ncols()),
+        });
+    }
+    Ok(())
+}
+
+/// Tolerance of the definiteness checks of fitted covariances: `A + (PSD_TOL·scale)·I` must be
+/// positive definite, `scale` being the largest diagonal entry of the covariance `A` was derived
+/// from (`Σ_x'x'` of the joint fit for `dyn_covar`, `x0sigma` itself for the initial state).
+/// Round-off of a PSD Schur complement is `O(D·ε·scale)`, far below this.
+pub const PSD_TOL: f64 = 1e-9;
+
+/// Fails with [`DynFitError::NotPositiveDefinite`] unless `a + (PSD_TOL·scale + tiny)·I` has a
+/// Cholesky factor; `scratch` (`n × n`) and `buf` are workspaces.
+pub(crate) fn check_psd_scaled(
+    what: impl FnOnce() -> String,
+    a: MatRef<'_, f64>,
+    scale: f64,
+    scratch: &mut faer::Mat<f64>,
+    buf: &mut MemBuffer,
+) -> Result<()> {
+    scratch.copy_from(a);
+    let delta = PSD_TOL * scale.max(0.0) + f64::MIN_POSITIVE;
+    for j in 0..a.nrows() {
+        scratch[(j, j)] += delta;
+    }
+    let what = what();
+    chol_in_place(
+        || format!("{what} (beyond round-off)"),
+        scratch.as_mut(),
+        buf,
+        None,
+    )
+}

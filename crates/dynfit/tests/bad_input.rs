@@ -1,0 +1,285 @@
+//! Bad input: every failure is a typed error naming what and where, never a panic.
+
+mod common;
+
+use common::*;
+use dynfit::{
+    fit_lr, fit_posterior, fit_with_prior, ClusterInit, DynFitError, DynamicsPriorGmm, EmParams,
+    FitParams, Gmm, GmmPriorParams, NiwPrior, Regularization,
+};
+use faer::Mat;
+
+fn small() -> (System, lingauss::TrajectorySamples) {
+    let mut r = rng(1);
+    let sys = System::random(&mut r, 5, 3, 2);
+    let s = sys.rollout(&mut r, 10, 0.05);
+    (sys, s)
+}
+
+#[test]
+fn one_sample_is_rejected() {
+    let (sys, _) = small();
+    let one = sys.rollout(&mut rng(2), 1, 0.05);
+    let e = fit_lr(&one, &FitParams::default()).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            DynFitError::TooFewSamples {
+                found: 1,
+                min: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let priors = vec![NiwPrior::vanishing(8); 4];
+    let e = fit_posterior(&one, &priors, None, &FitParams::default()).unwrap_err();
+    assert!(matches!(e, DynFitError::TooFewSamples { .. }), "{e}");
+    let mut prior = DynamicsPriorGmm::new(GmmPriorParams::default()).unwrap();
+    prior
+        .update(&sys.rollout(&mut rng(3), 10, 0.05), &ClusterInit::Seeded(0))
+        .unwrap();
+    let e = fit_with_prior(&one, &prior, &FitParams::default()).unwrap_err();
+    assert!(matches!(e, DynFitError::TooFewSamples { .. }), "{e}");
+}
+
+#[test]
+fn singular_regression_names_the_step() {
+    let (sys, _) = small();
+    let few = sys.rollout(&mut rng(4), 4, 0.05); // N = 4 < dX + dU = 5
+    let e = fit_lr(&few, &FitParams::default()).unwrap_err();
+    match &e {
+        DynFitError::Singular { what, .. } | DynFitError::NotPositiveDefinite { what, .. } => {
+            assert!(what.contains("t = 0"), "{e}")
+        }
+        other => panic!("unexpected {other}"),
+    }
+    let ok = fit_lr(
+        &few,
+        &FitParams {
+            regularization_kind: Regularization::Diagonal,
+            ..FitParams::default()
+        },
+    );
+    assert!(ok.is_ok(), "diagonal regulariser handles N ≤ dX+dU");
+}
+
+#[test]
+fn wrong_shapes_are_rejected() {
+    let (_, s) = small();
+    let e = fit_posterior(
+        &s,
+        &vec![NiwPrior::vanishing(8); 3],
+        None,
+        &FitParams::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+    let mut priors = vec![NiwPrior::vanishing(8); 4];
+    priors[2] = NiwPrior::vanishing(7);
+    let e = fit_posterior(&s, &priors, None, &FitParams::default()).unwrap_err();
+    assert!(
+        matches!(&e, DynFitError::Shape { what, .. } if what.contains("priors[2]")),
+        "{e}"
+    );
+    let e = fit_posterior(
+        &s,
+        &vec![NiwPrior::vanishing(8); 4],
+        Some(&NiwPrior::vanishing(2)),
+        &FitParams::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, DynFitError::Shape { what, .. } if what.contains("x0_prior")),
+        "{e}"
+    );
+
+    let mut prior = DynamicsPriorGmm::new(GmmPriorParams::default()).unwrap();
+    prior.update(&s, &ClusterInit::Seeded(0)).unwrap();
+    let other = System::random(&mut rng(9), 5, 4, 2).rollout(&mut rng(9), 10, 0.05);
+    let before = serde_json::to_string(&prior).unwrap();
+    let e = prior.update(&other, &ClusterInit::Seeded(0)).unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+    assert_eq!(
+        before,
+        serde_json::to_string(&prior).unwrap(),
+        "a failed update leaves the prior unchanged"
+    );
+    let e = fit_with_prior(&other, &prior, &FitParams::default()).unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+    let e = prior.eval(Mat::<f64>::zeros(3, 7).as_ref()).unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+    let g = prior.gmm().unwrap().clone();
+    let mut g2 = g.clone();
+    let e = g2
+        .em(Mat::<f64>::zeros(30, 5).as_ref(), &EmParams::default())
+        .unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+}
+
+#[test]
+fn non_finite_values_are_rejected() {
+    let (_, s) = small();
+    let mut p = NiwPrior::vanishing(8);
+    p.Phi[(3, 4)] = f64::NAN;
+    let e = fit_posterior(
+        &s,
+        &[
+            NiwPrior::vanishing(8),
+            NiwPrior::vanishing(8),
+            p,
+            NiwPrior::vanishing(8),
+        ],
+        None,
+        &FitParams::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, DynFitError::NonFinite { what, row: 3, col: 4, .. } if what.contains("priors[2].Phi")),
+        "{e}"
+    );
+    let mut p = NiwPrior::vanishing(8);
+    p.n0 = f64::INFINITY;
+    assert!(matches!(
+        fit_posterior(&s, &vec![p; 4], None, &FitParams::default()),
+        Err(DynFitError::NonFinite { .. })
+    ));
+
+    let mut data = Mat::<f64>::from_fn(40, 3, |i, j| (i * 3 + j) as f64 * 0.01);
+    data[(17, 1)] = f64::INFINITY;
+    let e = Gmm::initialize(data.as_ref(), 2, &ClusterInit::Seeded(0)).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            DynFitError::NonFinite {
+                row: 17,
+                col: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    data[(17, 1)] = 0.3;
+    let mut g = Gmm::initialize(data.as_ref(), 2, &ClusterInit::Seeded(0)).unwrap();
+    data[(5, 0)] = f64::NAN;
+    assert!(matches!(
+        g.em(data.as_ref(), &EmParams::default()),
+        Err(DynFitError::NonFinite { row: 5, col: 0, .. })
+    ));
+    assert!(matches!(
+        g.inference(data.as_ref()),
+        Err(DynFitError::NonFinite { .. })
+    ));
+
+    // NaN in samples is caught by the sample type itself (lingauss), before any fit.
+    let mut x = s.x(0).to_owned();
+    x[(2, 1)] = f64::NAN;
+    let bad = lingauss::TrajectorySamples::new(
+        vec![x, s.x(1).to_owned()],
+        vec![s.u(0).to_owned(), s.u(1).to_owned()],
+        None,
+        None,
+    );
+    assert!(bad.is_err());
+
+    let e = fit_lr(
+        &s,
+        &FitParams {
+            regularization: f64::NAN,
+            ..FitParams::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, DynFitError::InvalidParameter { .. }), "{e}");
+}
+
+#[test]
+fn bad_injected_assignments_are_rejected() {
+    let data = Mat::<f64>::from_fn(30, 2, |i, j| ((i * 7 + j * 3) % 11) as f64);
+    let e = Gmm::initialize(data.as_ref(), 3, &ClusterInit::Assignment(vec![0; 29])).unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+    let mut a: Vec<usize> = (0..30).map(|i| i % 3).collect();
+    a[12] = 3;
+    let e = Gmm::initialize(data.as_ref(), 3, &ClusterInit::Assignment(a)).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            DynFitError::AssignmentOutOfRange {
+                index: 12,
+                cluster: 3,
+                k: 3,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let a: Vec<usize> = (0..30).map(|i| i % 2).collect();
+    let e = Gmm::initialize(data.as_ref(), 3, &ClusterInit::Assignment(a)).unwrap_err();
+    assert!(
+        matches!(e, DynFitError::EmptyCluster { cluster: 2, .. }),
+        "{e}"
+    );
+    let e = Gmm::initialize(data.as_ref(), 31, &ClusterInit::Seeded(0)).unwrap_err();
+    assert!(matches!(e, DynFitError::TooFewSamples { .. }), "{e}");
+
+    // Through the dynamics prior (K = 2 here: 10·4/20).
+    let (_, s) = small();
+    let mut prior = DynamicsPriorGmm::new(GmmPriorParams::default()).unwrap();
+    let e = prior
+        .update(&s, &ClusterInit::Assignment(vec![0; 7]))
+        .unwrap_err();
+    assert!(matches!(e, DynFitError::Shape { .. }), "{e}");
+    let e = prior
+        .update(&s, &ClusterInit::Assignment(vec![5; 40]))
+        .unwrap_err();
+    assert!(
+        matches!(e, DynFitError::AssignmentOutOfRange { k: 2, .. }),
+        "{e}"
+    );
+    assert!(prior.gmm().is_none() && prior.num_trajectories() == 0);
+}
+
+#[test]
+fn invalid_parameters_and_missing_data() {
+    let e = DynamicsPriorGmm::new(GmmPriorParams {
+        max_samples: 1,
+        ..GmmPriorParams::default()
+    })
+    .unwrap_err();
+    assert!(matches!(e, DynFitError::InvalidParameter { .. }), "{e}");
+    let e = DynamicsPriorGmm::new(GmmPriorParams {
+        strength: 0.0,
+        ..GmmPriorParams::default()
+    })
+    .unwrap_err();
+    assert!(matches!(e, DynFitError::InvalidParameter { .. }), "{e}");
+    let e = DynamicsPriorGmm::new(GmmPriorParams {
+        em: EmParams {
+            max_iterations: 0,
+            ..EmParams::default()
+        },
+        ..GmmPriorParams::default()
+    })
+    .unwrap_err();
+    assert!(matches!(e, DynFitError::InvalidParameter { .. }), "{e}");
+    let prior = DynamicsPriorGmm::new(GmmPriorParams::default()).unwrap();
+    assert!(matches!(
+        prior.initial_state(),
+        Err(DynFitError::NoPriorData { .. })
+    ));
+    assert!(matches!(
+        prior.eval(Mat::<f64>::zeros(2, 8).as_ref()),
+        Err(DynFitError::NoPriorData { .. })
+    ));
+    let (_, s) = small();
+    assert!(matches!(
+        fit_with_prior(&s, &prior, &FitParams::default()),
+        Err(DynFitError::NoPriorData { .. })
+    ));
+    // A state file with a wrong GMM dimension is rejected on load.
+    let mut prior = DynamicsPriorGmm::new(GmmPriorParams::default()).unwrap();
+    prior.update(&s, &ClusterInit::Seeded(0)).unwrap();
+    let mut v: serde_json::Value = serde_json::to_value(&prior).unwrap();
+    v["X"][0][0].as_array_mut().unwrap().pop();
+    assert!(serde_json::from_value::<DynamicsPriorGmm>(v).is_err());
+}

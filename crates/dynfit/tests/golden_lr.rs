@@ -1,0 +1,65 @@
+//! Conformance: plain regression against the reference (`dyn_lr_*.json`, REFERENCE.md §2.1),
+//! at the deterministic-linear-algebra tolerance of golden/README.md (rel 1e-6, abs 1e-9).
+
+mod common;
+
+use common::*;
+use dynfit::{fit_lr, FitParams, Regularization};
+use golden::{f64_of, get};
+
+#[test]
+fn dyn_lr_matches_reference() {
+    let files = golden::files("dyn_lr_");
+    for (path, v) in &files {
+        let s = samples_from(get(v, "inputs/samples"));
+        let params = FitParams {
+            regularization: f64_of(
+                get(v, "inputs/hyperparams/regularization"),
+                "regularization",
+            ),
+            initial_state_var: f64_of(
+                get(v, "inputs/hyperparams/initial_state_var"),
+                "initial_state_var",
+            ),
+            ..FitParams::default()
+        };
+        let d = fit_lr(&s, &params).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_dynamics(
+            &path.display().to_string(),
+            &d,
+            get(v, "outputs"),
+            1e-6,
+            1e-9,
+        );
+        // The slice t = T−1 is left at zero.
+        let last = d.horizon() - 1;
+        assert!(flat_mat(d.fm(last)).iter().all(|&x| x == 0.0));
+        assert!(flat_mat(d.dyn_covar(last)).iter().all(|&x| x == 0.0));
+    }
+}
+
+/// The regulariser switch is live: with a deliberately large `reg` the rank-one and diagonal
+/// conventions give different fits (and the rank-one one is what the golden file used).
+#[test]
+fn regularization_kind_changes_the_fit() {
+    for (_, v) in &golden::files("dyn_lr_") {
+        let s = samples_from(get(v, "inputs/samples"));
+        let big = FitParams {
+            regularization: 1e-2,
+            ..FitParams::default()
+        };
+        let a = fit_lr(&s, &big).unwrap();
+        let b = fit_lr(
+            &s,
+            &FitParams {
+                regularization_kind: Regularization::Diagonal,
+                ..big
+            },
+        )
+        .unwrap();
+        assert!(
+            max_rel_diff(&a, &b) > 1e-4,
+            "rank-one and diagonal regularisers should differ"
+        );
+    }
+}
