@@ -59,3 +59,77 @@ fn lossy(data: &[u8]) -> String {
 pub fn filled(len: usize, v: f64) -> faer::Col<f64> {
     faer::Col::from_fn(len, |_| v)
 }
+
+/// Reads a small structured problem out of fuzzer bytes: sizes from the first bytes, then
+/// numbers two bytes at a time (mostly moderate values, sometimes 0, huge, tiny, NaN or ±∞, so
+/// the validators and the numerics both get exercised).
+pub struct ByteReader<'a> {
+    data: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> ByteReader<'a> {
+    /// A reader over `data`; once it runs out it yields zeros.
+    pub fn new(data: &'a [u8]) -> Self {
+        Self { data, pos: 0 }
+    }
+
+    /// The next byte (0 when exhausted).
+    pub fn byte(&mut self) -> u8 {
+        let b = self.data.get(self.pos).copied().unwrap_or(0);
+        self.pos += 1;
+        b
+    }
+
+    /// A size in `1..=max`.
+    pub fn size(&mut self, max: usize) -> usize {
+        1 + usize::from(self.byte()) % max
+    }
+
+    /// A number: 1 in 64 codes is special (0, NaN, ±∞, 1e300, 1e-300), the rest `i16 / 1000`.
+    pub fn number(&mut self) -> f64 {
+        let code = u16::from_le_bytes([self.byte(), self.byte()]);
+        match code % 64 {
+            0 => match (code / 64) % 6 {
+                0 => 0.0,
+                1 => f64::NAN,
+                2 => f64::INFINITY,
+                3 => f64::NEG_INFINITY,
+                4 => 1e300,
+                _ => 1e-300,
+            },
+            _ => f64::from(code as i16) / 1000.0,
+        }
+    }
+
+    /// An `rows × cols` matrix of [`number`](Self::number)s.
+    pub fn matrix(&mut self, rows: usize, cols: usize) -> faer::Mat<f64> {
+        let mut m = faer::Mat::zeros(rows, cols);
+        for j in 0..cols {
+            for i in 0..rows {
+                m[(i, j)] = self.number();
+            }
+        }
+        m
+    }
+
+    /// Trajectory samples of `N ≤ max_n` samples, `T ≤ 5`, `dX ≤ 3`, `dU ≤ 2` built from the
+    /// bytes; `None` when the constructor rejects them (that path is the validators' test).
+    pub fn samples(&mut self, max_n: usize) -> Option<lingauss::TrajectorySamples> {
+        let (n, t_len, dx, du) = (self.size(max_n), self.size(5), self.size(3), self.size(2));
+        let x = (0..n).map(|_| self.matrix(t_len, dx)).collect();
+        let u = (0..n).map(|_| self.matrix(t_len, du)).collect();
+        lingauss::TrajectorySamples::new(x, u, None, None).ok()
+    }
+}
+
+/// Checks the invariants every fitted dynamics must satisfy: the sizes of the samples and
+/// finite entries everywhere (the validated constructor should guarantee the latter).
+pub fn check_dynamics(d: &lingauss::LinGaussDynamics, s: &lingauss::TrajectorySamples) {
+    assert_eq!((d.horizon(), d.dx(), d.du()), (s.horizon(), s.dx(), s.du()));
+    for t in 0..d.horizon() {
+        assert!(d.fm(t).col_iter().all(|c| c.iter().all(|v| v.is_finite())));
+        assert!(d.dyn_covar(t).col_iter().all(|c| c.iter().all(|v| v.is_finite())));
+    }
+    assert!(d.x0mu().iter().all(|v| v.is_finite()));
+}
