@@ -267,9 +267,16 @@ fn prior_helps_with_few_samples_and_round_trips() {
     let json = serde_json::to_string(&prior).unwrap();
     let back: DynamicsPriorGmm = serde_json::from_str(&json).unwrap();
     let again = fit_with_prior(&few, &back, &fp).unwrap();
-    // serde_json parses floats to within 1 ulp (no `float_roundtrip` feature).
-    assert!(
-        max_rel_diff(&post, &again) < 1e-12,
+    // Numbers are written with round-trip precision and parsed exactly (`float_roundtrip`),
+    // so the state file reproduces the fit bit for bit.
+    assert_eq!(
+        serde_json::to_string(&back).unwrap(),
+        json,
+        "state JSON not identical"
+    );
+    assert_eq!(
+        max_rel_diff(&post, &again),
+        0.0,
         "state round trip changed the fit"
     );
     // The warm-started clone continues identically.
@@ -282,7 +289,5 @@ fn prior_helps_with_few_samples_and_round_trips() {
         (ia.iterations, ia.stop, ia.initialized),
         (ib.iterations, ib.stop, false)
     );
-    for (x, y) in ia.log_likelihoods.iter().zip(&ib.log_likelihoods) {
-        assert!((x - y).abs() < 1e-9 * x.abs().max(1.0));
-    }
+    assert_eq!(ia.log_likelihoods, ib.log_likelihoods);
 }
