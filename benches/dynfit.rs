@@ -10,7 +10,8 @@
 //!   37 iterations via `EmStop::Never`) plus the posterior fit, as one dynamics update of the
 //!   reference costs (its EM ran 37 iterations at this size).
 //!
-//! FLOPs per EM iteration ≈ 2·K·Npts·D² (triangular solve + weighted Gram, lower triangles only).
+//! FLOPs per EM iteration ≈ 2·K·Npts·D² dense (whitening by triangular products + weighted Gram,
+//! triangles only; the Gram skips points of negligible weight, see `dynfit`'s `gmm` module).
 
 #![allow(non_snake_case)]
 

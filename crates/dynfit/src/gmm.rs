@@ -4,24 +4,35 @@
 //!
 //! Data are `Npts × D` (one point per row). The E-step and M-step run as large faer kernels:
 //!
-//! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ`; `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ`, one triangular solve for
-//!   all points; `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² + log π_k`;
-//!   `ll = Σ_n logsumexp_k log p_nk`.
+//! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ` and the explicit inverse `L_k⁻¹` (`D³/3` flops,
+//!   once per iteration); then, per block of `LOG_OBS_BLOCK` (256) points (so the block's copies stay
+//!   in L2 across the clusters), `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` as one product with an upper-triangular
+//!   right factor (faer's triangular matmul runs at GEMM speed; the equivalent triangular solve
+//!   with `Npts` right-hand sides did not); `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² +
+//!   log π_k`; `ll = Σ_n logsumexp_k log p_nk`.
 //! * M-step: `r_nk = exp(log p_nk − lse_n)`; `w_nk = r_nk / Σ_n r_nk` (in log space);
 //!   `log π_k = log Σ_n r_nk` normalised; clusters with `π_k < 1e-4/K` get `w_nk = 1/Npts`;
 //!   `μ = Wᵀ Y` (one product for all clusters); `Σ_k = Σ_n w_nk (y_n−μ_k)(y_n−μ_k)ᵀ + 1e-6 I` as a
-//!   weighted Gram product (lower triangle, mirrored). Centring first is the same as the
-//!   reference's `Σ w y yᵀ − μμᵀ` in exact arithmetic and loses fewer digits.
+//!   weighted Gram product (lower triangle, mirrored) over the points with `w_nk > 1e-30`
+//!   (`WEIGHT_CUTOFF`: the rest change `Σ_k` far below round-off). Centring first is the same as
+//!   the reference's `Σ w y yᵀ − μμᵀ` in exact arithmetic and loses fewer digits.
 //!
-//! FLOPs per EM iteration ≈ `2·K·Npts·D²` (triangular solve `K·Npts·D²` + Gram `K·Npts·D²`),
-//! i.e. 0.44 GFLOP at `K = 20`, `Npts = 1881`, `D = 76`.
+//! FLOPs per EM iteration ≈ `2·K·Npts·D²` dense (triangular product `K·Npts·D²` + Gram
+//! `K·Npts·D²`), i.e. 0.44 GFLOP at `K = 20`, `Npts = 1881`, `D = 76`; the Gram part shrinks with
+//! the fraction of non-negligible responsibilities (≈ 10 % of the `(n, k)` pairs there).
+//!
+//! Element-wise passes (centring, squared norms, weighting) run under pulp's run-time dispatch
+//! (AVX2 instead of baseline SSE2), and `clear_upper_simd_state` follows every faer kernel (see
+//! there: without it the scalar code after faer's AVX-512 kernels, `exp` included, ran ≈ 20×
+//! slower).
 
 use faer::dyn_stack::MemBuffer;
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
-use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
-use faer::reborrow::ReborrowMut;
-use faer::{Accum, Mat, MatMut, MatRef, Par};
+use faer::linalg::triangular_inverse::invert_lower_triangular;
+use faer::reborrow::{Reborrow, ReborrowMut};
+use faer::traits::pulp::{Arch, Simd, WithSimd};
+use faer::{Accum, Mat, MatMut, MatRef, Par, RowRef};
 use lingauss::linalg::{mat_from_rows, mat_to_rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -30,7 +41,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{EmParams, EmStop};
-use crate::util::{check_finite, check_shape, chol_buffer, chol_in_place, logsumexp, mirror_lower};
+use lingauss::linalg::clear_upper_simd_state;
+
+use crate::util::{
+    check_finite, check_shape, chol_buffer, chol_in_place, exp_or_zero, logsumexp, mirror_lower,
+};
 
 /// Diagonal added to every initial cluster covariance (the reference's `2e-6 I`).
 pub const INIT_SIGMA_REG: f64 = 2e-6;
@@ -38,6 +53,17 @@ pub const INIT_SIGMA_REG: f64 = 2e-6;
 pub const MSTEP_SIGMA_REG: f64 = 1e-6;
 /// Clusters with mass below `REBOOT_MASS / K` are rebooted (uniform weights).
 pub const REBOOT_MASS: f64 = 1e-4;
+/// M-step points with a normalised weight `w_nk ≤ WEIGHT_CUTOFF` are left out of `Σ_k`. With
+/// `Σ_n w_nk = 1`, such a point changes `Σ_k` (in the metric of `Σ_k`) by `w_nk m²`, `m` its
+/// Mahalanobis distance, so all `Npts` of them together by less than `Npts · 1e-30 · max m²`:
+/// below the `O(D·ε)` round-off of the sum itself unless a point lies `~10⁷` standard deviations
+/// out (whose weight then underflows to exactly 0 anyway). Responsibilities are mostly negligible
+/// (≈ 90 % of the `(n, k)` pairs at the pusher size), which makes the M-step Gram products that
+/// much cheaper.
+const WEIGHT_CUTOFF: f64 = 1e-30;
+/// Rows per block of the E-step: the block's centred and whitened copies (2 × 256 × D doubles)
+/// stay in L2 across the `K` clusters.
+pub(crate) const LOG_OBS_BLOCK: usize = 256;
 /// Random initial assignments are redrawn (from the same seeded stream) at most this many times
 /// when a cluster comes out empty.
 pub const MAX_INIT_DRAWS: usize = 1000;
@@ -101,9 +127,13 @@ pub struct Gmm {
     n_init: usize,
 }
 
-/// Cholesky factors of every cluster, stacked like [`Gmm::sigma`].
+/// Inverse Cholesky factors `L_k⁻¹` of every cluster (lower triangles; stacked like
+/// [`Gmm::sigma`]), with `½ log det Σ_k`.
 pub(crate) struct Factors {
+    /// `D × D` scratch for one Cholesky factorisation.
     L: Mat<f64>,
+    /// `D² × K`: column `k` is `L_k⁻¹` in column-major order (lower triangle only).
+    Linv: Mat<f64>,
     half_logdet: Vec<f64>,
     buf: MemBuffer,
 }
@@ -111,7 +141,8 @@ pub(crate) struct Factors {
 impl Factors {
     pub(crate) fn new(k: usize, d: usize) -> Self {
         Self {
-            L: Mat::zeros(d * d, k),
+            L: Mat::zeros(d, d),
+            Linv: Mat::zeros(d * d, k),
             half_logdet: vec![0.0; k],
             buf: chol_buffer(d),
         }
@@ -120,7 +151,13 @@ impl Factors {
 
 /// Scratch of the EM loop for `Npts` points, `K` clusters, dimension `D`; made once per run.
 struct EmWorkspace {
+    /// E-step row blocks (`LOG_OBS_BLOCK × D`): centred and whitened points.
+    Zc: Mat<f64>,
+    Zw: Mat<f64>,
+    /// M-step gathered weighted points (`Npts × D`).
     Z: Mat<f64>,
+    /// Indices of the points a cluster's covariance is accumulated over (capacity `Npts`).
+    active: Vec<usize>,
     logobs: Mat<f64>,
     W: Mat<f64>,
     lse: Vec<f64>,
@@ -283,6 +320,7 @@ impl Gmm {
                 1.0 / kf,
                 Par::Seq,
             );
+            clear_upper_simd_state();
             mirror_lower(s.rb_mut());
             for j in 0..d {
                 s[(j, j)] += INIT_SIGMA_REG;
@@ -350,7 +388,10 @@ impl Gmm {
     ) -> Result<EmInfo> {
         let (npts, d, k) = (data.nrows(), self.dim(), self.num_clusters());
         let mut ws = EmWorkspace {
+            Zc: Mat::zeros(npts.min(LOG_OBS_BLOCK), d),
+            Zw: Mat::zeros(npts.min(LOG_OBS_BLOCK), d),
             Z: Mat::zeros(npts, d),
+            active: Vec::with_capacity(npts),
             logobs: Mat::zeros(npts, k),
             W: Mat::zeros(npts, k),
             lse: vec![0.0; npts],
@@ -367,7 +408,14 @@ impl Gmm {
         for itr in 0..params.max_iterations {
             // E-step.
             self.factor(&mut ws.factors, Some(itr))?;
-            self.log_obs(&ws.factors, data, &mut ws.Z, ws.logobs.as_mut(), &mut ws.sq);
+            self.log_obs(
+                &ws.factors,
+                data,
+                &mut ws.Zc,
+                &mut ws.Zw,
+                ws.logobs.as_mut(),
+                &mut ws.sq,
+            );
             let mut ll = 0.0;
             for n in 0..npts {
                 let l = row_logsumexp(ws.logobs.as_ref(), n);
@@ -413,11 +461,11 @@ impl Gmm {
         })
     }
 
-    /// Cholesky factors and half log-determinants of every cluster.
+    /// Inverse Cholesky factors and half log-determinants of every cluster.
     pub(crate) fn factor(&self, f: &mut Factors, iteration: Option<usize>) -> Result<()> {
         let d = self.dim();
         for c in 0..self.num_clusters() {
-            let mut L = sigma_view_mut(&mut f.L, c, d);
+            let mut L = f.L.as_mut();
             L.copy_from(self.sigma(c));
             chol_in_place(
                 || match iteration {
@@ -429,43 +477,63 @@ impl Gmm {
                 None,
             )?;
             f.half_logdet[c] = (0..d).map(|j| L[(j, j)].ln()).sum();
+            invert_lower_triangular(sigma_view_mut(&mut f.Linv, c, d), L.rb(), Par::Seq);
+            clear_upper_simd_state();
         }
         Ok(())
     }
 
     /// `logobs[n, k] = log N(y_n; μ_k, Σ_k) + log π_k` for every row of `data` (`Npts × D`);
-    /// `Z` (`Npts × D`) and `sq` (`Npts`) are scratch. The whitening `Z ← Z L_k⁻ᵀ` is one
-    /// triangular solve with all points as right-hand sides (rows of `Z` contiguous per
-    /// coordinate, which faer's solve vectorises over).
+    /// `Zc`, `Z` (`B × D`) and `sq` (`≥ B`) are scratch, `B` (their row count, usually
+    /// `min(Npts, LOG_OBS_BLOCK)`) being the block size. Per block of `B` points and per cluster,
+    /// the whitening `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` is one product with an upper-triangular right factor
+    /// (faer's triangular matmul, GEMM-speed blocks; faster than the equivalent triangular solve
+    /// with `B` right-hand sides).
     pub(crate) fn log_obs(
         &self,
         f: &Factors,
         data: &Mat<f64>,
+        Zc: &mut Mat<f64>,
         Z: &mut Mat<f64>,
         mut logobs: MatMut<'_, f64>,
         sq: &mut [f64],
     ) {
         let (npts, d) = (data.nrows(), self.dim());
         let c0 = -0.5 * d as f64 * (2.0 * core::f64::consts::PI).ln();
-        for c in 0..self.num_clusters() {
-            for j in 0..d {
-                let m = self.mu[(c, j)];
-                for (z, &y) in Z.col_as_slice_mut(j).iter_mut().zip(data.col_as_slice(j)) {
-                    *z = y - m;
+        let arch = Arch::new();
+        let block = Zc.nrows().min(Z.nrows()).min(sq.len()).max(1);
+        let mut r0 = 0;
+        while r0 < npts {
+            let m = block.min(npts - r0);
+            for c in 0..self.num_clusters() {
+                arch.dispatch(Centre {
+                    data,
+                    r0,
+                    m,
+                    mu: self.mu.row(c),
+                    zc: Zc,
+                });
+                let Linv = MatRef::from_column_major_slice(f.Linv.col_as_slice(c), d, d);
+                triangular::matmul(
+                    Z.as_mut().subrows_mut(0, m),
+                    BlockStructure::Rectangular,
+                    Accum::Replace,
+                    Zc.as_ref().subrows(0, m),
+                    BlockStructure::Rectangular,
+                    Linv.transpose(),
+                    BlockStructure::TriangularUpper,
+                    1.0,
+                    Par::Seq,
+                );
+                clear_upper_simd_state();
+                arch.dispatch(SquaredNorms { z: Z, m, sq });
+                let base = c0 - f.half_logdet[c] + self.logmass[c];
+                let mut col = logobs.rb_mut().col_mut(c);
+                for (r, &s) in sq[..m].iter().enumerate() {
+                    col[r0 + r] = base - 0.5 * s;
                 }
             }
-            let L = MatRef::from_column_major_slice(f.L.col_as_slice(c), d, d);
-            solve_lower_triangular_in_place(L, Z.as_mut().transpose_mut(), Par::Seq);
-            sq.fill(0.0);
-            for j in 0..d {
-                for (s, &z) in sq.iter_mut().zip(Z.col_as_slice(j)) {
-                    *s += z * z;
-                }
-            }
-            let base = c0 - f.half_logdet[c] + self.logmass[c];
-            for n in 0..npts {
-                logobs[(n, c)] = base - 0.5 * sq[n];
-            }
+            r0 += m;
         }
     }
 
@@ -481,7 +549,7 @@ impl Gmm {
             let l = logsumexp(w);
             ws.lmass[c] = l;
             for v in w.iter_mut() {
-                *v = (*v - l).exp();
+                *v = exp_or_zero(*v - l);
             }
         }
         let total = logsumexp(&ws.lmass);
@@ -501,35 +569,39 @@ impl Gmm {
             1.0,
             Par::Seq,
         );
+        clear_upper_simd_state();
         self.mu.copy_from(&ws.Mu);
-        // Covariances: weighted Gram of the centred points.
+        // Covariances: weighted Gram of the centred points, over the points whose weight is not
+        // negligible (see `WEIGHT_CUTOFF`), gathered into the first rows of `Z`.
+        let arch = Arch::new();
         for c in 0..k {
-            for (s, &w) in ws.sw.iter_mut().zip(ws.W.col_as_slice(c)) {
-                *s = w.sqrt();
-            }
-            for j in 0..d {
-                let m = self.mu[(c, j)];
-                for ((z, &y), &s) in
-                    ws.Z.col_as_slice_mut(j)
-                        .iter_mut()
-                        .zip(data.col_as_slice(j))
-                        .zip(&ws.sw)
-                {
-                    *z = (y - m) * s;
-                }
-            }
+            let w = ws.W.col_as_slice(c);
+            ws.active.clear();
+            ws.active
+                .extend((0..npts).filter(|&n| w[n] > WEIGHT_CUTOFF));
+            let na = ws.active.len();
+            arch.dispatch(WeightedGather {
+                data,
+                w,
+                active: &ws.active,
+                mu: self.mu.row(c),
+                sw: &mut ws.sw,
+                z: &mut ws.Z,
+            });
+            let Zs = ws.Z.as_ref().subrows(0, na);
             let mut S = sigma_view_mut(&mut self.sigma, c, d);
             triangular::matmul(
                 S.rb_mut(),
                 BlockStructure::TriangularLower,
                 Accum::Replace,
-                ws.Z.transpose(),
+                Zs.transpose(),
                 BlockStructure::Rectangular,
-                ws.Z.as_ref(),
+                Zs,
                 BlockStructure::Rectangular,
                 1.0,
                 Par::Seq,
             );
+            clear_upper_simd_state();
             mirror_lower(S.rb_mut());
             for j in 0..d {
                 S[(j, j)] += MSTEP_SIGMA_REG;
@@ -556,10 +628,11 @@ impl Gmm {
         let data = pts.to_owned();
         let mut f = Factors::new(k, d);
         self.factor(&mut f, None)?;
-        let mut Z = Mat::zeros(n, d);
+        let mut Zc = Mat::zeros(n.min(LOG_OBS_BLOCK), d);
+        let mut Z = Mat::zeros(n.min(LOG_OBS_BLOCK), d);
         let mut logobs = Mat::zeros(n, k);
         let mut sq = vec![0.0; n];
-        self.log_obs(&f, &data, &mut Z, logobs.as_mut(), &mut sq);
+        self.log_obs(&f, &data, &mut Zc, &mut Z, logobs.as_mut(), &mut sq);
         let mut out = NiwPrior::vanishing(d);
         let mut scratch = MomentScratch::new(n, k, d);
         self.moments_into(logobs.as_ref(), 0, n, &mut scratch, &mut out);
@@ -600,6 +673,7 @@ impl Gmm {
             1.0,
             Par::Seq,
         );
+        clear_upper_simd_state();
         out.Phi
             .copy_from(MatRef::from_column_major_slice(&s.phi, d, d));
         // + Σ_k w_k d_k d_kᵀ, d_k = μ_k − μ0, as a Gram product of sqrt(w_k)·d_k.
@@ -620,6 +694,7 @@ impl Gmm {
             1.0,
             Par::Seq,
         );
+        clear_upper_simd_state();
         mirror_lower(out.Phi.as_mut());
         let ng = self.n_init as f64;
         out.m = 1.0;
@@ -648,6 +723,97 @@ impl MomentScratch {
     }
 }
 
+/// `Zc[:, j] = Y[:, j] − μ_j` for every column; run under [`Arch::dispatch`] so that the loop is
+/// compiled for the CPU's vector extension (AVX2 here) instead of baseline SSE2.
+struct Centre<'a> {
+    data: &'a Mat<f64>,
+    /// First data row and number of rows of the block (`Zc` rows `0..m`).
+    r0: usize,
+    m: usize,
+    mu: RowRef<'a, f64>,
+    zc: &'a mut Mat<f64>,
+}
+
+impl WithSimd for Centre<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        for j in 0..self.data.ncols() {
+            let m = self.mu[j];
+            let y = &self.data.col_as_slice(j)[self.r0..self.r0 + self.m];
+            for (z, &y) in self.zc.col_as_slice_mut(j).iter_mut().zip(y) {
+                *z = y - m;
+            }
+        }
+    }
+}
+
+/// `Z[r, j] = √w_n (Y[n, j] − μ_j)` for the active points `n = active[r]` (all points, without
+/// the gather, when every point is active); `sw` is scratch. Dispatched like [`Centre`].
+struct WeightedGather<'a> {
+    data: &'a Mat<f64>,
+    w: &'a [f64],
+    active: &'a [usize],
+    mu: RowRef<'a, f64>,
+    sw: &'a mut [f64],
+    z: &'a mut Mat<f64>,
+}
+
+impl WithSimd for WeightedGather<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        let na = self.active.len();
+        let dense = na == self.w.len();
+        let sw = &mut self.sw[..na];
+        if dense {
+            for (s, &w) in sw.iter_mut().zip(self.w) {
+                *s = w.sqrt();
+            }
+        } else {
+            for (s, &n) in sw.iter_mut().zip(self.active) {
+                *s = self.w[n].sqrt();
+            }
+        }
+        for j in 0..self.data.ncols() {
+            let m = self.mu[j];
+            let y = self.data.col_as_slice(j);
+            let z = &mut self.z.col_as_slice_mut(j)[..na];
+            if dense {
+                for ((z, &y), &s) in z.iter_mut().zip(y).zip(&*sw) {
+                    *z = (y - m) * s;
+                }
+            } else {
+                for ((z, &n), &s) in z.iter_mut().zip(self.active).zip(&*sw) {
+                    *z = (y[n] - m) * s;
+                }
+            }
+        }
+    }
+}
+
+/// `sq[n] = Σ_j Z[n, j]²` (row norms of a column-major `Z`), dispatched like [`Centre`].
+struct SquaredNorms<'a> {
+    z: &'a Mat<f64>,
+    /// Rows of `Z` to use (`sq` gets `m` entries).
+    m: usize,
+    sq: &'a mut [f64],
+}
+
+impl WithSimd for SquaredNorms<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        let sq = &mut self.sq[..self.m];
+        sq.fill(0.0);
+        for j in 0..self.z.ncols() {
+            for (s, &z) in sq.iter_mut().zip(self.z.col_as_slice(j)) {
+                *s += z * z;
+            }
+        }
+    }
+}
+
 fn sigma_view_mut(stacked: &mut Mat<f64>, c: usize, d: usize) -> MatMut<'_, f64> {
     MatMut::from_column_major_slice_mut(stacked.col_as_slice_mut(c), d, d)
 }
@@ -663,7 +829,7 @@ fn row_logsumexp(a: MatRef<'_, f64>, r: usize) -> f64 {
     }
     let mut s = 0.0;
     for c in 0..k {
-        s += (a[(r, c)] - m).exp();
+        s += exp_or_zero(a[(r, c)] - m);
     }
     s.ln() + m
 }

@@ -47,7 +47,9 @@
 //!   [`eval_samples`](DynamicsPriorGmm::eval_samples) / [`initial_state`](DynamicsPriorGmm::initial_state).
 //! * Parameters: [`FitParams`], [`GmmPriorParams`], [`EmParams`] (reference defaults).
 //!
-//! All kernels are sequential faer (`Par::Seq`) with workspaces made once per call.
+//! All kernels are sequential faer (`Par::Seq`) with workspaces made once per call; the GMM's
+//! E-step whitens with explicit inverse Cholesky factors (triangular products, see `gmm`), and
+//! the upper vector-register state is cleared after faer kernels before our own scalar loops.
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

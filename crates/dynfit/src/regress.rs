@@ -23,6 +23,8 @@ use lingauss::{LinGaussDynamics, TrajectorySamples};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{FitParams, Regularization, X0Prior};
+use lingauss::linalg::clear_upper_simd_state;
+
 use crate::util::{check_psd_scaled, chol_buffer, chol_in_place, mirror_lower};
 
 /// Preallocated scratch of the per-step kernel for `N` samples, state `dX`, action `dU`.
@@ -116,6 +118,7 @@ impl StepWorkspace {
             1.0 / nf,
             Par::Seq,
         );
+        clear_upper_simd_state();
         mirror_lower(self.Sigma.as_mut());
         // 2. NIW posterior.
         if let Some(p) = prior {
@@ -161,6 +164,7 @@ impl StepWorkspace {
         )?;
         self.V.copy_from(self.Sigma.submatrix(0, dxu, dxu, dx));
         solve_lower_triangular_in_place(self.Lyy.as_ref(), self.V.as_mut(), Par::Seq);
+        clear_upper_simd_state();
         S.copy_from(self.Sigma.submatrix(dxu, dxu, dx, dx));
         triangular::matmul(
             S.rb_mut(),
@@ -173,6 +177,7 @@ impl StepWorkspace {
             -1.0,
             Par::Seq,
         );
+        clear_upper_simd_state();
         mirror_lower(S.rb_mut());
         let scale = (dxu..d).fold(0.0_f64, |m, i| m.max(self.Sigma[(i, i)]));
         check_psd_scaled(
@@ -184,6 +189,7 @@ impl StepWorkspace {
         )?;
         self.Z.copy_from(&self.V);
         solve_upper_triangular_in_place(self.Lyy.transpose(), self.Z.as_mut(), Par::Seq);
+        clear_upper_simd_state();
         Fm.copy_from(self.Z.transpose());
         for i in 0..dx {
             let mut acc = self.mean[dxu + i];

@@ -8,6 +8,8 @@ use faer::linalg::cholesky::llt::factor::{
 use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef, Par};
 
+use lingauss::linalg::clear_upper_simd_state;
+
 use crate::error::{DynFitError, Result};
 
 /// Ratio `L_jj² / A_jj` below which a Cholesky pivot counts as numerical rank deficiency
@@ -46,13 +48,15 @@ pub(crate) fn chol_in_place(
         }
     }
     let stack = MemStack::new(buf);
-    match cholesky_in_place(
+    let res = cholesky_in_place(
         a.rb_mut(),
         LltRegularization::default(),
         Par::Seq,
         stack,
         Default::default(),
-    ) {
+    );
+    clear_upper_simd_state();
+    match res {
         Ok(_) => {}
         Err(LltError::NonPositivePivot { index }) => {
             return Err(DynFitError::NotPositiveDefinite {
@@ -91,8 +95,20 @@ pub(crate) fn mirror_lower(mut a: MatMut<'_, f64>) {
 pub(crate) fn logsumexp(v: &[f64]) -> f64 {
     let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let m = if m == f64::NEG_INFINITY { 0.0 } else { m };
-    let s: f64 = v.iter().map(|&x| (x - m).exp()).sum();
+    let s: f64 = v.iter().map(|&x| exp_or_zero(x - m)).sum();
     s.ln() + m
+}
+
+/// `exp(x)`, bit-identical, short-cutting arguments whose exponential rounds to `0`
+/// (`x < ln 2⁻¹⁰⁷⁵ ≈ −745.13`): libm takes a slow special-case path there, and about a third of
+/// EM's arguments are such (negligible responsibilities).
+#[inline]
+pub(crate) fn exp_or_zero(x: f64) -> f64 {
+    if x < -745.2 {
+        0.0
+    } else {
+        x.exp()
+    }
 }
 
 /// Fails with [`DynFitError::NonFinite`] at the first non-finite entry.

@@ -15,7 +15,7 @@
 //!
 //! Both preallocate once per call; nothing allocates per time step.
 
-use faer::linalg::matmul::matmul;
+use crate::linalg::matmul;
 use faer::{Accum, Col, ColRef, Mat, MatRef, Par};
 use serde::{Deserialize, Serialize};
 

@@ -18,7 +18,7 @@
 //! [`forward_in_place`] reuses both (what a dual search calling the forward pass many times
 //! wants). Neither allocates per time step.
 
-use faer::linalg::matmul::matmul;
+use crate::linalg::matmul;
 use faer::prelude::{Reborrow, ReborrowMut};
 use faer::{Accum, Col, ColRef, Mat, MatRef, Par};
 use serde::{Deserialize, Serialize};

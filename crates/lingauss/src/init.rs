@@ -32,7 +32,7 @@
 //!
 //! Output: a [`LinGaussPolicy`] of `T` steps, `K[T][dU×dX]`.
 
-use faer::linalg::matmul::matmul;
+use crate::linalg::matmul;
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Col, Mat, Par, Side};
 use serde::{Deserialize, Serialize};

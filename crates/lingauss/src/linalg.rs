@@ -245,3 +245,41 @@ pub fn cols_from_nested(
         .map(|(t, v)| col_from_slice(&format!("{what}[{t}]"), v, n))
         .collect()
 }
+
+/// Clears the upper halves of the AVX vector registers (`vzeroupper`) when the CPU has AVX.
+///
+/// faer's AVX-512 matrix kernels return with the upper register state dirty. Code compiled for
+/// baseline x86-64 (legacy SSE encoding, i.e. all of ours and `f64::exp`'s callers) then pays a
+/// merge penalty on every vector instruction: measured here, 113 000 `exp` calls took 1.0 ms
+/// normally and 30 ms right after one faer product. Call this after a faer kernel and before
+/// scalar loops in hot code. It is safe code: a pulp-dispatched function that touches a 256-bit
+/// register, at whose exit the compiler inserts the `vzeroupper`; on other CPUs it does nothing.
+#[inline]
+pub fn clear_upper_simd_state() {
+    use faer::traits::pulp::{Arch, Simd, WithSimd};
+    struct ZeroUpper;
+    impl WithSimd for ZeroUpper {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) {
+            core::hint::black_box(simd.splat_f64s(0.0));
+        }
+    }
+    Arch::new().dispatch(ZeroUpper);
+}
+
+/// faer's [`matmul`](faer::linalg::matmul::matmul) `dst = beta·dst + alpha·lhs·rhs` on `f64`
+/// matrices, followed by [`clear_upper_simd_state`] so that scalar code after it runs at full
+/// speed. Use it instead of faer's in loops that mix products with scalar arithmetic.
+#[inline]
+pub fn matmul(
+    dst: impl faer::mat::AsMatMut<T = f64, Rows = usize, Cols = usize>,
+    beta: faer::Accum,
+    lhs: impl faer::mat::AsMatRef<T = f64, Rows = usize, Cols = usize>,
+    rhs: impl faer::mat::AsMatRef<T = f64, Rows = usize, Cols = usize>,
+    alpha: f64,
+    par: faer::Par,
+) {
+    faer::linalg::matmul::matmul(dst, beta, lhs, rhs, alpha, par);
+    clear_upper_simd_state();
+}
