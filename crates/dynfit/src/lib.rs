@@ -64,7 +64,7 @@ mod util;
 
 pub use error::{DynFitError, Result};
 pub use gmm::{
-    ClusterInit, EmInfo, EmStopReason, Gmm, GmmJson, INIT_SIGMA_REG, MAX_INIT_DRAWS,
+    ClusterInit, EmInfo, EmStopReason, Gmm, GmmJson, INIT_SIGMA_REG, LOGMASS_FLOOR, MAX_INIT_DRAWS,
     MSTEP_SIGMA_REG, REBOOT_MASS,
 };
 pub use niw::{NiwPrior, NiwPriorJson};

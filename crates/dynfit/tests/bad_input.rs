@@ -283,3 +283,37 @@ fn invalid_parameters_and_missing_data() {
     v["X"][0][0].as_array_mut().unwrap().pop();
     assert!(serde_json::from_value::<DynamicsPriorGmm>(v).is_err());
 }
+
+/// Regression (found by `fit_dynamics_gmm`): a cluster whose responsibilities all underflowed got
+/// a log mass of −∞, which JSON writes as `null`, so the saved prior state could not be read
+/// back. The log mass is now floored at `LOGMASS_FLOOR`, and a non-finite one is rejected.
+#[test]
+fn regression_gmm_state_with_an_empty_cluster_stays_finite() {
+    use dynfit::{Gmm, LOGMASS_FLOOR};
+    let mu = faer::Mat::<f64>::zeros(2, 1);
+    let sigma = vec![faer::Mat::<f64>::identity(1, 1); 2];
+    let e = Gmm::from_parts(mu.clone(), sigma.clone(), vec![0.0, f64::NEG_INFINITY], 10);
+    assert!(e.is_err());
+    // Two far-apart blobs and a third cluster placed where no point is: after EM its mass is
+    // floored, not −∞, and the state round-trips.
+    let data = faer::Mat::from_fn(
+        40,
+        1,
+        |i, _| if i < 20 { -1.0 } else { 1.0 } + 1e-3 * i as f64,
+    );
+    let mu = faer::Mat::from_fn(3, 1, |k, _| [-1.0, 1.0, 1e6][k]);
+    let sigma = vec![faer::Mat::<f64>::identity(1, 1) * 0.01; 3];
+    let mut g = Gmm::from_parts(mu, sigma, vec![(1.0f64 / 3.0).ln(); 3], 40).unwrap();
+    let one = dynfit::EmParams {
+        max_iterations: 1,
+        ..dynfit::EmParams::default()
+    };
+    g.em(data.as_ref(), &one).unwrap();
+    assert!(g
+        .logmass()
+        .iter()
+        .all(|l| l.is_finite() && *l >= LOGMASS_FLOOR));
+    let text = serde_json::to_string(&g).unwrap();
+    let back: Gmm = serde_json::from_str(&text).unwrap();
+    assert_eq!(serde_json::to_string(&back).unwrap(), text);
+}

@@ -59,25 +59,32 @@ pub fn check_finite_col(what: &str, a: ColRef<'_, f64>) -> Result<()> {
     check_finite(what, a.as_mat())
 }
 
-/// Checks that a square matrix is symmetric to [`SYMMETRY_TOL`] relative to its largest entry.
+/// Checks that a square matrix is symmetric to [`SYMMETRY_TOL`], each pair `(i, j)` relative to
+/// its own scale `max(|a_ij|, |a_ji|, √|a_ii a_jj|)` (so a huge diagonal entry cannot hide an
+/// asymmetric off-diagonal pair).
 pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
     check_shape(what, a, a.nrows(), a.nrows())?;
-    let scale = max_abs(a).max(1e-300);
-    let (mut worst, mut wi, mut wj) = (0.0_f64, 0, 0);
+    let (mut worst, mut wi, mut wj, mut wd) = (0.0_f64, 0, 0, 0.0);
     for j in 0..a.ncols() {
         for i in 0..j {
             let diff = (a[(i, j)] - a[(j, i)]).abs();
-            if diff > worst {
-                (worst, wi, wj) = (diff, i, j);
+            let scale = a[(i, j)]
+                .abs()
+                .max(a[(j, i)].abs())
+                .max((a[(i, i)] * a[(j, j)]).abs().sqrt());
+            // Written so that a NaN difference counts as asymmetric.
+            let ratio = if diff == 0.0 { 0.0 } else { diff / scale };
+            if !(ratio <= worst) {
+                (worst, wi, wj, wd) = (ratio, i, j, diff);
             }
         }
     }
-    if worst > SYMMETRY_TOL * scale {
+    if !(worst <= SYMMETRY_TOL) {
         return Err(LinGaussError::NotSymmetric {
             what: what.to_owned(),
             row: wi,
             col: wj,
-            diff: worst,
+            diff: wd,
         });
     }
     Ok(())

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{LinGaussError, Result};
 use crate::linalg::{
     check_finite, check_finite_col, check_shape, check_symmetric, chol_upper, col_to_vec,
-    cols_from_nested, mat_to_rows, mats_from_nested, rel_diff, spd_inverse,
+    cols_from_nested, mat_to_rows, mats_from_nested, rel_diff, spd_inverse, symmetrize_in_place,
 };
 
 /// Relative tolerance for the consistency of redundant policy fields read from a file.
@@ -51,15 +51,19 @@ fn check_gains(K: &[Mat<f64>], k: &[Col<f64>], len: usize, what: &str) -> Result
 
 impl LinGaussPolicy {
     /// Builds a policy from gains, offsets and covariances; computes the upper Cholesky
-    /// factors and the precisions. Every covariance must be symmetric positive definite.
+    /// factors and the precisions. Every covariance must be symmetric (to round-off; it is stored
+    /// symmetrised, as the factor and the precision see it) and positive definite.
     pub fn new(K: Vec<Mat<f64>>, k: Vec<Col<f64>>, pol_covar: Vec<Mat<f64>>) -> Result<Self> {
         let (du, _) = check_gains(&K, &k, pol_covar.len(), "policy")?;
         let mut chol = Vec::with_capacity(pol_covar.len());
         let mut inv = Vec::with_capacity(pol_covar.len());
-        for (t, s) in pol_covar.iter().enumerate() {
+        let mut pol_covar = pol_covar;
+        for (t, s) in pol_covar.iter_mut().enumerate() {
             let what = format!("policy.pol_covar[{t}]");
             check_shape(&what, s.as_ref(), du, du)?;
             check_symmetric(&what, s.as_ref())?;
+            // Store exactly what the factor and the precision are computed from.
+            symmetrize_in_place(s.as_mut());
             chol.push(chol_upper(&what, s.as_ref())?);
             inv.push(spd_inverse(&what, s.as_ref())?);
         }
@@ -82,10 +86,12 @@ impl LinGaussPolicy {
         let (du, _) = check_gains(&K, &k, inv_pol_covar.len(), "policy")?;
         let mut covar = Vec::with_capacity(inv_pol_covar.len());
         let mut chol = Vec::with_capacity(inv_pol_covar.len());
-        for (t, p) in inv_pol_covar.iter().enumerate() {
+        let mut inv_pol_covar = inv_pol_covar;
+        for (t, p) in inv_pol_covar.iter_mut().enumerate() {
             let what = format!("policy.inv_pol_covar[{t}]");
             check_shape(&what, p.as_ref(), du, du)?;
             check_symmetric(&what, p.as_ref())?;
+            symmetrize_in_place(p.as_mut());
             let s = spd_inverse(&what, p.as_ref())?;
             chol.push(chol_upper(&format!("policy.pol_covar[{t}]"), s.as_ref())?);
             covar.push(s);

@@ -271,3 +271,24 @@ fn regression_subnormal_covariance_is_rejected() {
     let e = lingauss::json::from_str::<LinGaussPolicy>(text).unwrap_err();
     assert!(e.to_string().contains("numerically singular"), "{e}");
 }
+
+/// Regression (found by `parse_policy`): an asymmetric off-diagonal pair (0.5 vs 5.5) passed the
+/// symmetry test because the tolerance was relative to the largest entry (a diagonal of 1e18);
+/// the policy then wrote a precision inconsistent with its covariance and could not read its
+/// own JSON back. Symmetry is now judged per pair, relative to √(a_ii a_jj).
+#[test]
+fn regression_asymmetry_hidden_by_a_huge_diagonal_is_rejected() {
+    let text = r#"{"K": [[[1.0], [-5.0]]], "k": [[0.0, 3.0]], "pol_covar": [[[2.0, 0.5], [5.5, 1111777777777777000]]]}"#;
+    let e = lingauss::json::from_str::<LinGaussPolicy>(text).unwrap_err();
+    assert!(e.to_string().contains("not symmetric"), "{e}");
+    // Round-off asymmetry is still accepted, and stored symmetrised so the round trip is exact.
+    let text = r#"{"K": [[[1.0], [-5.0]]], "k": [[0.0, 3.0]], "pol_covar": [[[2.0, 0.5], [0.5000000000000001, 3.0]]]}"#;
+    let p = lingauss::json::from_str::<LinGaussPolicy>(text).unwrap();
+    assert_eq!(p.covar(0)[(0, 1)], p.covar(0)[(1, 0)]);
+    let again: LinGaussPolicy =
+        lingauss::json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+    assert_eq!(
+        serde_json::to_string(&again).unwrap(),
+        serde_json::to_string(&p).unwrap()
+    );
+}
