@@ -72,14 +72,19 @@ pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
                 .abs()
                 .max(a[(j, i)].abs())
                 .max((a[(i, i)] * a[(j, j)]).abs().sqrt());
-            // Written so that a NaN difference counts as asymmetric.
-            let ratio = if diff == 0.0 { 0.0 } else { diff / scale };
-            if !(ratio <= worst) {
+            let ratio = if diff == 0.0 {
+                0.0
+            } else if diff.is_nan() {
+                f64::INFINITY // a NaN entry counts as asymmetric
+            } else {
+                diff / scale
+            };
+            if ratio > worst {
                 (worst, wi, wj, wd) = (ratio, i, j, diff);
             }
         }
     }
-    if !(worst <= SYMMETRY_TOL) {
+    if worst > SYMMETRY_TOL {
         return Err(LinGaussError::NotSymmetric {
             what: what.to_owned(),
             row: wi,
