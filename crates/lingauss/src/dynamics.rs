@@ -33,48 +33,12 @@ impl LinGaussDynamics {
         x0mu: Col<f64>,
         x0sigma: Mat<f64>,
     ) -> Result<Self> {
-        if Fm.is_empty() {
-            return Err(LinGaussError::Invalid {
-                what: "dynamics.Fm".to_owned(),
-                reason: "dynamics need at least one time step".to_owned(),
-            });
+        let d = Self::new_psd_unchecked(Fm, fv, dyn_covar, x0mu, x0sigma)?;
+        for t in 0..d.horizon() {
+            check_psd(&format!("dynamics.dyn_covar[{t}]"), d.dyn_covar(t))?;
         }
-        let t_len = Fm.len();
-        let dx = Fm[0].nrows();
-        if Fm[0].ncols() < dx {
-            return Err(LinGaussError::Shape {
-                what: "dynamics.Fm[0]".to_owned(),
-                expected: format!("[{dx}, {dx} + dU]"),
-                found: format!("[{}, {}]", dx, Fm[0].ncols()),
-            });
-        }
-        let dxu = Fm[0].ncols();
-        check_len("dynamics.fv", fv.len(), t_len)?;
-        check_len("dynamics.dyn_covar", dyn_covar.len(), t_len)?;
-        for t in 0..t_len {
-            let w = format!("dynamics.Fm[{t}]");
-            check_shape(&w, Fm[t].as_ref(), dx, dxu)?;
-            check_finite(&w, Fm[t].as_ref())?;
-            let w = format!("dynamics.fv[{t}]");
-            check_len(&w, fv[t].nrows(), dx)?;
-            check_finite_col(&w, fv[t].as_ref())?;
-            let w = format!("dynamics.dyn_covar[{t}]");
-            check_shape(&w, dyn_covar[t].as_ref(), dx, dx)?;
-            check_finite(&w, dyn_covar[t].as_ref())?;
-            check_psd(&w, dyn_covar[t].as_ref())?;
-        }
-        check_len("dynamics.x0mu", x0mu.nrows(), dx)?;
-        check_finite_col("dynamics.x0mu", x0mu.as_ref())?;
-        check_shape("dynamics.x0sigma", x0sigma.as_ref(), dx, dx)?;
-        check_finite("dynamics.x0sigma", x0sigma.as_ref())?;
-        check_psd("dynamics.x0sigma", x0sigma.as_ref())?;
-        Ok(Self {
-            Fm,
-            fv,
-            dyn_covar,
-            x0mu,
-            x0sigma,
-        })
+        check_psd("dynamics.x0sigma", d.x0sigma())?;
+        Ok(d)
     }
 
     /// As [`new`](Self::new), but the covariances are only checked to be finite and symmetric,
