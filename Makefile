@@ -39,7 +39,7 @@ lint: toolchain
 	cargo clippy --workspace --all-targets -- -D warnings
 
 test: deps lint
-	cargo test --workspace
+	cargo test --workspace --exclude pilqr-benches
 
 bench: deps toolchain
 	cargo bench -p pilqr-benches

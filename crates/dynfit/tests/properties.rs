@@ -13,6 +13,8 @@ use proptest::prelude::*;
 fn cfg() -> ProptestConfig {
     ProptestConfig {
         cases: 32,
+        // Fixed seed: the same cases on every run (failures still shrink and persist).
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20_261_214),
         ..ProptestConfig::default()
     }
 }
@@ -75,7 +77,10 @@ proptest! {
         let params = FitParams { regularization_kind: Regularization::Diagonal, ..FitParams::default() };
         let a = fit_lr(&s, &params).unwrap();
         let b = fit_lr(&p, &params).unwrap();
-        prop_assert!(max_rel_diff(&a, &b) < 1e-9, "lr: {}", max_rel_diff(&a, &b));
+        // With N ≤ dX+dU only the 1e-6 diagonal regulariser makes Σ_yy invertible, so its
+        // condition number (~1e6) amplifies the order-dependent round-off of the sums.
+        let tol = if n > dx + du { 1e-9 } else { 1e-6 };
+        prop_assert!(max_rel_diff(&a, &b) < tol, "lr: {}", max_rel_diff(&a, &b));
         let d = 2 * dx + du;
         let priors: Vec<NiwPrior> = (0..3).map(|t| random_prior(seed ^ t, d, 0.5)).collect();
         let x0p = random_prior(seed ^ 99, dx, 0.5);

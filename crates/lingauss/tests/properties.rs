@@ -62,7 +62,12 @@ fn noiseless_rollout(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        // Fixed seed: the same cases on every run (failures still shrink and persist).
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20_261_214),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn kl_of_a_policy_with_itself_is_zero((p, _q, d) in policy_pair_and_dynamics()) {

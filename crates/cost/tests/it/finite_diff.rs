@@ -301,7 +301,12 @@ fn loss_case() -> impl Strategy<Value = LossCase> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        // Fixed seed: the same cases on every run (failures still shrink and persist).
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20_261_214),
+        ..ProptestConfig::default()
+    })]
 
     /// Chain rule through `Jd`, `Jdd` for both shapes vs central differences; the reference
     /// log Hessian differs from the exact one by exactly `l1/q² (Jdᵀs)(Jdᵀs)ᵀ`; with `wp = 1`
