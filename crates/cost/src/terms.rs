@@ -916,7 +916,7 @@ mod tests {
     #[test]
     fn waypoint_interpolation_is_piecewise_linear_and_clamped() {
         let c = wp_cost(&[(2, 1.0), (6, 3.0), (7, -1.0)]);
-        let at = |t| c.target_at(t, 1).unwrap()[0];
+        let at = |t| c.target_at(t, 1).unwrap()[0]; // ok: unit test
         assert_eq!(at(0), 1.0);
         assert_eq!(at(2), 1.0);
         assert!((at(3) - 1.5).abs() < 1e-15);
@@ -937,7 +937,7 @@ mod tests {
         let mut a = CostAccumulator::new(3, 2, 1);
         assert!(a.step_mut(2).is_some());
         assert!(a.step_mut(3).is_none());
-        *a.step_mut(1).unwrap().l = 2.0;
+        *a.step_mut(1).unwrap().l = 2.0; // ok: unit test
         a.reset();
         assert_eq!(a.l(), &[0.0, 0.0, 0.0]);
     }

@@ -28,6 +28,13 @@ pub fn dir() -> PathBuf {
     }
 }
 
+/// Fails the calling test with `msg`: this crate is test support, so a missing or malformed golden
+/// file ends the test that asked for it.
+#[track_caller]
+fn fail(msg: String) -> ! {
+    panic!("{msg}") // ok: test support; a bad golden file fails the test
+}
+
 /// Every `PREFIX*.json` in [`dir`], sorted by name, parsed.
 ///
 /// Panics (this is test support) when the folder has no JSON file at all or a file does
@@ -35,8 +42,12 @@ pub fn dir() -> PathBuf {
 /// no file.
 pub fn files(prefix: &str) -> Vec<(PathBuf, Value)> {
     let d = dir();
-    let entries = std::fs::read_dir(&d)
-        .unwrap_or_else(|e| panic!("golden folder {} ({GOLDEN_DIR_VAR}): {e}", d.display()));
+    let entries = std::fs::read_dir(&d).unwrap_or_else(|e| {
+        fail(format!(
+            "golden folder {} ({GOLDEN_DIR_VAR}): {e}",
+            d.display()
+        ))
+    });
     let mut all: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
@@ -65,9 +76,9 @@ pub fn files(prefix: &str) -> Vec<(PathBuf, Value)> {
         .into_iter()
         .map(|p| {
             let text = std::fs::read_to_string(&p)
-                .unwrap_or_else(|e| panic!("reading {}: {e}", p.display()));
+                .unwrap_or_else(|e| fail(format!("reading {}: {e}", p.display())));
             let v: Value = serde_json::from_str(&text)
-                .unwrap_or_else(|e| panic!("parsing {}: {e}", p.display()));
+                .unwrap_or_else(|e| fail(format!("parsing {}: {e}", p.display())));
             (p, v)
         })
         .collect()
@@ -83,10 +94,10 @@ pub fn get<'a>(v: &'a Value, path: &str) -> &'a Value {
                 .parse::<usize>()
                 .ok()
                 .and_then(|i| a.get(i))
-                .unwrap_or_else(|| panic!("golden path `{path}`: no index `{key}`")),
+                .unwrap_or_else(|| fail(format!("golden path `{path}`: no index `{key}`"))),
             _ => cur
                 .get(key)
-                .unwrap_or_else(|| panic!("golden path `{path}`: no key `{key}`")),
+                .unwrap_or_else(|| fail(format!("golden path `{path}`: no key `{key}`"))),
         };
     }
     cur
@@ -95,7 +106,7 @@ pub fn get<'a>(v: &'a Value, path: &str) -> &'a Value {
 /// A number (panics with `what` if not a number).
 pub fn f64_of(v: &Value, what: &str) -> f64 {
     v.as_f64()
-        .unwrap_or_else(|| panic!("golden `{what}`: not a number: {v}"))
+        .unwrap_or_else(|| fail(format!("golden `{what}`: not a number: {v}")))
 }
 
 /// Flattens a nested numeric array (any depth, C order) with its shape.
@@ -111,7 +122,9 @@ pub fn flat(v: &Value) -> (Vec<f64>, Vec<usize>) {
                 }
             }
             Value::Number(n) => out.push(n.as_f64().unwrap_or(f64::NAN)),
-            other => panic!("golden: expected a number or an array, found {other}"),
+            other => fail(format!(
+                "golden: expected a number or an array, found {other}"
+            )),
         }
     }
     let (mut shape, mut out) = (Vec::new(), Vec::new());
@@ -208,7 +221,7 @@ mod tests {
 
     #[test]
     fn worst_reports_index_and_ratio() {
-        let (i, _, _, r) = worst(&[1.0, 2.0, 3.5], &[1.0, 2.0, 3.0], 0.1, 0.0).unwrap();
+        let (i, _, _, r) = worst(&[1.0, 2.0, 3.5], &[1.0, 2.0, 3.0], 0.1, 0.0).unwrap(); // ok: unit test
         assert_eq!(i, 2);
         assert!((r - 0.5 / 0.3).abs() < 1e-12);
         assert_eq!(index_path(5, &[2, 3]), "[1, 2]");
@@ -217,7 +230,7 @@ mod tests {
     #[test]
     #[should_panic(expected = "worst element [1]")]
     fn assert_close_fails_outside_tolerance() {
-        let v: Value = serde_json::from_str("[1.0, 2.0]").unwrap();
+        let v: Value = serde_json::from_str("[1.0, 2.0]").unwrap(); // ok: unit test
         assert_close("x", &[1.0, 2.1], &v, 1e-6, 1e-9);
     }
 }

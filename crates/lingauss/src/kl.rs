@@ -247,6 +247,17 @@ pub fn traj_distr_kl_in_place(
     Ok(total)
 }
 
+/// Runs an `_in_place` KL with a per-step buffer and a workspace made for `new`'s sizes.
+fn with_fresh_buffers(
+    new: &LinGaussPolicy,
+    kl: impl FnOnce(&mut [f64], &mut KlWorkspace) -> Result<f64>,
+) -> Result<KlDivergence> {
+    let mut per_t = vec![0.0; new.horizon()];
+    let mut ws = KlWorkspace::new(new.dx(), new.du());
+    let total = kl(&mut per_t, &mut ws)?;
+    Ok(KlDivergence { per_t, total })
+}
+
 /// `KL(p_new(u|x) ‖ p_prev(u|x))` per step under the new joint marginal `marginal` (the
 /// forward pass of `new`), by the quadratic forms `M, v, c` (module docs); nats, clamped at 0
 /// per step.
@@ -255,10 +266,9 @@ pub fn traj_distr_kl(
     new: &LinGaussPolicy,
     prev: &LinGaussPolicy,
 ) -> Result<KlDivergence> {
-    let mut per_t = vec![0.0; new.horizon()];
-    let mut ws = KlWorkspace::new(new.dx(), new.du());
-    let total = traj_distr_kl_in_place(marginal, new, prev, &mut per_t, &mut ws)?;
-    Ok(KlDivergence { per_t, total })
+    with_fresh_buffers(new, |per_t, ws| {
+        traj_distr_kl_in_place(marginal, new, prev, per_t, ws)
+    })
 }
 
 /// [`traj_distr_kl_alt`] into `per_t[T]` with a reusable workspace; returns the total.
@@ -339,8 +349,7 @@ pub fn traj_distr_kl_alt(
     new: &LinGaussPolicy,
     prev: &LinGaussPolicy,
 ) -> Result<KlDivergence> {
-    let mut per_t = vec![0.0; new.horizon()];
-    let mut ws = KlWorkspace::new(new.dx(), new.du());
-    let total = traj_distr_kl_alt_in_place(marginal, new, prev, &mut per_t, &mut ws)?;
-    Ok(KlDivergence { per_t, total })
+    with_fresh_buffers(new, |per_t, ws| {
+        traj_distr_kl_alt_in_place(marginal, new, prev, per_t, ws)
+    })
 }

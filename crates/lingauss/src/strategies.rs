@@ -51,6 +51,15 @@ pub fn spd_matrix(n: usize, eps: f64) -> impl Strategy<Value = Mat<f64>> {
     spd_scaled(n, 1.0, eps)
 }
 
+/// Unwraps a constructor whose inputs the strategy made valid (SPD covariances, finite entries,
+/// consistent shapes): a failure here is a bug in the strategy, not in the code under test.
+fn by_construction<T>(built: crate::Result<T>) -> T {
+    match built {
+        Ok(v) => v,
+        Err(e) => panic!("a proptest strategy built invalid input: {e}"), // ok: test-only strategy
+    }
+}
+
 /// A TVLG policy of `T` steps (module docs).
 pub fn policy(t_len: usize, dx: usize, du: usize) -> impl Strategy<Value = LinGaussPolicy> {
     (
@@ -58,8 +67,7 @@ pub fn policy(t_len: usize, dx: usize, du: usize) -> impl Strategy<Value = LinGa
         vec(vector(du, -1.0, 1.0), t_len),
         vec(spd_scaled(du, 1.0 / du.max(1) as f64, 0.1), t_len),
     )
-        // ok: SPD by construction.
-        .prop_map(|(K, k, S)| LinGaussPolicy::new(K, k, S).expect("ok: SPD by construction"))
+        .prop_map(|(K, k, S)| by_construction(LinGaussPolicy::new(K, k, S)))
 }
 
 /// Linear-Gaussian dynamics of `T` steps (module docs).
@@ -84,8 +92,7 @@ pub fn dynamics(t_len: usize, dx: usize, du: usize) -> impl Strategy<Value = Lin
                     })
                 })
                 .collect();
-            // ok: PSD by construction.
-            LinGaussDynamics::new(Fm, fv, W, x0mu, x0sigma).expect("ok: PSD by construction")
+            by_construction(LinGaussDynamics::new(Fm, fv, W, x0mu, x0sigma))
         })
 }
 
@@ -102,10 +109,7 @@ pub fn samples(
         vec(matrix(t_len, du, -1.0, 1.0), n),
         matrix(n, t_len, -1.0, 1.0),
     )
-        // ok: finite, consistent shapes.
-        .prop_map(|(X, U, e, cs)| {
-            TrajectorySamples::new(X, U, Some(e), Some(cs)).expect("ok: finite, consistent shapes")
-        })
+        .prop_map(|(X, U, e, cs)| by_construction(TrajectorySamples::new(X, U, Some(e), Some(cs))))
 }
 
 /// Cost derivatives along one trajectory of `T` steps (module docs).
@@ -123,9 +127,7 @@ pub fn cost_derivatives(
         vec(matrix(du, dx, -0.3, 0.3), t_len),
     )
         .prop_map(|(l, lx, lu, lxx, luu, lux)| {
-            // ok: symmetric, finite by construction.
-            CostDerivatives::new(l, lx, lu, lxx, luu, lux)
-                .expect("ok: symmetric, finite by construction")
+            by_construction(CostDerivatives::new(l, lx, lu, lxx, luu, lux))
         })
 }
 
@@ -136,8 +138,5 @@ pub fn quadratic_cost(t_len: usize, n: usize) -> impl Strategy<Value = Quadratic
         vec(vector(n, -1.0, 1.0), t_len),
         vec(spd_scaled(n, 1.0, 0.01), t_len),
     )
-        // ok: symmetric, finite by construction.
-        .prop_map(|(cc, cv, Cm)| {
-            QuadraticCost::new(cc, cv, Cm).expect("ok: symmetric, finite by construction")
-        })
+        .prop_map(|(cc, cv, Cm)| by_construction(QuadraticCost::new(cc, cv, Cm)))
 }
