@@ -210,41 +210,53 @@ pub fn traj_distr_kl_in_place(
     ws: &mut KlWorkspace,
 ) -> Result<f64> {
     check_kl_inputs(marginal, new, prev, per_t, ws)?;
-    let par = Par::Seq;
     let mut total = 0.0;
     for t in 0..new.horizon() {
-        precision_from_chol_into(new.chol(t), ws.p_new.as_mut());
-        precision_from_chol_into(prev.chol(t), ws.p_prev.as_mut());
-        let logdet_new = logdet_from_chol(new.chol(t));
-        let logdet_prev = logdet_from_chol(prev.chol(t));
-        ws.dm.fill(0.0);
-        ws.dv.fill(0.0);
-        let c_new = add_quadratic_form(ws, new.gain(t), new.offset(t), true, 1.0);
-        let c_prev = add_quadratic_form(ws, prev.gain(t), prev.offset(t), false, -1.0);
-        let dc = c_new + c_prev;
-        let mu = marginal.mu(t);
-        matmul(
-            ws.z.as_mut().as_mat_mut(),
-            Accum::Replace,
-            ws.dm.as_ref(),
-            mu.as_mat(),
-            1.0,
-            par,
-        );
-        let quad = dot(mu, ws.z.as_ref());
-        let lin = dot(mu, ws.dv.as_ref());
-        let sig = marginal.sigma(t);
-        let mut tr = 0.0;
-        for j in 0..sig.ncols() {
-            for i in 0..sig.nrows() {
-                tr += sig[(i, j)] * ws.dm[(i, j)];
-            }
-        }
-        let kl = -0.5 * quad - lin - dc - 0.5 * tr - 0.5 * logdet_new + 0.5 * logdet_prev;
-        per_t[t] = kl.max(0.0);
+        per_t[t] = traj_distr_kl_step(t, marginal.mu(t), marginal.sigma(t), new, prev, ws);
         total += per_t[t];
     }
     Ok(total)
+}
+
+/// One step of [`traj_distr_kl`]: `KL_t` (clamped at 0) under the joint marginal
+/// `y_t ~ N(mu, sigma)` (`dX+dU`). Shapes are the caller's contract (as checked by the
+/// `_in_place` form): `t < T`, both policies and `ws` of the same `dX`, `dU`.
+pub fn traj_distr_kl_step(
+    t: usize,
+    mu: ColRef<'_, f64>,
+    sigma: MatRef<'_, f64>,
+    new: &LinGaussPolicy,
+    prev: &LinGaussPolicy,
+    ws: &mut KlWorkspace,
+) -> f64 {
+    debug_assert_eq!(mu.nrows(), ws.dx + ws.du);
+    precision_from_chol_into(new.chol(t), ws.p_new.as_mut());
+    precision_from_chol_into(prev.chol(t), ws.p_prev.as_mut());
+    let logdet_new = logdet_from_chol(new.chol(t));
+    let logdet_prev = logdet_from_chol(prev.chol(t));
+    ws.dm.fill(0.0);
+    ws.dv.fill(0.0);
+    let c_new = add_quadratic_form(ws, new.gain(t), new.offset(t), true, 1.0);
+    let c_prev = add_quadratic_form(ws, prev.gain(t), prev.offset(t), false, -1.0);
+    let dc = c_new + c_prev;
+    matmul(
+        ws.z.as_mut().as_mat_mut(),
+        Accum::Replace,
+        ws.dm.as_ref(),
+        mu.as_mat(),
+        1.0,
+        Par::Seq,
+    );
+    let quad = dot(mu, ws.z.as_ref());
+    let lin = dot(mu, ws.dv.as_ref());
+    let mut tr = 0.0;
+    for j in 0..sigma.ncols() {
+        for i in 0..sigma.nrows() {
+            tr += sigma[(i, j)] * ws.dm[(i, j)];
+        }
+    }
+    let kl = -0.5 * quad - lin - dc - 0.5 * tr - 0.5 * logdet_new + 0.5 * logdet_prev;
+    kl.max(0.0)
 }
 
 /// Runs an `_in_place` KL with a per-step buffer and a workspace made for `new`'s sizes.
@@ -280,65 +292,86 @@ pub fn traj_distr_kl_alt_in_place(
     ws: &mut KlWorkspace,
 ) -> Result<f64> {
     check_kl_inputs(marginal, new, prev, per_t, ws)?;
-    let par = Par::Seq;
-    let (dx, du) = (ws.dx, ws.du);
     let mut total = 0.0;
     for t in 0..new.horizon() {
-        let P = prev.precision(t);
-        let logdet_new = logdet_from_chol(new.chol(t));
-        let logdet_prev = logdet_from_chol(prev.chol(t));
-        let (Kp, Kn) = (prev.gain(t), new.gain(t));
-        let (kp, kn) = (prev.offset(t), new.offset(t));
-        for j in 0..dx {
-            for i in 0..du {
-                ws.dk[(i, j)] = Kp[(i, j)] - Kn[(i, j)];
-            }
-        }
-        let (mu, sig) = (marginal.mu_x(t), marginal.sigma_x(t));
-        // d = ΔK μ_x + Δk.
-        for i in 0..du {
-            ws.d[i] = kp[i] - kn[i];
-        }
-        matmul(
-            ws.d.as_mut().as_mat_mut(),
-            Accum::Add,
-            ws.dk.as_ref(),
-            mu.as_mat(),
-            1.0,
-            par,
-        );
-        matmul(
-            ws.pk.as_mut().as_mat_mut(),
-            Accum::Replace,
-            P,
-            ws.d.as_ref().as_mat(),
-            1.0,
-            par,
-        );
-        let quad = dot(ws.d.as_ref(), ws.pk.as_ref());
-        // tr(P ΔK Σ_x ΔKᵀ).
-        matmul(ws.w.as_mut(), Accum::Replace, ws.dk.as_ref(), sig, 1.0, par);
-        matmul(
-            ws.v.as_mut(),
-            Accum::Replace,
-            ws.w.as_ref(),
-            ws.dk.as_ref().transpose(),
-            1.0,
-            par,
-        );
-        let sn = new.covar(t);
-        let (mut tr_gain, mut tr_cov) = (0.0, 0.0);
-        for j in 0..du {
-            for i in 0..du {
-                tr_gain += P[(i, j)] * ws.v[(j, i)];
-                tr_cov += P[(i, j)] * sn[(j, i)];
-            }
-        }
-        let kl = 0.5 * (logdet_prev - logdet_new - du as f64 + tr_cov + quad + tr_gain);
-        per_t[t] = kl.max(0.0);
+        per_t[t] = traj_distr_kl_alt_step(t, marginal.mu_x(t), marginal.sigma_x(t), new, prev, ws);
         total += per_t[t];
     }
     Ok(total)
+}
+
+/// One step of [`traj_distr_kl_alt`]: `KL_t` (clamped at 0) under the state marginal
+/// `x_t ~ N(mu_x, sigma_x)` (`dX`). Shapes are the caller's contract (as checked by the
+/// `_in_place` form): `t < T`, both policies and `ws` of the same `dX`, `dU`.
+pub fn traj_distr_kl_alt_step(
+    t: usize,
+    mu_x: ColRef<'_, f64>,
+    sigma_x: MatRef<'_, f64>,
+    new: &LinGaussPolicy,
+    prev: &LinGaussPolicy,
+    ws: &mut KlWorkspace,
+) -> f64 {
+    let par = Par::Seq;
+    let (dx, du) = (ws.dx, ws.du);
+    debug_assert_eq!(mu_x.nrows(), dx);
+    let P = prev.precision(t);
+    let logdet_new = logdet_from_chol(new.chol(t));
+    let logdet_prev = logdet_from_chol(prev.chol(t));
+    let (Kp, Kn) = (prev.gain(t), new.gain(t));
+    let (kp, kn) = (prev.offset(t), new.offset(t));
+    for j in 0..dx {
+        for i in 0..du {
+            ws.dk[(i, j)] = Kp[(i, j)] - Kn[(i, j)];
+        }
+    }
+    // d = ΔK μ_x + Δk.
+    for i in 0..du {
+        ws.d[i] = kp[i] - kn[i];
+    }
+    matmul(
+        ws.d.as_mut().as_mat_mut(),
+        Accum::Add,
+        ws.dk.as_ref(),
+        mu_x.as_mat(),
+        1.0,
+        par,
+    );
+    matmul(
+        ws.pk.as_mut().as_mat_mut(),
+        Accum::Replace,
+        P,
+        ws.d.as_ref().as_mat(),
+        1.0,
+        par,
+    );
+    let quad = dot(ws.d.as_ref(), ws.pk.as_ref());
+    // tr(P ΔK Σ_x ΔKᵀ).
+    matmul(
+        ws.w.as_mut(),
+        Accum::Replace,
+        ws.dk.as_ref(),
+        sigma_x,
+        1.0,
+        par,
+    );
+    matmul(
+        ws.v.as_mut(),
+        Accum::Replace,
+        ws.w.as_ref(),
+        ws.dk.as_ref().transpose(),
+        1.0,
+        par,
+    );
+    let sn = new.covar(t);
+    let (mut tr_gain, mut tr_cov) = (0.0, 0.0);
+    for j in 0..du {
+        for i in 0..du {
+            tr_gain += P[(i, j)] * ws.v[(j, i)];
+            tr_cov += P[(i, j)] * sn[(j, i)];
+        }
+    }
+    let kl = 0.5 * (logdet_prev - logdet_new - du as f64 + tr_cov + quad + tr_gain);
+    kl.max(0.0)
 }
 
 /// `KL(p_new(u|x) ‖ p_prev(u|x))` per step in closed form under the state marginal of

@@ -24,6 +24,7 @@
 //! | [`cost_estimate`] | Laplace cost `cc + ½tr(ΣCm) + ½μᵀCmμ + μᵀcv`; the PILQR model ĉ by noise replay through the mean dynamics from `x0mu` (or each sample's `x0`, [`CHatStart`]) (REFERENCE.md §3, §13 row 22) | marginal, cost → `[T]`; samples, policy, dynamics, cost → `mu_all[N][T×(dX+dU)]`, `ĉ[N×T]` |
 //! | [`expansion`] | the cost model `cc, cv, Cm` re-expanded about the origin from per-sample derivatives, averaged over samples, and `cs` (REFERENCE.md §1) | samples, `N` [`CostDerivatives`] → [`QuadraticCost`], `cs[N×T]` |
 //! | [`init`] | initial controllers `init_lqr` (guessed dynamics + LQR) and `init_pd`, on explicit actuated position/velocity indices (REFERENCE.md §9, §13 row 18) | params, `x0[dX]`, `dU`, `T` → [`LinGaussPolicy`] |
+//! | [`small`] | unblocked upper-Cholesky factor, solve and inverse for the `dU × dU` systems of per-step policy updates | in place |
 //! | `strategies` | (feature `proptest-strategies`) proptest strategies for SPD matrices, policies, dynamics, samples and costs | sizes → strategies |
 //!
 //! The per-step loops (forward pass, KLs, cost estimates) allocate once per call; the
@@ -59,6 +60,7 @@ pub mod json;
 pub mod kl;
 pub mod linalg;
 pub mod replay;
+pub mod small;
 #[cfg(feature = "proptest-strategies")]
 pub mod strategies;
 
@@ -75,8 +77,11 @@ pub use error::{LinGaussError, Result};
 pub use expansion::{expand_cost, CostExpansion, StackedCostDerivativesJson};
 pub use forward::{forward, forward_in_place, ForwardWorkspace, TrajDistribution};
 pub use init::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams};
-pub use kl::{traj_distr_kl, traj_distr_kl_alt, KlDivergence, KlWorkspace};
-pub use policy::{LinGaussPolicy, PolicyJson, CONSISTENCY_TOL};
+pub use kl::{
+    traj_distr_kl, traj_distr_kl_alt, traj_distr_kl_alt_in_place, traj_distr_kl_alt_step,
+    traj_distr_kl_in_place, traj_distr_kl_step, KlDivergence, KlWorkspace,
+};
+pub use policy::{LinGaussPolicy, PolicyJson, PolicyStepMut, CONSISTENCY_TOL};
 pub use quadcost::{CostDerivatives, CostDerivativesJson, QuadraticCost, QuadraticCostJson};
 pub use replay::{feedforward_controls, replay_controls};
 pub use samples::{SamplesJson, TrajectorySamples};

@@ -1,6 +1,6 @@
 //! Time-varying linear-Gaussian (TVLG) policy `u_t ~ N(K_t x_t + k_t, Σ_t)`.
 
-use faer::{Col, ColMut, ColRef, Mat, MatRef};
+use faer::{Col, ColMut, ColRef, Mat, MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{LinGaussError, Result};
@@ -215,6 +215,23 @@ impl LinGaussPolicy {
         &self.k
     }
 
+    /// Mutable views of step `t`'s five fields, for solvers that write a policy in place (an
+    /// LQR backward pass), without re-validation.
+    ///
+    /// Unchecked: the caller must leave `covar` symmetric positive definite and finite, `chol`
+    /// its upper Cholesky factor (`covar = cholᵀ chol`, strictly lower part zero), `precision`
+    /// its inverse and `gain`, `offset` finite. Otherwise sampling ([`act`](Self::act)), the
+    /// KLs and the forward pass silently use inconsistent values.
+    pub fn step_mut_unchecked(&mut self, t: usize) -> PolicyStepMut<'_> {
+        PolicyStepMut {
+            gain: self.K[t].as_mut(),
+            offset: self.k[t].as_mut(),
+            covar: self.pol_covar[t].as_mut(),
+            chol: self.chol_pol_covar[t].as_mut(),
+            precision: self.inv_pol_covar[t].as_mut(),
+        }
+    }
+
     /// Writes `u = K_t x + k_t + cholᵀ ε` into `out` (Eq. 7 of the paper with the reference's
     /// square root). `x` has length `dX`, `noise` and `out` length `dU`; shapes are the
     /// caller's contract (checked in debug builds).
@@ -255,6 +272,22 @@ impl LinGaussPolicy {
         self.act_into(t, x, noise, out.as_mut());
         Ok(out)
     }
+}
+
+/// Mutable views of one step of a [`LinGaussPolicy`]
+/// ([`step_mut_unchecked`](LinGaussPolicy::step_mut_unchecked)).
+#[derive(Debug)]
+pub struct PolicyStepMut<'a> {
+    /// `K_t` (`dU × dX`).
+    pub gain: MatMut<'a, f64>,
+    /// `k_t` (`dU`).
+    pub offset: ColMut<'a, f64>,
+    /// `Σ_t` (`dU × dU`).
+    pub covar: MatMut<'a, f64>,
+    /// Upper Cholesky factor of `Σ_t`.
+    pub chol: MatMut<'a, f64>,
+    /// `Σ_t⁻¹`.
+    pub precision: MatMut<'a, f64>,
 }
 
 /// JSON form of [`LinGaussPolicy`]: the reference's field names and time-major layouts.
