@@ -321,28 +321,41 @@ impl<'a> KlLqrSolver<'a> {
             self.ensure_pkl();
         }
         if from_t == t_len - 1 {
-            self.V.fill(0.0);
-            self.v.fill(0.0);
+            self.reset_value();
         }
         for t in (0..=from_t).rev() {
             self.q_function(t, dual);
-            let eta_t = match dual {
-                Dual::Trajectory { eta, .. } => eta,
-                Dual::PerStep { eta } => eta[t],
-            };
-            if self.policy_step(t, dual).is_err() {
-                return Ok(Err(NotPd { t }));
-            }
-            self.value_update(t, dual);
-            if !all_finite(self.V.as_ref()) || !self.v.iter().all(|x| x.is_finite()) {
-                return Err(KlLqrError::NonFinite {
-                    what: "value function V, v",
-                    t,
-                    eta: eta_t,
-                });
+            if let Err(e) = self.finish_step(t, dual)? {
+                return Ok(Err(e));
             }
         }
         Ok(Ok(()))
+    }
+
+    /// After [`q_function`](Self::q_function) at `t`: the policy step and the value update
+    /// (`V_t`, `v_t`), checking the value for overflow.
+    pub(crate) fn finish_step(&mut self, t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
+        if self.policy_step(t, dual).is_err() {
+            return Ok(Err(NotPd { t }));
+        }
+        self.value_update(t, dual);
+        if !all_finite(self.V.as_ref()) || !self.v.iter().all(|x| x.is_finite()) {
+            return Err(KlLqrError::NonFinite {
+                what: "value function V, v",
+                t,
+                eta: match dual {
+                    Dual::Trajectory { eta, .. } => eta,
+                    Dual::PerStep { eta } => eta[t],
+                },
+            });
+        }
+        Ok(Ok(()))
+    }
+
+    /// Resets the value buffers to `V_T = 0`, `v_T = 0` (before a hand-driven sweep).
+    pub(crate) fn reset_value(&mut self) {
+        self.V.fill(0.0);
+        self.v.fill(0.0);
     }
 
     /// `Q_t`, `q_t` into `self.Q`, `self.q` from the value buffers (`V_{t+1}`, `v_{t+1}`).

@@ -29,8 +29,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::backward::{Dual, KlLqrSolver, PdRetryParams};
-use crate::error::{KlLqrError, Result};
+use lingauss::{traj_distr_kl_alt_step, TrajDistribution};
+
+use crate::backward::{Dual, KlLqrSolver, NotPd, PdRetryParams};
+use crate::error::Result;
 use crate::search::{check_positive, solution, Counts};
 use crate::solution::{StepKlSolution, TraceEntry};
 
@@ -265,7 +267,205 @@ impl KlLqrSolver<'_> {
         epsilon: &[f64],
         params: &StepKlParams,
     ) -> Result<StepKlSolution> {
-        let _ = (eta_init, epsilon, params);
-        Err(KlLqrError::ReferenceT0Failure)
+        let t_len = self.problem.horizon();
+        let mut counts = Counts::default();
+        let mut trace = Vec::new();
+        let mut eta: Vec<f64> = eta_init
+            .iter()
+            .map(|e| e.max(params.min_eta).min(params.max_eta))
+            .collect();
+        self.ensure_prev_marginal()?;
+        let mut estimate = self.prev_marginal.clone();
+        let mut kl = vec![f64::INFINITY; t_len];
+        let mut converged = false;
+        for _ in 0..params.max_sweeps.max(1) {
+            let eta_in = eta.clone();
+            self.sweep(&mut eta, epsilon, &estimate, params, &mut counts)?;
+            counts.n_sweeps += 1;
+            counts.n_backward += 1;
+            self.constrained_kl(params.use_prev_distr)?;
+            kl.copy_from_slice(&self.kl_per_t);
+            if params.record_trace {
+                trace.push(TraceEntry {
+                    eta_in,
+                    eta_after_pd_fix: eta.clone(),
+                    kl: kl.clone(),
+                });
+            }
+            converged = (0..t_len).all(|t| {
+                (kl[t] - epsilon[t]).abs() < params.tolerance * epsilon[t]
+                    || (eta[t] <= params.min_eta && kl[t] < epsilon[t])
+            });
+            if converged {
+                break;
+            }
+            if !params.use_prev_distr {
+                // The next sweep linearises the constraint about this policy's marginal.
+                std::mem::swap(&mut estimate, &mut self.marginal);
+            }
+        }
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let kl_too_high = mean(&kl) > mean(epsilon) && !converged;
+        let fin = self.finish(false)?;
+        Ok(solution(
+            self,
+            eta.clone(),
+            eta,
+            epsilon.to_vec(),
+            kl,
+            converged,
+            kl_too_high,
+            counts,
+            fin,
+            trace,
+        ))
+    }
+
+    /// One backward sweep solving `KL_t(η_t) = ε_t` at every step under the state marginal of
+    /// `estimate`; `eta` is the warm start and receives the roots.
+    fn sweep(
+        &mut self,
+        eta: &mut [f64],
+        epsilon: &[f64],
+        estimate: &TrajDistribution,
+        params: &StepKlParams,
+        counts: &mut Counts,
+    ) -> Result<()> {
+        self.reset_value();
+        for t in (0..self.problem.horizon()).rev() {
+            self.q_function(t, Dual::PerStep { eta });
+            self.step_root(t, eta, epsilon[t], estimate, params, counts)?;
+            if let Err(NotPd { t }) = self.finish_step(t, Dual::PerStep { eta })? {
+                return Err(self.not_pd_error(t, Dual::PerStep { eta }, params.max_eta));
+            }
+        }
+        Ok(())
+    }
+
+    /// `KL_t` at `η_t = e` under `estimate` (`+∞` when `M_t` is not positive definite there).
+    fn step_kl_at(
+        &mut self,
+        t: usize,
+        eta: &mut [f64],
+        e: f64,
+        estimate: &TrajDistribution,
+        counts: &mut Counts,
+    ) -> f64 {
+        eta[t] = e;
+        counts.n_step_evaluations += 1;
+        if self.policy_step(t, Dual::PerStep { eta }).is_err() {
+            return f64::INFINITY;
+        }
+        traj_distr_kl_alt_step(
+            t,
+            estimate.mu_x(t),
+            estimate.sigma_x(t),
+            &self.policy,
+            self.problem.prev,
+            &mut self.kl,
+        )
+    }
+
+    /// Solves `KL_t(η_t) = ε` for `η_t ∈ [min_eta, max_eta]` into `eta[t]` (`Q_t` in place):
+    /// expand from the warm start by factors of 10 until the root is bracketed, then Illinois
+    /// regula falsi on `log KL` against `log η` (bisection while an end is infinite or zero).
+    /// Stops at `|KL − ε| ≤ root_tolerance·ε`; an unreachable bound leaves `η_t` at it.
+    fn step_root(
+        &mut self,
+        t: usize,
+        eta: &mut [f64],
+        eps: f64,
+        estimate: &TrajDistribution,
+        params: &StepKlParams,
+        counts: &mut Counts,
+    ) -> Result<()> {
+        let (u_min, u_max) = (params.min_eta.ln(), params.max_eta.ln());
+        let tol = params.root_tolerance * eps;
+        let start = counts.n_step_evaluations;
+        let kl_at = |s: &mut Self, eta: &mut [f64], counts: &mut Counts, u: f64| {
+            s.step_kl_at(t, eta, u.exp(), estimate, counts)
+        };
+        let mut u = eta[t].ln();
+        let mut k = kl_at(self, eta, counts, u);
+        if (k - eps).abs() <= tol {
+            return Ok(());
+        }
+        // Bracket: (ua, ka) with KL > ε (η too small), (ub, kb) with KL < ε.
+        let step = std::f64::consts::LN_10;
+        let (mut ua, mut ka, mut ub, mut kb);
+        if k > eps {
+            loop {
+                let (u0, k0) = (u, k);
+                u = (u + step).min(u_max);
+                k = kl_at(self, eta, counts, u);
+                if (k - eps).abs() <= tol {
+                    return Ok(());
+                }
+                if k < eps {
+                    (ua, ka, ub, kb) = (u0, k0, u, k);
+                    break;
+                }
+                if u >= u_max {
+                    return Ok(()); // the bound cannot be met: η_t stays at max_eta
+                }
+            }
+        } else {
+            loop {
+                let (u0, k0) = (u, k);
+                u = (u - step).max(u_min);
+                k = kl_at(self, eta, counts, u);
+                if (k - eps).abs() <= tol {
+                    return Ok(());
+                }
+                if k > eps {
+                    (ua, ka, ub, kb) = (u, k, u0, k0);
+                    break;
+                }
+                if u <= u_min {
+                    return Ok(()); // inactive: KL < ε even at min_eta
+                }
+            }
+        }
+        let log_eps = eps.ln();
+        let h = |k: f64| {
+            if k > 0.0 && k.is_finite() {
+                k.ln() - log_eps
+            } else {
+                f64::NAN
+            }
+        };
+        let (mut fa, mut fb) = (h(ka), h(kb));
+        let mut side = 0i8;
+        while counts.n_step_evaluations - start < params.max_root_evaluations {
+            let mut um = if fa.is_finite() && fb.is_finite() {
+                (ua * fb - ub * fa) / (fb - fa)
+            } else {
+                0.5 * (ua + ub)
+            };
+            if !(um > ua.min(ub) && um < ua.max(ub)) {
+                um = 0.5 * (ua + ub);
+            }
+            let km = kl_at(self, eta, counts, um);
+            if (km - eps).abs() <= tol || (ua - ub).abs() < 1e-14 {
+                return Ok(());
+            }
+            if km > eps {
+                (ua, ka, fa) = (um, km, h(km));
+                if side == 1 {
+                    fb *= 0.5;
+                }
+                side = 1;
+            } else {
+                (ub, kb, fb) = (um, km, h(km));
+                if side == -1 {
+                    fa *= 0.5;
+                }
+                side = -1;
+            }
+        }
+        let _ = (ka, kb);
+        // Out of evaluations: settle on the feasible end (KL < ε).
+        kl_at(self, eta, counts, ub);
+        Ok(())
     }
 }
