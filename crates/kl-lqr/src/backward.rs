@@ -18,17 +18,16 @@
 //!   `V = Q_xx + KᵀQ_uuK + Q_xuK + KᵀQ_ux`, `v = q_x + Kᵀq_u + KᵀQ_uu k + Q_xu k`.
 //!
 //! In both, the new policy is `N(Kx + k, M⁻¹)`: `inv_pol_covar = M`, `pol_covar = M⁻¹` and its
-//! upper Cholesky factor, as the reference stores them. `V` is symmetrised after each step.
+//! upper Cholesky factor, as the reference stores them. `Q` and `V` are kept exactly symmetric
+//! (built on their lower triangles), where the reference symmetrises them after each step.
 //!
 //! A step whose `M` is not positive definite makes the pass fail at that step; the searches
 //! react by raising η there ([`PdRetryParams`]).
 
 use faer::linalg::matmul::triangular::{self as tri, BlockStructure};
-use faer::{Accum, Col, Mat, MatRef, Par};
-use lingauss::linalg::{clear_upper_simd_state, matmul, symmetrize_in_place};
-use lingauss::small::{
-    chol_upper_in_place, inverse_from_chol_upper_into, solve_chol_upper_in_place,
-};
+use faer::{unzip, zip, Accum, Col, Mat, MatMut, MatRef, Par};
+use lingauss::linalg::{clear_upper_simd_state, matmul};
+use lingauss::small::{chol_lower_packed, inverse_from_chol_lower_packed, solve_chol_lower_rows};
 use lingauss::{ForwardWorkspace, KlWorkspace, LinGaussPolicy, TrajDistribution};
 use serde::{Deserialize, Serialize};
 
@@ -102,17 +101,17 @@ impl Default for PdRetryParams {
     }
 }
 
-/// Terms of the reference policy p̄ that every pass reuses.
+/// Terms of the reference policy p̄ that every pass reuses, packed column-major per step.
 #[derive(Clone, Debug)]
 struct PrevTerms {
-    /// `P̄_t K̄_t` (`dU × dX`).
-    pk: Vec<Mat<f64>>,
-    /// `P̄_t k̄_t` (`dU`).
-    pkv: Vec<Col<f64>>,
-    /// `PKLm_t` (`(dX+dU)²`), built on the first trajectory-level pass.
-    pkl_m: Vec<Mat<f64>>,
-    /// `PKLv_t` (`dX+dU`).
-    pkl_v: Vec<Col<f64>>,
+    /// `P̄_t K̄_t` (`dU × dX` per step).
+    pk: Vec<f64>,
+    /// `P̄_t k̄_t` (`dU` per step).
+    pkv: Vec<f64>,
+    /// `PKLm_t` (`(dX+dU)²` per step), built on the first trajectory-level pass.
+    pkl_m: Vec<f64>,
+    /// `PKLv_t` (`dX+dU` per step).
+    pkl_v: Vec<f64>,
 }
 
 /// A step whose `M_t` has no Cholesky factor.
@@ -127,6 +126,10 @@ pub(crate) struct NotPd {
 /// Method groups: one pass ([`backward_pass`](Self::backward_pass),
 /// [`policy`](Self::policy)); dual searches ([`solve_trajectory`](Self::solve_trajectory),
 /// [`solve_per_step`](Self::solve_per_step), in their modules).
+///
+/// The pass's matrices live in packed column-major buffers (`a[i + j·rows]`) viewed as faer
+/// matrices for the products, so that the element-wise work between products runs on plain
+/// slices.
 #[derive(Debug)]
 pub struct KlLqrSolver<'a> {
     pub(crate) problem: LqrProblem<'a>,
@@ -141,17 +144,71 @@ pub struct KlLqrSolver<'a> {
     pub(crate) fwd: ForwardWorkspace,
     pub(crate) kl: KlWorkspace,
     pub(crate) kl_per_t: Vec<f64>,
+    /// `½(Cm_t + Cm_tᵀ)`, `(dX+dU)²` per step: the cost's quadratic term, exactly symmetric.
+    cost_sym: Vec<f64>,
+    /// `cv_t`, `dX+dU` per step.
+    cost_v: Vec<f64>,
     // Pass scratch.
-    V: Mat<f64>,
-    v: Col<f64>,
+    /// `V_{t+1}` then `V_t` (`dX × dX`, exactly symmetric).
+    V: Vec<f64>,
+    /// `v_{t+1}` then `v_t` (`dX`).
+    v: Vec<f64>,
     VFm: Mat<f64>,
-    Vfv: Col<f64>,
-    pub(crate) Q: Mat<f64>,
-    pub(crate) q: Col<f64>,
-    M: Mat<f64>,
-    rhs: Mat<f64>,
+    Vfv: Vec<f64>,
+    /// `Q_t` (`(dX+dU)²`); only its lower triangle is kept up to date.
+    Q: Vec<f64>,
+    /// `q_t` (`dX+dU`).
+    q: Vec<f64>,
+    /// `dU × dU`: `M_t`, then its lower Cholesky factor.
+    m_buf: Vec<f64>,
+    /// `dU × (dX+1)`, **row-major**: `[G_t  g_t]`, then `M_t⁻¹ [G_t  g_t]`.
+    rhs_buf: Vec<f64>,
+    /// `dU × dU`: `Σ_t`, then its lower Cholesky factor.
+    s_buf: Vec<f64>,
+    /// `dU × dU`: `Q_uu` (full).
+    quu_buf: Vec<f64>,
     W: Mat<f64>,
     w: Col<f64>,
+}
+
+/// A packed column-major `rows × cols` buffer viewed as a faer matrix.
+fn view(buf: &[f64], rows: usize, cols: usize) -> MatRef<'_, f64> {
+    MatRef::from_column_major_slice(buf, rows, cols)
+}
+
+/// The mutable view of [`view`].
+fn view_mut(buf: &mut [f64], rows: usize, cols: usize) -> MatMut<'_, f64> {
+    MatMut::from_column_major_slice_mut(buf, rows, cols)
+}
+
+/// Packs `m` (column-major) onto the end of `out`.
+fn pack(m: MatRef<'_, f64>, out: &mut Vec<f64>) {
+    for j in 0..m.ncols() {
+        out.extend(m.col(j).iter().copied());
+    }
+}
+
+/// `Σ x` with eight independent partial sums (vectorisable). Any non-finite entry makes it
+/// non-finite, as does overflow of the sum itself: the cheap overflow check of a pass.
+fn sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let chunks = x.chunks_exact(8);
+    let tail: f64 = chunks.remainder().iter().sum();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// Copies the strictly lower triangle of the packed `n × n` matrix `a` onto its upper one.
+fn mirror_lower(a: &mut [f64], n: usize) {
+    for j in 0..n {
+        for i in j + 1..n {
+            a[j + i * n] = a[i + j * n];
+        }
+    }
 }
 
 impl<'a> KlLqrSolver<'a> {
@@ -160,30 +217,21 @@ impl<'a> KlLqrSolver<'a> {
         let (t_len, dx, du) = (problem.horizon(), problem.dx(), problem.du());
         let n = dx + du;
         let prev = problem.prev;
-        let mut pk = Vec::with_capacity(t_len);
-        let mut pkv = Vec::with_capacity(t_len);
+        let mut pk = Vec::with_capacity(t_len * du * dx);
+        let mut pkv = Vec::with_capacity(t_len * du);
+        let mut cost_sym = Vec::with_capacity(t_len * n * n);
+        let mut cost_v = Vec::with_capacity(t_len * n);
         for t in 0..t_len {
-            let mut a = Mat::zeros(du, dx);
-            matmul(
-                a.as_mut(),
-                Accum::Replace,
-                prev.precision(t),
-                prev.gain(t),
-                1.0,
-                Par::Seq,
+            pack((prev.precision(t) * prev.gain(t)).as_ref(), &mut pk);
+            pkv.extend((prev.precision(t) * prev.offset(t)).iter().copied());
+            let c = problem.cost.cm(t);
+            pack(
+                Mat::from_fn(n, n, |i, j| 0.5 * (c[(i, j)] + c[(j, i)])).as_ref(),
+                &mut cost_sym,
             );
-            let mut b = Col::zeros(du);
-            matmul(
-                b.as_mut().as_mat_mut(),
-                Accum::Replace,
-                prev.precision(t),
-                prev.offset(t).as_mat(),
-                1.0,
-                Par::Seq,
-            );
-            pk.push(a);
-            pkv.push(b);
+            cost_v.extend(problem.cost.cv(t).iter().copied());
         }
+        clear_upper_simd_state();
         Self {
             problem,
             prev_terms: PrevTerms {
@@ -199,14 +247,18 @@ impl<'a> KlLqrSolver<'a> {
             fwd: ForwardWorkspace::new(dx, du),
             kl: KlWorkspace::new(dx, du),
             kl_per_t: vec![0.0; t_len],
-            V: Mat::zeros(dx, dx),
-            v: Col::zeros(dx),
+            cost_sym,
+            cost_v,
+            V: vec![0.0; dx * dx],
+            v: vec![0.0; dx],
             VFm: Mat::zeros(dx, n),
-            Vfv: Col::zeros(dx),
-            Q: Mat::zeros(n, n),
-            q: Col::zeros(n),
-            M: Mat::zeros(du, du),
-            rhs: Mat::zeros(du, dx + 1),
+            Vfv: vec![0.0; dx],
+            Q: vec![0.0; n * n],
+            q: vec![0.0; n],
+            m_buf: vec![0.0; du * du],
+            rhs_buf: vec![0.0; du * (dx + 1)],
+            s_buf: vec![0.0; du * du],
+            quu_buf: vec![0.0; du * du],
             W: Mat::zeros(du, dx),
             w: Col::zeros(du),
         }
@@ -271,44 +323,27 @@ impl<'a> KlLqrSolver<'a> {
         let (t_len, dx, du) = (self.problem.horizon(), self.problem.dx(), self.problem.du());
         let prev = self.problem.prev;
         let n = dx + du;
+        let mut pkl_m = Vec::with_capacity(t_len * n * n);
+        let mut pkl_v = Vec::with_capacity(t_len * n);
         for t in 0..t_len {
-            let pk = self.prev_terms.pk[t].as_ref();
-            let mut m = Mat::zeros(n, n);
-            matmul(
-                m.as_mut().submatrix_mut(0, 0, dx, dx),
-                Accum::Replace,
-                prev.gain(t).transpose(),
-                pk,
-                1.0,
-                Par::Seq,
-            );
+            let pk = view(&self.prev_terms.pk[t * du * dx..(t + 1) * du * dx], du, dx);
+            let pkv = &self.prev_terms.pkv[t * du..(t + 1) * du];
+            let ktpk = prev.gain(t).transpose() * pk;
             let P = prev.precision(t);
-            for j in 0..dx {
-                for i in 0..du {
-                    m[(dx + i, j)] = -pk[(i, j)];
-                    m[(j, dx + i)] = -pk[(i, j)];
-                }
-            }
-            for j in 0..du {
-                for i in 0..du {
-                    m[(dx + i, dx + j)] = P[(i, j)];
-                }
-            }
-            let mut v = Col::zeros(n);
-            matmul(
-                v.as_mut().subrows_mut(0, dx).as_mat_mut(),
-                Accum::Replace,
-                prev.gain(t).transpose(),
-                self.prev_terms.pkv[t].as_mat(),
-                1.0,
-                Par::Seq,
-            );
-            for i in 0..du {
-                v[dx + i] = -self.prev_terms.pkv[t][i];
-            }
-            self.prev_terms.pkl_m.push(m);
-            self.prev_terms.pkl_v.push(v);
+            let m = Mat::from_fn(n, n, |i, j| match (i < dx, j < dx) {
+                (true, true) => ktpk[(i, j)],
+                (false, true) => -pk[(i - dx, j)],
+                (true, false) => -pk[(j - dx, i)],
+                (false, false) => P[(i - dx, j - dx)],
+            });
+            pack(m.as_ref(), &mut pkl_m);
+            let ktpkv = prev.gain(t).transpose() * view(pkv, du, 1);
+            pkl_v.extend(ktpkv.col(0).iter().copied());
+            pkl_v.extend(pkv.iter().map(|x| -x));
         }
+        clear_upper_simd_state();
+        self.prev_terms.pkl_m = pkl_m;
+        self.prev_terms.pkl_v = pkl_v;
     }
 
     /// Runs steps `from_t, from_t−1, …, 0`. For `from_t < T−1` the value buffers must hold
@@ -339,7 +374,7 @@ impl<'a> KlLqrSolver<'a> {
             return Ok(Err(NotPd { t }));
         }
         self.value_update(t, dual);
-        if !all_finite(self.V.as_ref()) || !self.v.iter().all(|x| x.is_finite()) {
+        if !(sum(&self.V) + sum(&self.v)).is_finite() {
             return Err(KlLqrError::NonFinite {
                 what: "value function V, v",
                 t,
@@ -358,48 +393,48 @@ impl<'a> KlLqrSolver<'a> {
         self.v.fill(0.0);
     }
 
-    /// `Q_t`, `q_t` into `self.Q`, `self.q` from the value buffers (`V_{t+1}`, `v_{t+1}`).
+    /// `Q_t`, `q_t` into `self.Q` (lower triangle only), `self.q` from the value buffers
+    /// (`V_{t+1}`, `v_{t+1}`).
     pub(crate) fn q_function(&mut self, t: usize, dual: Dual<'_>) {
         let par = Par::Seq;
-        let t_len = self.problem.horizon();
-        let n = self.Q.nrows();
-        let cost = self.problem.cost;
-        let (Cm, cv) = (cost.cm(t), cost.cv(t));
+        let (t_len, dx) = (self.problem.horizon(), self.problem.dx());
+        let n = self.q.len();
+        let cm = &self.cost_sym[t * n * n..(t + 1) * n * n];
+        let cv = &self.cost_v[t * n..(t + 1) * n];
         match dual {
             Dual::Trajectory { eta, max_ent } => {
                 let a = 1.0 / (eta + max_ent);
                 let b = eta / (eta + max_ent);
-                let (pm, pv) = (
-                    self.prev_terms.pkl_m[t].as_ref(),
-                    self.prev_terms.pkl_v[t].as_ref(),
-                );
+                let pm = &self.prev_terms.pkl_m[t * n * n..(t + 1) * n * n];
+                let pv = &self.prev_terms.pkl_v[t * n..(t + 1) * n];
+                // Lower triangle only: column j from row j down.
                 for j in 0..n {
-                    for i in 0..n {
-                        self.Q[(i, j)] = a * Cm[(i, j)] + b * pm[(i, j)];
+                    let r = j * n + j..(j + 1) * n;
+                    for ((q, c), p) in self.Q[r.clone()].iter_mut().zip(&cm[r.clone()]).zip(&pm[r])
+                    {
+                        *q = a * c + b * p;
                     }
-                    self.q[j] = a * cv[j] + b * pv[j];
+                }
+                for ((q, c), p) in self.q.iter_mut().zip(cv).zip(pv) {
+                    *q = a * c + b * p;
                 }
             }
             Dual::PerStep { .. } => {
-                self.Q.copy_from(Cm);
-                self.q.copy_from(cv);
+                for j in 0..n {
+                    let r = j * n + j..(j + 1) * n;
+                    self.Q[r.clone()].copy_from_slice(&cm[r]);
+                }
+                self.q.copy_from_slice(cv);
             }
         }
-        symmetrize_in_place(self.Q.as_mut());
         if t + 1 < t_len {
             let Fm = self.problem.dynamics.fm(t);
             let fv = self.problem.dynamics.fv(t);
-            // V Fm (dX × n), then the lower triangle of Fmᵀ (V Fm), mirrored.
-            faer::linalg::matmul::matmul(
-                self.VFm.as_mut(),
-                Accum::Replace,
-                self.V.as_ref(),
-                Fm,
-                1.0,
-                par,
-            );
+            let V = view(&self.V, dx, dx);
+            // V Fm (dX × n), then the lower triangle of Fmᵀ (V Fm).
+            matmul(self.VFm.as_mut(), Accum::Replace, V, Fm, 1.0, par);
             tri::matmul(
-                self.Q.as_mut(),
+                view_mut(&mut self.Q, n, n),
                 BlockStructure::TriangularLower,
                 Accum::Add,
                 Fm.transpose(),
@@ -409,70 +444,74 @@ impl<'a> KlLqrSolver<'a> {
                 1.0,
                 par,
             );
-            for j in 0..n {
-                for i in j + 1..n {
-                    self.Q[(j, i)] = self.Q[(i, j)];
-                }
-            }
             // v + V fv, then q += Fmᵀ (v + V fv).
-            self.Vfv.copy_from(self.v.as_ref());
-            faer::linalg::matmul::matmul(
-                self.Vfv.as_mut().as_mat_mut(),
+            self.Vfv.copy_from_slice(&self.v);
+            matmul(
+                view_mut(&mut self.Vfv, dx, 1),
                 Accum::Add,
-                self.V.as_ref(),
+                V,
                 fv.as_mat(),
                 1.0,
                 par,
             );
             matmul(
-                self.q.as_mut().as_mat_mut(),
+                view_mut(&mut self.q, n, 1),
                 Accum::Add,
                 Fm.transpose(),
-                self.Vfv.as_ref().as_mat(),
+                view(&self.Vfv, dx, 1),
                 1.0,
                 par,
             );
         }
+        clear_upper_simd_state();
     }
 
     /// The policy at step `t` from `self.Q`, `self.q` (module docs); writes step `t` of
-    /// `self.policy`. Fails when `M_t` has no Cholesky factor.
+    /// `self.policy`. Fails when `M_t` or `Σ_t` has no Cholesky factor.
     pub(crate) fn policy_step(&mut self, t: usize, dual: Dual<'_>) -> core::result::Result<(), ()> {
         let (dx, du) = (self.problem.dx(), self.problem.du());
-        let Q = self.Q.as_ref();
-        match dual {
-            Dual::Trajectory { .. } => {
-                for j in 0..du {
-                    for i in 0..du {
-                        self.M[(i, j)] = Q[(dx + i, dx + j)];
-                    }
-                }
-                for j in 0..dx {
-                    for i in 0..du {
-                        self.rhs[(i, j)] = Q[(dx + i, j)];
-                    }
-                }
+        let (n, m) = (dx + du, dx + 1);
+        let (r, shift) = match dual {
+            Dual::Trajectory { .. } => (1.0, false),
+            Dual::PerStep { eta } => (1.0 / eta[t], true),
+        };
+        // M_t = r Q_uu (+ P̄), and the row-major [G g] = r [Q_ux q_u] (− [P̄K̄ P̄k̄]), from the
+        // lower triangle of Q.
+        let Q = &self.Q;
+        for j in 0..du {
+            for i in j..du {
+                let quu = Q[dx + i + (dx + j) * n];
+                self.quu_buf[i + j * du] = quu;
+                self.quu_buf[j + i * du] = quu;
+                self.m_buf[i + j * du] = r * quu;
+                self.m_buf[j + i * du] = r * quu;
+            }
+        }
+        for j in 0..dx {
+            let qc = &Q[j * n + dx..(j + 1) * n];
+            for i in 0..du {
+                self.rhs_buf[i * m + j] = r * qc[i];
+            }
+        }
+        for i in 0..du {
+            self.rhs_buf[i * m + dx] = r * self.q[dx + i];
+        }
+        if shift {
+            let P = self.problem.prev.precision(t);
+            for j in 0..du {
                 for i in 0..du {
-                    self.rhs[(i, dx)] = self.q[dx + i];
+                    self.m_buf[i + j * du] += P[(i, j)];
                 }
             }
-            Dual::PerStep { eta } => {
-                let r = 1.0 / eta[t];
-                let P = self.problem.prev.precision(t);
-                let (pk, pkv) = (&self.prev_terms.pk[t], &self.prev_terms.pkv[t]);
-                for j in 0..du {
-                    for i in 0..du {
-                        self.M[(i, j)] = r * Q[(dx + i, dx + j)] + P[(i, j)];
-                    }
-                }
-                for j in 0..dx {
-                    for i in 0..du {
-                        self.rhs[(i, j)] = r * Q[(dx + i, j)] - pk[(i, j)];
-                    }
-                }
+            let pk = &self.prev_terms.pk[t * du * dx..(t + 1) * du * dx];
+            let pkv = &self.prev_terms.pkv[t * du..(t + 1) * du];
+            for j in 0..dx {
                 for i in 0..du {
-                    self.rhs[(i, dx)] = r * self.q[dx + i] - pkv[i];
+                    self.rhs_buf[i * m + j] -= pk[i + j * du];
                 }
+            }
+            for i in 0..du {
+                self.rhs_buf[i * m + dx] -= pkv[i];
             }
         }
         let step = self.policy.step_mut_unchecked(t);
@@ -483,57 +522,66 @@ impl<'a> KlLqrSolver<'a> {
             step.chol,
             step.precision,
         );
-        precision.copy_from(self.M.as_ref());
-        chol_upper_in_place(self.M.as_mut()).map_err(|_| ())?;
-        solve_chol_upper_in_place(self.M.as_ref(), self.rhs.as_mut());
-        for j in 0..dx {
-            for i in 0..du {
-                gain[(i, j)] = -self.rhs[(i, j)];
-            }
-        }
-        for i in 0..du {
-            offset[i] = -self.rhs[(i, dx)];
-        }
-        inverse_from_chol_upper_into(self.M.as_ref(), covar.as_mut());
-        chol.copy_from(covar.as_ref());
-        chol_upper_in_place(chol.as_mut()).map_err(|_| ())?;
-        if !all_finite(self.rhs.as_ref()) || !all_finite(covar.as_ref()) {
+        precision.copy_from(view(&self.m_buf, du, du));
+        chol_lower_packed(&mut self.m_buf, du).map_err(|_| ())?;
+        solve_chol_lower_rows(&self.m_buf, du, &mut self.rhs_buf, m);
+        if !self.rhs_buf.iter().sum::<f64>().is_finite() {
             return Err(());
         }
+        let sol = MatRef::from_row_major_slice(&self.rhs_buf, du, m);
+        zip!(gain.as_mut(), sol.submatrix(0, 0, du, dx)).for_each(|unzip!(g, s)| *g = -*s);
+        zip!(offset.as_mut(), sol.col(dx)).for_each(|unzip!(o, s)| *o = -*s);
+        inverse_from_chol_lower_packed(&self.m_buf, du, &mut self.s_buf);
+        covar.copy_from(view(&self.s_buf, du, du));
+        chol_lower_packed(&mut self.s_buf, du).map_err(|_| ())?;
+        chol.copy_from(view(&self.s_buf, du, du).transpose());
         Ok(())
     }
 
-    /// `V_t`, `v_t` into the value buffers from `self.Q`, `self.q` and step `t` of the policy.
+    /// `V_t`, `v_t` into the value buffers from `self.Q`, `self.q` and step `t` of the policy;
+    /// `V_t` is built on its lower triangle and mirrored (exactly symmetric).
     fn value_update(&mut self, t: usize, dual: Dual<'_>) {
         let par = Par::Seq;
         let (dx, du) = (self.problem.dx(), self.problem.du());
-        let Q = self.Q.as_ref();
-        let (Qxx, Qxu) = (Q.submatrix(0, 0, dx, dx), Q.submatrix(0, dx, dx, du));
-        let (Qux, Quu) = (Q.submatrix(dx, 0, du, dx), Q.submatrix(dx, dx, du, du));
+        let n = dx + du;
+        for j in 0..dx {
+            self.V[j * dx + j..(j + 1) * dx].copy_from_slice(&self.Q[j * n + j..j * n + dx]);
+        }
+        self.v.copy_from_slice(&self.q[..dx]);
+        let Q = view(&self.Q, n, n);
+        let Qux = Q.submatrix(dx, 0, du, dx);
+        let Qxu = Qux.transpose();
         let K = self.policy.gain(t);
         let k = self.policy.offset(t);
-        self.V.copy_from(Qxx);
-        self.v.copy_from(self.q.as_ref().subrows(0, dx));
+        let mut V = view_mut(&mut self.V, dx, dx);
+        let mut lower = |lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>| {
+            tri::matmul(
+                V.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                lhs,
+                BlockStructure::Rectangular,
+                rhs,
+                BlockStructure::Rectangular,
+                1.0,
+                par,
+            )
+        };
+        let mut v = view_mut(&mut self.v, dx, 1);
         match dual {
             Dual::Trajectory { .. } => {
-                // V = Q_xx + Q_xu K, v = q_x + Q_xu k.
-                matmul(self.V.as_mut(), Accum::Add, Qxu, K, 1.0, par);
+                // V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
+                lower(Qxu, K);
             }
             Dual::PerStep { .. } => {
-                // W = Q_uu K + Q_ux; V = Q_xx + Kᵀ W + Q_xu K.
+                // W = Q_ux + Q_uu K; V = Q_xx + Kᵀ W + Q_xu K.
+                let Quu = view(&self.quu_buf, du, du);
                 self.W.copy_from(Qux);
                 matmul(self.W.as_mut(), Accum::Add, Quu, K, 1.0, par);
-                matmul(
-                    self.V.as_mut(),
-                    Accum::Add,
-                    K.transpose(),
-                    self.W.as_ref(),
-                    1.0,
-                    par,
-                );
-                matmul(self.V.as_mut(), Accum::Add, Qxu, K, 1.0, par);
+                lower(K.transpose(), self.W.as_ref());
+                lower(Qxu, K);
                 // w = q_u + Q_uu k; v = q_x + Kᵀ w + Q_xu k.
-                self.w.copy_from(self.q.as_ref().subrows(dx, du));
+                self.w.copy_from(view(&self.q[dx..], du, 1).col(0));
                 matmul(
                     self.w.as_mut().as_mat_mut(),
                     Accum::Add,
@@ -543,7 +591,7 @@ impl<'a> KlLqrSolver<'a> {
                     par,
                 );
                 matmul(
-                    self.v.as_mut().as_mat_mut(),
+                    v.as_mut(),
                     Accum::Add,
                     K.transpose(),
                     self.w.as_ref().as_mat(),
@@ -552,30 +600,28 @@ impl<'a> KlLqrSolver<'a> {
                 );
             }
         }
-        matmul(
-            self.v.as_mut().as_mat_mut(),
-            Accum::Add,
-            Qxu,
-            k.as_mat(),
-            1.0,
-            par,
-        );
-        symmetrize_in_place(self.V.as_mut());
+        matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, par);
         clear_upper_simd_state();
+        mirror_lower(&mut self.V, dx);
     }
 
     /// The error for a step whose `M_t` stays indefinite at the η of `dual`.
     pub(crate) fn not_pd_error(&self, t: usize, dual: Dual<'_>, eta_limit: f64) -> KlLqrError {
         // Rebuild M_t from Q_t (the failed factorisation overwrote M) for its smallest eigenvalue.
         let (dx, du) = (self.problem.dx(), self.problem.du());
-        let Q = self.Q.as_ref();
+        let Q = view(&self.Q, dx + du, dx + du);
         let (m, eta) = match dual {
-            Dual::Trajectory { eta, .. } => (Q.submatrix(dx, dx, du, du).to_owned(), eta),
+            Dual::Trajectory { eta, .. } => (
+                Mat::from_fn(du, du, |i, j| Q[(dx + i.max(j), dx + i.min(j))]),
+                eta,
+            ),
             Dual::PerStep { eta } => {
                 let P = self.problem.prev.precision(t);
                 let r = 1.0 / eta[t];
                 (
-                    Mat::from_fn(du, du, |i, j| r * Q[(dx + i, dx + j)] + P[(i, j)]),
+                    Mat::from_fn(du, du, |i, j| {
+                        r * Q[(dx + i.max(j), dx + i.min(j))] + P[(i, j)]
+                    }),
                     eta[t],
                 )
             }

@@ -1,87 +1,137 @@
 //! Unblocked kernels for the tiny `dU × dU` symmetric positive-definite systems of per-step
-//! policy updates (an LQR backward pass factors `Q_uu` at every step, PI² refits `Σ_t`).
+//! policy updates (an LQR backward pass factors `M_t = Q_uu …` at every step).
 //!
 //! At `dU = 2 … 7` a blocked library factorisation spends most of its time in dispatch (a few
-//! hundred nanoseconds per call, `benches/README.md`); these loops do the same arithmetic in
-//! tens. Everything works in place on caller-owned views and never allocates. The factor is the
-//! **upper** Cholesky factor `U`, `A = Uᵀ U`, as in the reference (scipy's default).
+//! hundred nanoseconds per call, `benches/README.md`), and indexing a matrix view entry by
+//! entry is slower than the arithmetic; these loops work on **packed column-major slices**
+//! (`a[i + j·n]`, what [`faer::MatRef::from_column_major_slice`] views) and do not allocate
+//! for `n ≤ 16`.
+//! The factor is the lower `L` of `A = L Lᵀ`; the reference's upper factor is `U = Lᵀ`.
 
-use faer::{MatMut, MatRef};
-
-/// Overwrites the symmetric matrix `a` (`n × n`, only its upper triangle is read) with its upper
-/// Cholesky factor `U` (`a = Uᵀ U`, strictly lower part set to 0).
+/// Overwrites the packed `n × n` symmetric matrix `a` (only its lower triangle is read) with
+/// its lower Cholesky factor `L` (`a = L Lᵀ`; the strictly upper part is set to 0).
 ///
 /// Fails with the index of the first pivot that is not positive (or not finite); `a` is then
 /// partially overwritten.
-pub fn chol_upper_in_place(mut a: MatMut<'_, f64>) -> Result<(), usize> {
-    let n = a.nrows();
-    debug_assert_eq!(a.ncols(), n);
+pub fn chol_lower_packed(a: &mut [f64], n: usize) -> Result<(), usize> {
+    debug_assert_eq!(a.len(), n * n);
     for j in 0..n {
-        let mut d = a[(j, j)];
+        let mut d = a[j + j * n];
         for k in 0..j {
-            d -= a[(k, j)] * a[(k, j)];
+            d -= a[j + k * n] * a[j + k * n];
         }
         if !(d > 0.0 && d.is_finite()) {
             return Err(j);
         }
         let r = d.sqrt();
-        a[(j, j)] = r;
+        a[j + j * n] = r;
         for i in j + 1..n {
-            let mut s = a[(j, i)];
+            let mut s = a[i + j * n];
             for k in 0..j {
-                s -= a[(k, j)] * a[(k, i)];
+                s -= a[i + k * n] * a[j + k * n];
             }
-            a[(j, i)] = s / r;
+            a[i + j * n] = s / r;
         }
-        for i in j + 1..n {
-            a[(i, j)] = 0.0;
+        for i in 0..j {
+            a[i + j * n] = 0.0;
         }
     }
     Ok(())
 }
 
-/// Overwrites `b` (`n × m`) with `(Uᵀ U)⁻¹ b` for an upper Cholesky factor `u` (`n × n`): the
-/// forward solve `Uᵀ y = b`, then the back solve `U x = y` (the reference's two
-/// `solve_triangular` calls).
-pub fn solve_chol_upper_in_place(u: MatRef<'_, f64>, mut b: MatMut<'_, f64>) {
-    let n = u.nrows();
-    debug_assert_eq!(b.nrows(), n);
-    for c in 0..b.ncols() {
+/// Overwrites the packed `n × m` matrix `b` with `(L Lᵀ)⁻¹ b` for a packed lower Cholesky
+/// factor `l`: the forward solve `L y = b`, then the back solve `Lᵀ x = y` (the reference's two
+/// `solve_triangular` calls with `U = Lᵀ`).
+pub fn solve_chol_lower_packed(l: &[f64], n: usize, b: &mut [f64]) {
+    debug_assert_eq!(l.len(), n * n);
+    debug_assert_eq!(b.len() % n.max(1), 0);
+    // Reciprocal pivots: one division per pivot instead of one per entry of `b`.
+    const MAX_INLINE: usize = 16;
+    let mut inv = [0.0; MAX_INLINE];
+    let mut inv_heap = Vec::new();
+    let inv: &mut [f64] = if n <= MAX_INLINE {
+        &mut inv[..n]
+    } else {
+        inv_heap.resize(n, 0.0);
+        &mut inv_heap
+    };
+    for i in 0..n {
+        inv[i] = 1.0 / l[i + i * n];
+    }
+    for col in b.chunks_exact_mut(n.max(1)) {
         for i in 0..n {
-            let mut s = b[(i, c)];
+            let mut s = col[i];
             for k in 0..i {
-                s -= u[(k, i)] * b[(k, c)];
+                s -= l[i + k * n] * col[k];
             }
-            b[(i, c)] = s / u[(i, i)];
+            col[i] = s * inv[i];
         }
         for i in (0..n).rev() {
-            let mut s = b[(i, c)];
+            let mut s = col[i];
             for k in i + 1..n {
-                s -= u[(i, k)] * b[(k, c)];
+                s -= l[k + i * n] * col[k];
             }
-            b[(i, c)] = s / u[(i, i)];
+            col[i] = s * inv[i];
         }
     }
 }
 
-/// Writes `(Uᵀ U)⁻¹` for an upper Cholesky factor `u` into `out` (`n × n`), symmetrised.
-pub fn inverse_from_chol_upper_into(u: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
-    let n = u.nrows();
+/// Overwrites the **row-major** `n × m` matrix `b` (`b[i·m + c]`) with `(L Lᵀ)⁻¹ b` for a
+/// packed lower Cholesky factor `l`. The inner loops run along rows of `b`, independent across
+/// columns, so they vectorise: the form for many right-hand sides (a gain `K_t` has `dX`).
+pub fn solve_chol_lower_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+    debug_assert_eq!(l.len(), n * n);
+    debug_assert_eq!(b.len(), n * m);
+    for i in 0..n {
+        let (done, rest) = b.split_at_mut(i * m);
+        let bi = &mut rest[..m];
+        for k in 0..i {
+            let lik = l[i + k * n];
+            for (x, y) in bi.iter_mut().zip(&done[k * m..(k + 1) * m]) {
+                *x -= lik * y;
+            }
+        }
+        let inv = 1.0 / l[i + i * n];
+        bi.iter_mut().for_each(|x| *x *= inv);
+    }
+    for i in (0..n).rev() {
+        let (head, done) = b.split_at_mut((i + 1) * m);
+        let bi = &mut head[i * m..];
+        for k in i + 1..n {
+            let lki = l[k + i * n];
+            let row = &done[(k - i - 1) * m..(k - i) * m];
+            for (x, y) in bi.iter_mut().zip(row) {
+                *x -= lki * y;
+            }
+        }
+        let inv = 1.0 / l[i + i * n];
+        bi.iter_mut().for_each(|x| *x *= inv);
+    }
+}
+
+/// Writes `(L Lᵀ)⁻¹` (packed `n × n`, exactly symmetric) for a packed lower Cholesky factor `l`.
+pub fn inverse_from_chol_lower_packed(l: &[f64], n: usize, out: &mut [f64]) {
+    debug_assert_eq!(out.len(), n * n);
     out.fill(0.0);
     for i in 0..n {
-        out[(i, i)] = 1.0;
+        out[i + i * n] = 1.0;
     }
-    solve_chol_upper_in_place(u, out.as_mut());
-    crate::linalg::symmetrize_in_place(out);
+    solve_chol_lower_packed(l, n, out);
+    for j in 0..n {
+        for i in j + 1..n {
+            let s = 0.5 * (out[i + j * n] + out[j + i * n]);
+            out[i + j * n] = s;
+            out[j + i * n] = s;
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use faer::Mat;
 
-    fn spd(n: usize, seed: u64) -> Mat<f64> {
-        // A·Aᵀ + n·I from a deterministic pseudo-random A.
+    /// `A·Aᵀ + n·I` (packed) from a deterministic pseudo-random `A`.
+    fn spd(n: usize, seed: u64) -> Vec<f64> {
         let mut s = seed;
         let mut next = || {
             s = s
@@ -89,10 +139,13 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
-        let a = Mat::from_fn(n, n, |_, _| next());
-        let mut m = &a * a.transpose();
-        for i in 0..n {
-            m[(i, i)] += n as f64;
+        let a: Vec<f64> = (0..n * n).map(|_| next()).collect();
+        let mut m = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                m[i + j * n] = (0..n).map(|k| a[i + k * n] * a[j + k * n]).sum::<f64>()
+                    + if i == j { n as f64 } else { 0.0 };
+            }
         }
         m
     }
@@ -101,37 +154,69 @@ mod tests {
     fn factor_solve_and_inverse_reproduce_the_matrix() {
         for n in 1..=8 {
             let a = spd(n, n as u64 + 3);
-            let mut u = a.clone();
-            chol_upper_in_place(u.as_mut()).unwrap();
-            let recon = u.transpose() * &u;
-            let scale = n as f64 * f64::EPSILON * 64.0;
+            let mut l = a.clone();
+            // Garbage in the (unread) strict upper triangle must not matter.
+            for j in 0..n {
+                for i in 0..j {
+                    l[i + j * n] = f64::NAN;
+                }
+            }
+            chol_lower_packed(&mut l, n).unwrap();
+            let tol = 64.0 * n as f64 * f64::EPSILON;
             for j in 0..n {
                 for i in 0..n {
-                    assert!((recon[(i, j)] - a[(i, j)]).abs() <= scale * a[(j, j)].abs());
-                    if i > j {
-                        assert_eq!(u[(i, j)], 0.0);
+                    let r: f64 = (0..n).map(|k| l[i + k * n] * l[j + k * n]).sum();
+                    assert!(
+                        (r - a[i + j * n]).abs() <= tol * a[j + j * n],
+                        "n={n} [{i},{j}]"
+                    );
+                    if i < j {
+                        assert_eq!(l[i + j * n], 0.0);
                     }
                 }
             }
-            let mut inv = Mat::zeros(n, n);
-            inverse_from_chol_upper_into(u.as_ref(), inv.as_mut());
-            let eye = &a * &inv;
+            let mut inv = vec![0.0; n * n];
+            inverse_from_chol_lower_packed(&l, n, &mut inv);
             for j in 0..n {
                 for i in 0..n {
-                    let e = if i == j { 1.0 } else { 0.0 };
-                    assert!((eye[(i, j)] - e).abs() < 1e-12, "n={n} [{i},{j}]");
+                    let e: f64 = (0..n).map(|k| a[i + k * n] * inv[k + j * n]).sum();
+                    let want = if i == j { 1.0 } else { 0.0 };
+                    assert!((e - want).abs() < 1e-12, "n={n} [{i},{j}]");
+                    assert_eq!(inv[i + j * n], inv[j + i * n]);
                 }
             }
         }
     }
 
     #[test]
-    fn indefinite_matrix_reports_its_pivot() {
-        let mut a = Mat::<f64>::identity(3, 3);
-        a[(2, 2)] = -1.0;
-        assert_eq!(chol_upper_in_place(a.as_mut()), Err(2));
-        let mut nan = Mat::<f64>::identity(2, 2);
-        nan[(0, 0)] = f64::NAN;
-        assert_eq!(chol_upper_in_place(nan.as_mut()), Err(0));
+    fn row_major_solve_matches_the_column_solve() {
+        for n in 1..=7 {
+            let mut l = spd(n, 11 + n as u64);
+            chol_lower_packed(&mut l, n).unwrap();
+            let m = 5;
+            let cols: Vec<f64> = (0..n * m).map(|x| (x as f64 * 0.37).sin()).collect();
+            let mut rows = vec![0.0; n * m];
+            for c in 0..m {
+                for i in 0..n {
+                    rows[i * m + c] = cols[i + c * n];
+                }
+            }
+            let mut cols = cols;
+            solve_chol_lower_packed(&l, n, &mut cols);
+            solve_chol_lower_rows(&l, n, &mut rows, m);
+            for c in 0..m {
+                for i in 0..n {
+                    assert!((rows[i * m + c] - cols[i + c * n]).abs() < 1e-13);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn indefinite_or_nan_matrix_reports_its_pivot() {
+        let mut a = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0];
+        assert_eq!(chol_lower_packed(&mut a, 3), Err(2));
+        let mut nan = vec![f64::NAN, 0.0, 0.0, 1.0];
+        assert_eq!(chol_lower_packed(&mut nan, 2), Err(0));
     }
 }
