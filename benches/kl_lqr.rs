@@ -7,10 +7,12 @@
 //! * `solve_per_step/{fast,reference}` — the per-step update (ε_t = 0.2, η₀ = 1), with the
 //!   default fast search and with the reference's bracket + Adam search.
 //!
-//! Each solve builds its solver inside the timed closure, as an iteration does.
+//! The solves bind the problem to a workspace kept across calls, as an iteration loop does
+//! (`KlLqrWorkspace::bind`, no allocation); `workspace_new` times making a fresh workspace,
+//! the extra cost of a solve that does not keep one.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kl_lqr::{Dual, KlLqrSolver, LqrProblem, StepKlParams, TrajKlParams};
+use kl_lqr::{Dual, KlLqrSolver, KlLqrWorkspace, LqrProblem, StepKlParams, TrajKlParams};
 use pilqr_benches::{cost, dynamics, policy, rng, size_tag, TASK_SIZES};
 
 fn bench_kl_lqr(c: &mut Criterion) {
@@ -39,6 +41,17 @@ fn bench_kl_lqr(c: &mut Criterion) {
             b.iter(|| solver.backward_pass(Dual::PerStep { eta: &eta }).is_ok())
         });
 
+        c.bench_function(&format!("workspace_new/{tag}"), |b| {
+            b.iter(|| KlLqrWorkspace::new(t_len, dx, du))
+        });
+        let mut ws = Some(solver.into_workspace());
+        // Bind, solve, release: what an iteration does with the workspace it keeps.
+        let mut warm = |f: &mut dyn FnMut(&mut KlLqrSolver<'_>) -> usize| {
+            let mut s = ws.take().expect("workspace").bind(problem).expect("sizes");
+            let r = f(&mut s);
+            ws = Some(s.into_workspace());
+            r
+        };
         let mut group = c.benchmark_group("solve");
         group.sample_size(10);
         let traj = TrajKlParams::default();
@@ -52,9 +65,10 @@ fn bench_kl_lqr(c: &mut Criterion) {
         );
         group.bench_function(format!("trajectory/{tag}"), |b| {
             b.iter(|| {
-                KlLqrSolver::new(problem)
-                    .solve_trajectory(1.0, eps_total, &traj)
-                    .map(|s| s.n_backward)
+                warm(&mut |s| {
+                    s.solve_trajectory(1.0, eps_total, &traj)
+                        .map_or(0, |s| s.n_backward)
+                })
             })
         });
         for (name, params) in [
@@ -70,9 +84,10 @@ fn bench_kl_lqr(c: &mut Criterion) {
             );
             group.bench_function(format!("{name}/{tag}"), |b| {
                 b.iter(|| {
-                    KlLqrSolver::new(problem)
-                        .solve_per_step(&eta, &eps, &params)
-                        .map(|s| s.n_backward)
+                    warm(&mut |s| {
+                        s.solve_per_step(&eta, &eps, &params)
+                            .map_or(0, |s| s.n_backward)
+                    })
                 })
             });
         }

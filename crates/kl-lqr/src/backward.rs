@@ -101,6 +101,18 @@ impl Default for PdRetryParams {
     }
 }
 
+impl PdRetryParams {
+    /// Checks that `del0` and `eta_limit` are positive (`eta_limit` may be infinite): a zero
+    /// or negative increment would retry forever or lower η.
+    pub fn validate(&self) -> Result<()> {
+        crate::search::check_positive("pd.del0", self.del0)?;
+        if self.eta_limit.is_nan() || self.eta_limit <= 0.0 {
+            return crate::search::check_positive("pd.eta_limit", self.eta_limit);
+        }
+        Ok(())
+    }
+}
+
 /// Terms of the reference policy p̄ that every pass reuses, packed column-major per step.
 #[derive(Clone, Debug)]
 struct PrevTerms {
@@ -112,6 +124,8 @@ struct PrevTerms {
     pkl_m: Vec<f64>,
     /// `PKLv_t` (`dX+dU` per step).
     pkl_v: Vec<f64>,
+    /// Whether `pkl_m`, `pkl_v` hold the bound problem's terms.
+    pkl_ready: bool,
 }
 
 /// A step whose `M_t` has no Cholesky factor.
@@ -120,27 +134,43 @@ pub(crate) struct NotPd {
     pub(crate) t: usize,
 }
 
-/// Solver state for one [`LqrProblem`]: every buffer of the backward pass, the forward pass and
-/// the KL, allocated once by [`KlLqrSolver::new`]; nothing allocates per time step.
+/// A [`KlLqrWorkspace`] bound to one [`LqrProblem`]: runs backward passes and dual searches.
 ///
 /// Method groups: one pass ([`backward_pass`](Self::backward_pass),
 /// [`policy`](Self::policy)); dual searches ([`solve_trajectory`](Self::solve_trajectory),
-/// [`solve_per_step`](Self::solve_per_step), in their modules).
+/// [`solve_per_step`](Self::solve_per_step), in their modules); reuse
+/// ([`into_workspace`](Self::into_workspace)).
+#[derive(Debug)]
+pub struct KlLqrSolver<'a> {
+    pub(crate) problem: LqrProblem<'a>,
+    /// The policy of the last pass (starts as a copy of p̄).
+    pub(crate) policy: LinGaussPolicy,
+    pub(crate) ws: KlLqrWorkspace,
+}
+
+/// Every buffer of the backward pass, the forward pass and the KL for one `(T, dX, dU)`,
+/// allocated once by [`KlLqrWorkspace::new`] and reused by every problem
+/// [`bind`](KlLqrWorkspace::bind)-ed to it: nothing allocates per time step, and an iteration
+/// loop that keeps its workspace allocates nothing per solve but the returned solution.
 ///
 /// The pass's matrices live in packed column-major buffers (`a[i + j·rows]`) viewed as faer
 /// matrices for the products, so that the element-wise work between products runs on plain
 /// slices.
 #[derive(Debug)]
-pub struct KlLqrSolver<'a> {
-    pub(crate) problem: LqrProblem<'a>,
+pub struct KlLqrWorkspace {
+    t_len: usize,
+    dx: usize,
+    du: usize,
     prev_terms: PrevTerms,
-    /// The policy of the last pass (starts as a copy of p̄).
-    pub(crate) policy: LinGaussPolicy,
+    /// The working policy's storage while unbound (made on the first bind).
+    policy: Option<LinGaussPolicy>,
     /// Forward-pass marginal of `policy` (valid after `forward_new`).
     pub(crate) marginal: TrajDistribution,
     /// Forward-pass marginal of p̄ (valid once `prev_marginal_ready`).
     pub(crate) prev_marginal: TrajDistribution,
     pub(crate) prev_marginal_ready: bool,
+    /// The state marginal a fast per-step sweep linearises about.
+    pub(crate) estimate: TrajDistribution,
     pub(crate) fwd: ForwardWorkspace,
     pub(crate) kl: KlWorkspace,
     pub(crate) kl_per_t: Vec<f64>,
@@ -181,25 +211,19 @@ fn view_mut(buf: &mut [f64], rows: usize, cols: usize) -> MatMut<'_, f64> {
     MatMut::from_column_major_slice_mut(buf, rows, cols)
 }
 
-/// Packs `m` (column-major) onto the end of `out`.
-fn pack(m: MatRef<'_, f64>, out: &mut Vec<f64>) {
-    for j in 0..m.ncols() {
-        out.extend(m.col(j).iter().copied());
-    }
-}
-
-/// `Σ x` with eight independent partial sums (vectorisable). Any non-finite entry makes it
-/// non-finite, as does overflow of the sum itself: the cheap overflow check of a pass.
-fn sum(x: &[f64]) -> f64 {
+/// Whether every entry is finite, branch-free over eight lanes (vectorisable): `0·x` is 0 for
+/// finite `x` and NaN for ±∞ and NaN, so the sum of `0·x` is NaN exactly when one entry is not
+/// finite (and never overflows, unlike a plain sum).
+fn all_finite_slice(x: &[f64]) -> bool {
     let mut acc = [0.0; 8];
     let chunks = x.chunks_exact(8);
-    let tail: f64 = chunks.remainder().iter().sum();
+    let tail: f64 = chunks.remainder().iter().map(|v| 0.0 * v).sum();
     for c in chunks {
         for (a, v) in acc.iter_mut().zip(c) {
-            *a += v;
+            *a += 0.0 * v;
         }
     }
-    acc.iter().sum::<f64>() + tail
+    (acc.iter().sum::<f64>() + tail) == 0.0
 }
 
 /// Copies the strictly lower triangle of the packed `n × n` matrix `a` onto its upper one.
@@ -211,44 +235,31 @@ fn mirror_lower(a: &mut [f64], n: usize) {
     }
 }
 
-impl<'a> KlLqrSolver<'a> {
-    /// Allocates every buffer for `problem` and precomputes p̄'s terms.
-    pub fn new(problem: LqrProblem<'a>) -> Self {
-        let (t_len, dx, du) = (problem.horizon(), problem.dx(), problem.du());
+impl KlLqrWorkspace {
+    /// Allocates every buffer for horizon `t_len`, state dimension `dx`, action dimension `du`.
+    pub fn new(t_len: usize, dx: usize, du: usize) -> Self {
         let n = dx + du;
-        let prev = problem.prev;
-        let mut pk = Vec::with_capacity(t_len * du * dx);
-        let mut pkv = Vec::with_capacity(t_len * du);
-        let mut cost_sym = Vec::with_capacity(t_len * n * n);
-        let mut cost_v = Vec::with_capacity(t_len * n);
-        for t in 0..t_len {
-            pack((prev.precision(t) * prev.gain(t)).as_ref(), &mut pk);
-            pkv.extend((prev.precision(t) * prev.offset(t)).iter().copied());
-            let c = problem.cost.cm(t);
-            pack(
-                Mat::from_fn(n, n, |i, j| 0.5 * (c[(i, j)] + c[(j, i)])).as_ref(),
-                &mut cost_sym,
-            );
-            cost_v.extend(problem.cost.cv(t).iter().copied());
-        }
-        clear_upper_simd_state();
         Self {
-            problem,
+            t_len,
+            dx,
+            du,
             prev_terms: PrevTerms {
-                pk,
-                pkv,
-                pkl_m: Vec::new(),
-                pkl_v: Vec::new(),
+                pk: vec![0.0; t_len * du * dx],
+                pkv: vec![0.0; t_len * du],
+                pkl_m: vec![0.0; t_len * n * n],
+                pkl_v: vec![0.0; t_len * n],
+                pkl_ready: false,
             },
-            policy: prev.clone(),
+            policy: None,
             marginal: TrajDistribution::zeros(t_len, dx, du),
             prev_marginal: TrajDistribution::zeros(t_len, dx, du),
             prev_marginal_ready: false,
+            estimate: TrajDistribution::zeros(t_len, dx, du),
             fwd: ForwardWorkspace::new(dx, du),
             kl: KlWorkspace::new(dx, du),
             kl_per_t: vec![0.0; t_len],
-            cost_sym,
-            cost_v,
+            cost_sym: vec![0.0; t_len * n * n],
+            cost_v: vec![0.0; t_len * n],
             V: vec![0.0; dx * dx],
             v: vec![0.0; dx],
             VFm: Mat::zeros(dx, n),
@@ -262,6 +273,108 @@ impl<'a> KlLqrSolver<'a> {
             W: Mat::zeros(du, dx),
             w: Col::zeros(du),
         }
+    }
+
+    /// `(T, dX, dU)` this workspace was made for.
+    pub fn sizes(&self) -> (usize, usize, usize) {
+        (self.t_len, self.dx, self.du)
+    }
+
+    /// Binds `problem` (same `T`, `dX`, `dU`) to this workspace: copies p̄ into the working
+    /// policy and precomputes p̄'s terms and the symmetrised cost, without allocating.
+    pub fn bind(self, problem: LqrProblem<'_>) -> Result<KlLqrSolver<'_>> {
+        let sizes = (problem.horizon(), problem.dx(), problem.du());
+        if sizes != self.sizes() {
+            return Err(lingauss::LinGaussError::Shape {
+                what: "problem (T, dX, dU) against the workspace".to_owned(),
+                expected: format!("{:?}", self.sizes()),
+                found: format!("{sizes:?}"),
+            }
+            .into());
+        }
+        Ok(self.bind_sized(problem))
+    }
+
+    /// [`bind`](Self::bind) for a problem of this workspace's sizes.
+    fn bind_sized(mut self, problem: LqrProblem<'_>) -> KlLqrSolver<'_> {
+        let (dx, du) = (self.dx, self.du);
+        let n = dx + du;
+        let prev = problem.prev;
+        let policy = match self.policy.take() {
+            Some(mut p) => {
+                for t in 0..self.t_len {
+                    let step = p.step_mut_unchecked(t);
+                    let (mut K, mut k, mut S, mut C, mut P) = (
+                        step.gain,
+                        step.offset,
+                        step.covar,
+                        step.chol,
+                        step.precision,
+                    );
+                    K.copy_from(prev.gain(t));
+                    k.copy_from(prev.offset(t));
+                    S.copy_from(prev.covar(t));
+                    C.copy_from(prev.chol(t));
+                    P.copy_from(prev.precision(t));
+                }
+                p
+            }
+            None => prev.clone(),
+        };
+        for t in 0..self.t_len {
+            let pk = &mut self.prev_terms.pk[t * du * dx..(t + 1) * du * dx];
+            matmul(
+                view_mut(pk, du, dx),
+                Accum::Replace,
+                prev.precision(t),
+                prev.gain(t),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                view_mut(&mut self.prev_terms.pkv[t * du..(t + 1) * du], du, 1),
+                Accum::Replace,
+                prev.precision(t),
+                prev.offset(t).as_mat(),
+                1.0,
+                Par::Seq,
+            );
+            let c = problem.cost.cm(t);
+            let out = &mut self.cost_sym[t * n * n..(t + 1) * n * n];
+            for j in 0..n {
+                for i in 0..n {
+                    // ½a + ½b: no overflow for entries near the float limit.
+                    out[i + j * n] = 0.5 * c[(i, j)] + 0.5 * c[(j, i)];
+                }
+            }
+            let cv = problem.cost.cv(t);
+            for i in 0..n {
+                self.cost_v[t * n + i] = cv[i];
+            }
+        }
+        self.prev_terms.pkl_ready = false;
+        self.prev_marginal_ready = false;
+        KlLqrSolver {
+            problem,
+            policy,
+            ws: self,
+        }
+    }
+}
+
+impl<'a> KlLqrSolver<'a> {
+    /// A solver for `problem` with a workspace of its own
+    /// (`KlLqrWorkspace::new(T, dX, dU).bind(problem)`).
+    pub fn new(problem: LqrProblem<'a>) -> Self {
+        KlLqrWorkspace::new(problem.horizon(), problem.dx(), problem.du()).bind_sized(problem)
+    }
+
+    /// Releases the workspace, to [`bind`](KlLqrWorkspace::bind) the next problem of the same
+    /// sizes without allocating.
+    pub fn into_workspace(self) -> KlLqrWorkspace {
+        let mut ws = self.ws;
+        ws.policy = Some(self.policy);
+        ws
     }
 
     /// The problem this solver was built for.
@@ -315,35 +428,56 @@ impl<'a> KlLqrSolver<'a> {
         Ok(())
     }
 
-    /// Builds `PKLm`, `PKLv` once (trajectory-level passes only).
+    /// Builds `PKLm`, `PKLv` once per bound problem (trajectory-level passes only).
     fn ensure_pkl(&mut self) {
-        if !self.prev_terms.pkl_m.is_empty() {
+        if self.ws.prev_terms.pkl_ready {
             return;
         }
         let (t_len, dx, du) = (self.problem.horizon(), self.problem.dx(), self.problem.du());
         let prev = self.problem.prev;
         let n = dx + du;
-        let mut pkl_m = Vec::with_capacity(t_len * n * n);
-        let mut pkl_v = Vec::with_capacity(t_len * n);
+        let terms = &mut self.ws.prev_terms;
         for t in 0..t_len {
-            let pk = view(&self.prev_terms.pk[t * du * dx..(t + 1) * du * dx], du, dx);
-            let pkv = &self.prev_terms.pkv[t * du..(t + 1) * du];
-            let ktpk = prev.gain(t).transpose() * pk;
+            let pk = &terms.pk[t * du * dx..(t + 1) * du * dx];
+            let pkv = &terms.pkv[t * du..(t + 1) * du];
+            let m = &mut terms.pkl_m[t * n * n..(t + 1) * n * n];
+            // K̄ᵀ (P̄ K̄) into the state block, then the action blocks.
+            matmul(
+                view_mut(m, n, n).submatrix_mut(0, 0, dx, dx),
+                Accum::Replace,
+                prev.gain(t).transpose(),
+                view(pk, du, dx),
+                1.0,
+                Par::Seq,
+            );
+            clear_upper_simd_state();
             let P = prev.precision(t);
-            let m = Mat::from_fn(n, n, |i, j| match (i < dx, j < dx) {
-                (true, true) => ktpk[(i, j)],
-                (false, true) => -pk[(i - dx, j)],
-                (true, false) => -pk[(j - dx, i)],
-                (false, false) => P[(i - dx, j - dx)],
-            });
-            pack(m.as_ref(), &mut pkl_m);
-            let ktpkv = prev.gain(t).transpose() * view(pkv, du, 1);
-            pkl_v.extend(ktpkv.col(0).iter().copied());
-            pkl_v.extend(pkv.iter().map(|x| -x));
+            for j in 0..dx {
+                for i in 0..du {
+                    m[dx + i + j * n] = -pk[i + j * du];
+                    m[j + (dx + i) * n] = -pk[i + j * du];
+                }
+            }
+            for j in 0..du {
+                for i in 0..du {
+                    m[dx + i + (dx + j) * n] = P[(i, j)];
+                }
+            }
+            let v = &mut terms.pkl_v[t * n..(t + 1) * n];
+            matmul(
+                view_mut(&mut v[..dx], dx, 1),
+                Accum::Replace,
+                prev.gain(t).transpose(),
+                view(pkv, du, 1),
+                1.0,
+                Par::Seq,
+            );
+            for i in 0..du {
+                v[dx + i] = -pkv[i];
+            }
         }
         clear_upper_simd_state();
-        self.prev_terms.pkl_m = pkl_m;
-        self.prev_terms.pkl_v = pkl_v;
+        terms.pkl_ready = true;
     }
 
     /// Runs steps `from_t, from_t−1, …, 0`. For `from_t < T−1` the value buffers must hold
@@ -374,7 +508,7 @@ impl<'a> KlLqrSolver<'a> {
             return Ok(Err(NotPd { t }));
         }
         self.value_update(t, dual);
-        if !(sum(&self.V) + sum(&self.v)).is_finite() {
+        if !(all_finite_slice(&self.ws.V) && all_finite_slice(&self.ws.v)) {
             return Err(KlLqrError::NonFinite {
                 what: "value function V, v",
                 t,
@@ -389,65 +523,68 @@ impl<'a> KlLqrSolver<'a> {
 
     /// Resets the value buffers to `V_T = 0`, `v_T = 0` (before a hand-driven sweep).
     pub(crate) fn reset_value(&mut self) {
-        self.V.fill(0.0);
-        self.v.fill(0.0);
+        self.ws.V.fill(0.0);
+        self.ws.v.fill(0.0);
     }
 
-    /// `Q_t`, `q_t` into `self.Q` (lower triangle only), `self.q` from the value buffers
+    /// `Q_t`, `q_t` into `self.ws.Q` (lower triangle only), `self.ws.q` from the value buffers
     /// (`V_{t+1}`, `v_{t+1}`).
     pub(crate) fn q_function(&mut self, t: usize, dual: Dual<'_>) {
         let par = Par::Seq;
         let (t_len, dx) = (self.problem.horizon(), self.problem.dx());
-        let n = self.q.len();
-        let cm = &self.cost_sym[t * n * n..(t + 1) * n * n];
-        let cv = &self.cost_v[t * n..(t + 1) * n];
+        let n = self.ws.q.len();
+        let cm = &self.ws.cost_sym[t * n * n..(t + 1) * n * n];
+        let cv = &self.ws.cost_v[t * n..(t + 1) * n];
         match dual {
             Dual::Trajectory { eta, max_ent } => {
                 let a = 1.0 / (eta + max_ent);
                 let b = eta / (eta + max_ent);
-                let pm = &self.prev_terms.pkl_m[t * n * n..(t + 1) * n * n];
-                let pv = &self.prev_terms.pkl_v[t * n..(t + 1) * n];
+                let pm = &self.ws.prev_terms.pkl_m[t * n * n..(t + 1) * n * n];
+                let pv = &self.ws.prev_terms.pkl_v[t * n..(t + 1) * n];
                 // Lower triangle only: column j from row j down.
                 for j in 0..n {
                     let r = j * n + j..(j + 1) * n;
-                    for ((q, c), p) in self.Q[r.clone()].iter_mut().zip(&cm[r.clone()]).zip(&pm[r])
+                    for ((q, c), p) in self.ws.Q[r.clone()]
+                        .iter_mut()
+                        .zip(&cm[r.clone()])
+                        .zip(&pm[r])
                     {
                         *q = a * c + b * p;
                     }
                 }
-                for ((q, c), p) in self.q.iter_mut().zip(cv).zip(pv) {
+                for ((q, c), p) in self.ws.q.iter_mut().zip(cv).zip(pv) {
                     *q = a * c + b * p;
                 }
             }
             Dual::PerStep { .. } => {
                 for j in 0..n {
                     let r = j * n + j..(j + 1) * n;
-                    self.Q[r.clone()].copy_from_slice(&cm[r]);
+                    self.ws.Q[r.clone()].copy_from_slice(&cm[r]);
                 }
-                self.q.copy_from_slice(cv);
+                self.ws.q.copy_from_slice(cv);
             }
         }
         if t + 1 < t_len {
             let Fm = self.problem.dynamics.fm(t);
             let fv = self.problem.dynamics.fv(t);
-            let V = view(&self.V, dx, dx);
+            let V = view(&self.ws.V, dx, dx);
             // V Fm (dX × n), then the lower triangle of Fmᵀ (V Fm).
-            matmul(self.VFm.as_mut(), Accum::Replace, V, Fm, 1.0, par);
+            matmul(self.ws.VFm.as_mut(), Accum::Replace, V, Fm, 1.0, par);
             tri::matmul(
-                view_mut(&mut self.Q, n, n),
+                view_mut(&mut self.ws.Q, n, n),
                 BlockStructure::TriangularLower,
                 Accum::Add,
                 Fm.transpose(),
                 BlockStructure::Rectangular,
-                self.VFm.as_ref(),
+                self.ws.VFm.as_ref(),
                 BlockStructure::Rectangular,
                 1.0,
                 par,
             );
             // v + V fv, then q += Fmᵀ (v + V fv).
-            self.Vfv.copy_from_slice(&self.v);
+            self.ws.Vfv.copy_from_slice(&self.ws.v);
             matmul(
-                view_mut(&mut self.Vfv, dx, 1),
+                view_mut(&mut self.ws.Vfv, dx, 1),
                 Accum::Add,
                 V,
                 fv.as_mat(),
@@ -455,10 +592,10 @@ impl<'a> KlLqrSolver<'a> {
                 par,
             );
             matmul(
-                view_mut(&mut self.q, n, 1),
+                view_mut(&mut self.ws.q, n, 1),
                 Accum::Add,
                 Fm.transpose(),
-                view(&self.Vfv, dx, 1),
+                view(&self.ws.Vfv, dx, 1),
                 1.0,
                 par,
             );
@@ -466,7 +603,7 @@ impl<'a> KlLqrSolver<'a> {
         clear_upper_simd_state();
     }
 
-    /// The policy at step `t` from `self.Q`, `self.q` (module docs); writes step `t` of
+    /// The policy at step `t` from `self.ws.Q`, `self.ws.q` (module docs); writes step `t` of
     /// `self.policy`. Fails when `M_t` or `Σ_t` has no Cholesky factor.
     pub(crate) fn policy_step(&mut self, t: usize, dual: Dual<'_>) -> core::result::Result<(), ()> {
         let (dx, du) = (self.problem.dx(), self.problem.du());
@@ -477,41 +614,41 @@ impl<'a> KlLqrSolver<'a> {
         };
         // M_t = r Q_uu (+ P̄), and the row-major [G g] = r [Q_ux q_u] (− [P̄K̄ P̄k̄]), from the
         // lower triangle of Q.
-        let Q = &self.Q;
+        let Q = &self.ws.Q;
         for j in 0..du {
             for i in j..du {
                 let quu = Q[dx + i + (dx + j) * n];
-                self.quu_buf[i + j * du] = quu;
-                self.quu_buf[j + i * du] = quu;
-                self.m_buf[i + j * du] = r * quu;
-                self.m_buf[j + i * du] = r * quu;
+                self.ws.quu_buf[i + j * du] = quu;
+                self.ws.quu_buf[j + i * du] = quu;
+                self.ws.m_buf[i + j * du] = r * quu;
+                self.ws.m_buf[j + i * du] = r * quu;
             }
         }
         for j in 0..dx {
             let qc = &Q[j * n + dx..(j + 1) * n];
             for i in 0..du {
-                self.rhs_buf[i * m + j] = r * qc[i];
+                self.ws.rhs_buf[i * m + j] = r * qc[i];
             }
         }
         for i in 0..du {
-            self.rhs_buf[i * m + dx] = r * self.q[dx + i];
+            self.ws.rhs_buf[i * m + dx] = r * self.ws.q[dx + i];
         }
         if shift {
             let P = self.problem.prev.precision(t);
             for j in 0..du {
                 for i in 0..du {
-                    self.m_buf[i + j * du] += P[(i, j)];
+                    self.ws.m_buf[i + j * du] += P[(i, j)];
                 }
             }
-            let pk = &self.prev_terms.pk[t * du * dx..(t + 1) * du * dx];
-            let pkv = &self.prev_terms.pkv[t * du..(t + 1) * du];
+            let pk = &self.ws.prev_terms.pk[t * du * dx..(t + 1) * du * dx];
+            let pkv = &self.ws.prev_terms.pkv[t * du..(t + 1) * du];
             for j in 0..dx {
                 for i in 0..du {
-                    self.rhs_buf[i * m + j] -= pk[i + j * du];
+                    self.ws.rhs_buf[i * m + j] -= pk[i + j * du];
                 }
             }
             for i in 0..du {
-                self.rhs_buf[i * m + dx] -= pkv[i];
+                self.ws.rhs_buf[i * m + dx] -= pkv[i];
             }
         }
         let step = self.policy.step_mut_unchecked(t);
@@ -522,38 +659,38 @@ impl<'a> KlLqrSolver<'a> {
             step.chol,
             step.precision,
         );
-        precision.copy_from(view(&self.m_buf, du, du));
-        chol_lower_packed(&mut self.m_buf, du).map_err(|_| ())?;
-        solve_chol_lower_rows(&self.m_buf, du, &mut self.rhs_buf, m);
-        if !self.rhs_buf.iter().sum::<f64>().is_finite() {
+        precision.copy_from(view(&self.ws.m_buf, du, du));
+        chol_lower_packed(&mut self.ws.m_buf, du).map_err(|_| ())?;
+        solve_chol_lower_rows(&self.ws.m_buf, du, &mut self.ws.rhs_buf, m);
+        if !all_finite_slice(&self.ws.rhs_buf) {
             return Err(());
         }
-        let sol = MatRef::from_row_major_slice(&self.rhs_buf, du, m);
+        let sol = MatRef::from_row_major_slice(&self.ws.rhs_buf, du, m);
         zip!(gain.as_mut(), sol.submatrix(0, 0, du, dx)).for_each(|unzip!(g, s)| *g = -*s);
         zip!(offset.as_mut(), sol.col(dx)).for_each(|unzip!(o, s)| *o = -*s);
-        inverse_from_chol_lower_packed(&self.m_buf, du, &mut self.s_buf);
-        covar.copy_from(view(&self.s_buf, du, du));
-        chol_lower_packed(&mut self.s_buf, du).map_err(|_| ())?;
-        chol.copy_from(view(&self.s_buf, du, du).transpose());
+        inverse_from_chol_lower_packed(&self.ws.m_buf, du, &mut self.ws.s_buf);
+        covar.copy_from(view(&self.ws.s_buf, du, du));
+        chol_lower_packed(&mut self.ws.s_buf, du).map_err(|_| ())?;
+        chol.copy_from(view(&self.ws.s_buf, du, du).transpose());
         Ok(())
     }
 
-    /// `V_t`, `v_t` into the value buffers from `self.Q`, `self.q` and step `t` of the policy;
+    /// `V_t`, `v_t` into the value buffers from `self.ws.Q`, `self.ws.q` and step `t` of the policy;
     /// `V_t` is built on its lower triangle and mirrored (exactly symmetric).
     fn value_update(&mut self, t: usize, dual: Dual<'_>) {
         let par = Par::Seq;
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let n = dx + du;
         for j in 0..dx {
-            self.V[j * dx + j..(j + 1) * dx].copy_from_slice(&self.Q[j * n + j..j * n + dx]);
+            self.ws.V[j * dx + j..(j + 1) * dx].copy_from_slice(&self.ws.Q[j * n + j..j * n + dx]);
         }
-        self.v.copy_from_slice(&self.q[..dx]);
-        let Q = view(&self.Q, n, n);
+        self.ws.v.copy_from_slice(&self.ws.q[..dx]);
+        let Q = view(&self.ws.Q, n, n);
         let Qux = Q.submatrix(dx, 0, du, dx);
         let Qxu = Qux.transpose();
         let K = self.policy.gain(t);
         let k = self.policy.offset(t);
-        let mut V = view_mut(&mut self.V, dx, dx);
+        let mut V = view_mut(&mut self.ws.V, dx, dx);
         let mut lower = |lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>| {
             tri::matmul(
                 V.as_mut(),
@@ -567,7 +704,7 @@ impl<'a> KlLqrSolver<'a> {
                 par,
             )
         };
-        let mut v = view_mut(&mut self.v, dx, 1);
+        let mut v = view_mut(&mut self.ws.v, dx, 1);
         match dual {
             Dual::Trajectory { .. } => {
                 // V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
@@ -575,15 +712,15 @@ impl<'a> KlLqrSolver<'a> {
             }
             Dual::PerStep { .. } => {
                 // W = Q_ux + Q_uu K; V = Q_xx + Kᵀ W + Q_xu K.
-                let Quu = view(&self.quu_buf, du, du);
-                self.W.copy_from(Qux);
-                matmul(self.W.as_mut(), Accum::Add, Quu, K, 1.0, par);
-                lower(K.transpose(), self.W.as_ref());
+                let Quu = view(&self.ws.quu_buf, du, du);
+                self.ws.W.copy_from(Qux);
+                matmul(self.ws.W.as_mut(), Accum::Add, Quu, K, 1.0, par);
+                lower(K.transpose(), self.ws.W.as_ref());
                 lower(Qxu, K);
                 // w = q_u + Q_uu k; v = q_x + Kᵀ w + Q_xu k.
-                self.w.copy_from(view(&self.q[dx..], du, 1).col(0));
+                self.ws.w.copy_from(view(&self.ws.q[dx..], du, 1).col(0));
                 matmul(
-                    self.w.as_mut().as_mat_mut(),
+                    self.ws.w.as_mut().as_mat_mut(),
                     Accum::Add,
                     Quu,
                     k.as_mat(),
@@ -594,7 +731,7 @@ impl<'a> KlLqrSolver<'a> {
                     v.as_mut(),
                     Accum::Add,
                     K.transpose(),
-                    self.w.as_ref().as_mat(),
+                    self.ws.w.as_ref().as_mat(),
                     1.0,
                     par,
                 );
@@ -602,14 +739,14 @@ impl<'a> KlLqrSolver<'a> {
         }
         matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, par);
         clear_upper_simd_state();
-        mirror_lower(&mut self.V, dx);
+        mirror_lower(&mut self.ws.V, dx);
     }
 
     /// The error for a step whose `M_t` stays indefinite at the η of `dual`.
     pub(crate) fn not_pd_error(&self, t: usize, dual: Dual<'_>, eta_limit: f64) -> KlLqrError {
         // Rebuild M_t from Q_t (the failed factorisation overwrote M) for its smallest eigenvalue.
         let (dx, du) = (self.problem.dx(), self.problem.du());
-        let Q = view(&self.Q, dx + du, dx + du);
+        let Q = view(&self.ws.Q, dx + du, dx + du);
         let (m, eta) = match dual {
             Dual::Trajectory { eta, .. } => (
                 Mat::from_fn(du, du, |i, j| Q[(dx + i.max(j), dx + i.min(j))]),

@@ -61,7 +61,7 @@ mod search;
 pub mod solution;
 pub mod traj;
 
-pub use backward::{Dual, KlLqrSolver, PdRetry, PdRetryParams, PdT0};
+pub use backward::{Dual, KlLqrSolver, KlLqrWorkspace, PdRetry, PdRetryParams, PdT0};
 pub use error::{KlLqrError, Result};
 pub use per_step::{AdamParams, StepKlParams, StepSearch};
 pub use problem::LqrProblem;

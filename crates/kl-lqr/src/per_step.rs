@@ -29,7 +29,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use lingauss::{traj_distr_kl_alt_step, TrajDistribution};
+use lingauss::{traj_distr_kl_alt_in_place, traj_distr_kl_alt_step, TrajDistribution};
 
 use crate::backward::{Dual, KlLqrSolver, NotPd, PdRetryParams};
 use crate::error::Result;
@@ -85,7 +85,9 @@ pub struct StepKlParams {
     pub max_eta: f64,
     /// Converged when `|KL_t − ε_t| < tolerance·ε_t` for all `t` (0.1).
     pub tolerance: f64,
-    /// Positive-definiteness retries.
+    /// Positive-definiteness retries of the reference search's passes. The fast search needs
+    /// none: a step whose `M_t` is not positive definite at a trial `η_t` counts as "η_t too
+    /// small" inside that step's root bracket (its `del0`, `eta_limit` are still validated).
     pub pd: PdRetryParams,
     /// Record one [`TraceEntry`] per backward pass (default false).
     pub record_trace: bool,
@@ -158,6 +160,7 @@ impl KlLqrSolver<'_> {
         }
         check_positive("min_eta", params.min_eta)?;
         check_positive("max_eta", params.max_eta)?;
+        params.pd.validate()?;
         match params.search {
             StepSearch::Reference => self.per_step_reference(eta_init, epsilon, params),
             StepSearch::Fast => self.per_step_fast(eta_init, epsilon, params),
@@ -191,7 +194,7 @@ impl KlLqrSolver<'_> {
             base.copy_from_slice(eta);
             s.backward_step_retry(eta, &base, &mut del, &params.pd, counts)?;
             s.constrained_kl(params.use_prev_distr)?;
-            kl.copy_from_slice(&s.kl_per_t);
+            kl.copy_from_slice(&s.ws.kl_per_t);
             if params.record_trace {
                 trace.push(TraceEntry {
                     eta_in,
@@ -275,38 +278,68 @@ impl KlLqrSolver<'_> {
             .map(|e| e.max(params.min_eta).min(params.max_eta))
             .collect();
         self.ensure_prev_marginal()?;
-        let mut estimate = self.prev_marginal.clone();
+        // The sweeps read a marginal while writing the solver: take the two marginal buffers
+        // out of the workspace for the loop, and put them back whatever happens.
+        let prev_m =
+            std::mem::replace(&mut self.ws.prev_marginal, TrajDistribution::zeros(0, 0, 0));
+        let mut estimate =
+            std::mem::replace(&mut self.ws.estimate, TrajDistribution::zeros(0, 0, 0));
         let mut kl = vec![f64::INFINITY; t_len];
         let mut converged = false;
-        for _ in 0..params.max_sweeps.max(1) {
-            let eta_in = eta.clone();
-            self.sweep(&mut eta, epsilon, &estimate, params, &mut counts)?;
-            counts.n_sweeps += 1;
-            counts.n_backward += 1;
-            self.constrained_kl(params.use_prev_distr)?;
-            kl.copy_from_slice(&self.kl_per_t);
-            if params.record_trace {
-                trace.push(TraceEntry {
-                    eta_in,
-                    eta_after_pd_fix: eta.clone(),
-                    kl: kl.clone(),
+        let mut fresh = false;
+        let run = (|| -> Result<()> {
+            for sweep in 0..params.max_sweeps.max(1) {
+                let eta_in = eta.clone();
+                let m = if sweep == 0 || params.use_prev_distr {
+                    &prev_m
+                } else {
+                    &estimate
+                };
+                self.sweep(&mut eta, epsilon, m, params, &mut counts)?;
+                counts.n_sweeps += 1;
+                counts.n_backward += 1;
+                let m = if params.use_prev_distr {
+                    &prev_m
+                } else {
+                    self.forward_new()?;
+                    fresh = true;
+                    &self.ws.marginal
+                };
+                traj_distr_kl_alt_in_place(
+                    m,
+                    &self.policy,
+                    self.problem.prev,
+                    &mut kl,
+                    &mut self.ws.kl,
+                )?;
+                if params.record_trace {
+                    trace.push(TraceEntry {
+                        eta_in,
+                        eta_after_pd_fix: eta.clone(),
+                        kl: kl.clone(),
+                    });
+                }
+                converged = (0..t_len).all(|t| {
+                    (kl[t] - epsilon[t]).abs() < params.tolerance * epsilon[t]
+                        || (eta[t] <= params.min_eta && kl[t] < epsilon[t])
                 });
+                if converged {
+                    break;
+                }
+                if !params.use_prev_distr {
+                    // The next sweep linearises the constraint about this policy's marginal.
+                    std::mem::swap(&mut estimate, &mut self.ws.marginal);
+                    fresh = false;
+                }
             }
-            converged = (0..t_len).all(|t| {
-                (kl[t] - epsilon[t]).abs() < params.tolerance * epsilon[t]
-                    || (eta[t] <= params.min_eta && kl[t] < epsilon[t])
-            });
-            if converged {
-                break;
-            }
-            if !params.use_prev_distr {
-                // The next sweep linearises the constraint about this policy's marginal.
-                std::mem::swap(&mut estimate, &mut self.marginal);
-            }
-        }
+            Ok(())
+        })();
+        self.ws.prev_marginal = prev_m;
+        self.ws.estimate = estimate;
+        run?;
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
         let kl_too_high = mean(&kl) > mean(epsilon) && !converged;
-        let fin = self.finish(false)?;
+        let fin = self.finish(fresh)?;
         Ok(solution(
             self,
             eta.clone(),
@@ -362,7 +395,7 @@ impl KlLqrSolver<'_> {
             estimate.sigma_x(t),
             &self.policy,
             self.problem.prev,
-            &mut self.kl,
+            &mut self.ws.kl,
         )
     }
 
@@ -382,8 +415,16 @@ impl KlLqrSolver<'_> {
         let (u_min, u_max) = (params.min_eta.ln(), params.max_eta.ln());
         let tol = params.root_tolerance * eps;
         let start = counts.n_step_evaluations;
+        // exp(ln η) is not η to the last bit: the bounds themselves are used exactly.
         let kl_at = |s: &mut Self, eta: &mut [f64], counts: &mut Counts, u: f64| {
-            s.step_kl_at(t, eta, u.exp(), estimate, counts)
+            let e = if u <= u_min {
+                params.min_eta
+            } else if u >= u_max {
+                params.max_eta
+            } else {
+                u.exp().max(params.min_eta).min(params.max_eta)
+            };
+            s.step_kl_at(t, eta, e, estimate, counts)
         };
         let mut u = eta[t].ln();
         let mut k = kl_at(self, eta, counts, u);

@@ -1,10 +1,7 @@
 //! Pieces shared by the dual searches: backward passes with the positive-definiteness retry,
 //! the constrained KL, and the final diagnostics.
 
-use lingauss::{
-    estimate_cost, forward_in_place, traj_distr_kl_alt_in_place, traj_distr_kl_in_place,
-    LinGaussError,
-};
+use lingauss::{estimate_cost, forward_in_place, traj_distr_kl_alt_in_place, LinGaussError};
 
 use crate::backward::{Dual, KlLqrSolver, NotPd, PdRetry, PdRetryParams, PdT0};
 use crate::error::{KlLqrError, Result};
@@ -117,66 +114,68 @@ impl KlLqrSolver<'_> {
 
     /// p̄'s forward-pass marginal, computed on first use.
     pub(crate) fn ensure_prev_marginal(&mut self) -> Result<()> {
-        if !self.prev_marginal_ready {
+        if !self.ws.prev_marginal_ready {
             let p = self.problem;
-            forward_in_place(p.prev, p.dynamics, &mut self.prev_marginal, &mut self.fwd)?;
-            self.prev_marginal_ready = true;
+            forward_in_place(
+                p.prev,
+                p.dynamics,
+                &mut self.ws.prev_marginal,
+                &mut self.ws.fwd,
+            )?;
+            self.ws.prev_marginal_ready = true;
         }
         Ok(())
     }
 
-    /// The forward pass of the current policy into `self.marginal`.
+    /// The forward pass of the current policy into `self.ws.marginal`.
     pub(crate) fn forward_new(&mut self) -> Result<()> {
         forward_in_place(
             &self.policy,
             self.problem.dynamics,
-            &mut self.marginal,
-            &mut self.fwd,
+            &mut self.ws.marginal,
+            &mut self.ws.fwd,
         )?;
         Ok(())
     }
 
-    /// The KL the search constrains, per step into `self.kl_per_t`; returns the total. Under
-    /// the new marginal (`traj_distr_kl`, after a forward pass) or, with `use_prev_distr`,
-    /// under p̄'s (`traj_distr_kl_alt`).
+    /// The KL the search constrains, per step into `self.ws.kl_per_t`; returns the total: under
+    /// the new policy's state marginal (after a forward pass) or, with `use_prev_distr`, under
+    /// p̄'s. Both use the closed form of `traj_distr_kl_alt`, which under the new marginal is the
+    /// reference's `traj_distr_kl` (the same expectation, REFERENCE.md §3) at a fraction of the
+    /// cost: it never forms the `(dX+dU)²` quadratic forms.
     pub(crate) fn constrained_kl(&mut self, use_prev_distr: bool) -> Result<f64> {
         let prev = self.problem.prev;
-        if use_prev_distr {
+        let marginal = if use_prev_distr {
             self.ensure_prev_marginal()?;
-            Ok(traj_distr_kl_alt_in_place(
-                &self.prev_marginal,
-                &self.policy,
-                prev,
-                &mut self.kl_per_t,
-                &mut self.kl,
-            )?)
+            &self.ws.prev_marginal
         } else {
             self.forward_new()?;
-            Ok(traj_distr_kl_in_place(
-                &self.marginal,
-                &self.policy,
-                prev,
-                &mut self.kl_per_t,
-                &mut self.kl,
-            )?)
-        }
+            &self.ws.marginal
+        };
+        Ok(traj_distr_kl_alt_in_place(
+            marginal,
+            &self.policy,
+            prev,
+            &mut self.ws.kl_per_t,
+            &mut self.ws.kl,
+        )?)
     }
 
     /// KL under the new marginal and the Laplace cost of the current policy. `marginal_fresh`
-    /// says whether `self.marginal` already holds its forward pass.
+    /// says whether `self.ws.marginal` already holds its forward pass.
     pub(crate) fn finish(&mut self, marginal_fresh: bool) -> Result<Finish> {
         if !marginal_fresh {
             self.forward_new()?;
         }
         let mut kl_per_t = vec![0.0; self.problem.horizon()];
-        let kl_total = traj_distr_kl_in_place(
-            &self.marginal,
+        let kl_total = traj_distr_kl_alt_in_place(
+            &self.ws.marginal,
             &self.policy,
             self.problem.prev,
             &mut kl_per_t,
-            &mut self.kl,
+            &mut self.ws.kl,
         )?;
-        let predicted_cost_per_t = estimate_cost(&self.marginal, self.problem.cost)?;
+        let predicted_cost_per_t = estimate_cost(&self.ws.marginal, self.problem.cost)?;
         let predicted_cost = predicted_cost_per_t.iter().sum();
         Ok(Finish {
             kl_per_t,

@@ -77,6 +77,7 @@ impl KlLqrSolver<'_> {
         check_positive("epsilon", epsilon)?;
         check_positive("max_eta", params.max_eta)?;
         check_positive("min_eta", params.min_eta)?;
+        params.pd.validate()?;
         if !(params.max_ent >= 0.0 && params.max_ent.is_finite()) {
             check_positive("max_ent", params.max_ent)?;
         }
