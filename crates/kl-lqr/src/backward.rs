@@ -339,12 +339,15 @@ impl KlLqrWorkspace {
                 1.0,
                 Par::Seq,
             );
-            let c = problem.cost.cm(t);
+            // ½(C + Cᵀ) as ½a + ½b (no overflow near the float limit), through the packed
+            // buffer: copy C, then average each pair.
             let out = &mut self.cost_sym[t * n * n..(t + 1) * n * n];
+            view_mut(out, n, n).copy_from(problem.cost.cm(t));
             for j in 0..n {
-                for i in 0..n {
-                    // ½a + ½b: no overflow for entries near the float limit.
-                    out[i + j * n] = 0.5 * c[(i, j)] + 0.5 * c[(j, i)];
+                for i in j + 1..n {
+                    let s = 0.5 * out[i + j * n] + 0.5 * out[j + i * n];
+                    out[i + j * n] = s;
+                    out[j + i * n] = s;
                 }
             }
             let cv = problem.cost.cv(t);

@@ -339,6 +339,9 @@ impl KlLqrSolver<'_> {
         run?;
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
         let kl_too_high = mean(&kl) > mean(epsilon) && !converged;
+        if fresh {
+            self.ws.kl_per_t.copy_from_slice(&kl);
+        }
         let fin = self.finish(fresh)?;
         Ok(solution(
             self,

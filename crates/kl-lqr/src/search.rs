@@ -161,20 +161,22 @@ impl KlLqrSolver<'_> {
         )?)
     }
 
-    /// KL under the new marginal and the Laplace cost of the current policy. `marginal_fresh`
-    /// says whether `self.ws.marginal` already holds its forward pass.
-    pub(crate) fn finish(&mut self, marginal_fresh: bool) -> Result<Finish> {
-        if !marginal_fresh {
+    /// KL under the new marginal and the Laplace cost of the current policy. `fresh` says
+    /// whether `self.ws.marginal` and `self.ws.kl_per_t` already hold its forward pass and its
+    /// KL under it (as after a search under the new marginal).
+    pub(crate) fn finish(&mut self, fresh: bool) -> Result<Finish> {
+        if !fresh {
             self.forward_new()?;
+            traj_distr_kl_alt_in_place(
+                &self.ws.marginal,
+                &self.policy,
+                self.problem.prev,
+                &mut self.ws.kl_per_t,
+                &mut self.ws.kl,
+            )?;
         }
-        let mut kl_per_t = vec![0.0; self.problem.horizon()];
-        let kl_total = traj_distr_kl_alt_in_place(
-            &self.ws.marginal,
-            &self.policy,
-            self.problem.prev,
-            &mut kl_per_t,
-            &mut self.ws.kl,
-        )?;
+        let kl_per_t = self.ws.kl_per_t.clone();
+        let kl_total = kl_per_t.iter().sum();
         let predicted_cost_per_t = estimate_cost(&self.ws.marginal, self.problem.cost)?;
         let predicted_cost = predicted_cost_per_t.iter().sum();
         Ok(Finish {

@@ -241,7 +241,10 @@ pub fn forward_in_place(
             let sxx = sxx.rb();
             matmul(sxu.rb_mut(), Accum::Replace, sxx, K.transpose(), 1.0, par);
             let (mut sux, mut suu) = bot.split_at_col_mut(dx);
-            matmul(sux.rb_mut(), Accum::Replace, K, sxx, 1.0, par);
+            // K Σxx = (Σxx Kᵀ)ᵀ: a copy instead of a product. (faer takes a slow path for this
+            // product when dU < 8 and the destination starts at row dX not a multiple of the
+            // SIMD width: 36 µs per step at dX = 38, dU = 6.)
+            sux.copy_from(sxu.rb().transpose());
             suu.copy_from(policy.covar(t));
             matmul(suu.rb_mut(), Accum::Add, K, sxu.rb(), 1.0, par);
         }
