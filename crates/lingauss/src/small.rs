@@ -161,7 +161,7 @@ mod tests {
                     l[i + j * n] = f64::NAN;
                 }
             }
-            chol_lower_packed(&mut l, n).unwrap();
+            chol_lower_packed(&mut l, n).unwrap(); // ok: unit test
             let tol = 64.0 * n as f64 * f64::EPSILON;
             for j in 0..n {
                 for i in 0..n {
@@ -192,7 +192,7 @@ mod tests {
     fn row_major_solve_matches_the_column_solve() {
         for n in 1..=7 {
             let mut l = spd(n, 11 + n as u64);
-            chol_lower_packed(&mut l, n).unwrap();
+            chol_lower_packed(&mut l, n).unwrap(); // ok: unit test
             let m = 5;
             let cols: Vec<f64> = (0..n * m).map(|x| (x as f64 * 0.37).sin()).collect();
             let mut rows = vec![0.0; n * m];
