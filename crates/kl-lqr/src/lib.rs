@@ -27,16 +27,18 @@
 //! [`lingauss::traj_distr_kl_alt`] under `p̄`'s, `use_prev_distr`).
 //!
 //! ## Use
-//! Build an [`LqrProblem`] (checks that shapes agree), then a [`KlLqrSolver`] (allocates every
-//! buffer once), and call [`KlLqrSolver::solve_trajectory`] or
-//! [`KlLqrSolver::solve_per_step`]. Each returns a [`KlLqrSolution`]: the policy, `η`
-//! (the warm start for the next iteration) and the `η` of the returned policy, the KL per step
-//! and in total, backward-pass counts, whether the constraint was met, and the expected cost
-//! under the fitted model. [`KlLqrSolver::backward_pass`] runs one pass for a given `η`.
+//! Build an [`LqrProblem`] (checks that shapes agree), bind it to a [`KlLqrWorkspace`] (every
+//! buffer for one `(T, dX, dU)`, made once and reused across iterations through
+//! [`KlLqrSolver::into_workspace`]) or make a [`KlLqrSolver::new`] with a workspace of its own,
+//! and call [`KlLqrSolver::solve_trajectory`] or [`KlLqrSolver::solve_per_step`]. Each
+//! returns a [`KlLqrSolution`]: the policy, `η` (the warm start for the next iteration) and the
+//! `η` of the returned policy, the KL per step and in total, backward-pass counts, whether the
+//! constraint was met, and the expected cost under the fitted model. [`KlLqrSolver::backward_pass`] runs one pass for a given `η`.
 //!
 //! ## Robustness
-//! Whenever `M_t` is not positive definite the searches raise `η` (at that step) by `δ`,
-//! doubling from `del0` ([`PdRetryParams`]); as `η → ∞`, `M_t` tends to `Σ̄⁻¹` (per step) or
+//! Whenever `M_t` is not positive definite the reference searches raise `η` (at that step) by
+//! `δ`, doubling from `del0` ([`PdRetryParams`]), and the fast per-step search moves that step's
+//! root bracket up; as `η → ∞`, `M_t` tends to `Σ̄⁻¹` (per step) or
 //! `Σ̄⁻¹`-dominated (trajectory level), which is positive definite. Past `eta_limit` the solve
 //! fails with [`KlLqrError::NoPositiveDefiniteSolution`] naming the step and the smallest
 //! eigenvalue; overflow gives [`KlLqrError::NonFinite`]. No NaN policy is ever returned.

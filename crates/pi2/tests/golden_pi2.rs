@@ -1,0 +1,202 @@
+//! Conformance with the reference's PI² (`pi2_*.json`; REFERENCE.md §6, §13 rows 15, 21).
+//! Tolerances from golden/README.md: with the stored temperatures (fixed-η variants, and the
+//! dual variants rerun at their `eta_used`) 1e-6; with our own exact dual root, the weights' KL
+//! meets ε within 1e-4 and η, the policy and the weights agree to 1e-4 relative.
+
+use golden::{assert_close, get, Value};
+use lingauss::{LinGaussPolicy, TrajectorySamples};
+use pi2::{pi2_update, ControlSource, CovarianceUpdate, Pi2Params, Pi2Update, TemperatureRule};
+
+const REL: f64 = 1e-6;
+const ABS: f64 = 1e-9;
+const DUAL_REL: f64 = 1e-4;
+
+struct Case {
+    samples: TrajectorySamples,
+    policy: LinGaussPolicy,
+    costs: faer::Mat<f64>,
+}
+
+fn load(inputs: &Value) -> Case {
+    let samples: TrajectorySamples =
+        serde_json::from_value(get(inputs, "samples").clone()).unwrap();
+    let cs = get(inputs, "cs").as_array().unwrap();
+    let costs = faer::Mat::from_fn(cs.len(), cs[0].as_array().unwrap().len(), |n, t| {
+        cs[n][t].as_f64().unwrap()
+    });
+    Case {
+        samples,
+        policy: serde_json::from_value(get(inputs, "prior_policy").clone()).unwrap(),
+        costs,
+    }
+}
+
+fn params_of(var: &Value, temperature: TemperatureRule) -> Pi2Params {
+    let hp = get(var, "hyperparams");
+    let inputs = get(var, "inputs");
+    Pi2Params {
+        temperature,
+        min_temperature: get(hp, "min_temperature").as_f64().unwrap(),
+        covariance: match hp["covariance_damping"].as_f64() {
+            Some(d) if d > 0.0 => CovarianceUpdate::Damped { damping: d },
+            _ => CovarianceUpdate::WeightedMl,
+        },
+        controls: if get(inputs, "use_lqr_actions").as_bool().unwrap() {
+            ControlSource::Replayed
+        } else {
+            ControlSource::Sampled
+        },
+        ..Pi2Params::default()
+    }
+}
+
+fn vec_of(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn policy_flat(p: &LinGaussPolicy) -> [Vec<f64>; 5] {
+    let mut out: [Vec<f64>; 5] = Default::default();
+    for t in 0..p.horizon() {
+        for (slot, m) in [
+            (0, p.gain(t)),
+            (2, p.covar(t)),
+            (3, p.chol(t)),
+            (4, p.precision(t)),
+        ] {
+            for i in 0..m.nrows() {
+                for j in 0..m.ncols() {
+                    out[slot].push(m[(i, j)]);
+                }
+            }
+        }
+        out[1].extend(p.offset(t).iter().copied());
+    }
+    out
+}
+
+fn assert_update(name: &str, u: &Pi2Update, out: &Value, rel: f64) {
+    let f = policy_flat(&u.policy);
+    for (i, key) in ["K", "k", "pol_covar", "chol_pol_covar", "inv_pol_covar"]
+        .into_iter()
+        .enumerate()
+    {
+        assert_close(
+            &format!("{name}: policy.{key}"),
+            &f[i],
+            get(get(out, "policy"), key),
+            rel,
+            ABS,
+        );
+    }
+    let w: Vec<f64> = u.weights.iter().flatten().copied().collect();
+    assert_close(
+        &format!("{name}: weights_TxN"),
+        &w,
+        get(out, "weights_TxN"),
+        rel,
+        ABS,
+    );
+    assert_close(
+        &format!("{name}: weights_kl_vs_uniform"),
+        &u.weights_kl,
+        get(out, "weights_kl_vs_uniform"),
+        rel,
+        ABS,
+    );
+    let mut ff = Vec::new();
+    for m in &u.feedforward {
+        for t in 0..m.nrows() {
+            ff.extend((0..m.ncols()).map(|i| m[(t, i)]));
+        }
+    }
+    assert_close(
+        &format!("{name}: ffw_controls"),
+        &ff,
+        get(out, "ffw_controls"),
+        REL,
+        ABS,
+    );
+}
+
+fn variants() -> Vec<(String, Case, Value)> {
+    let mut out = Vec::new();
+    for (path, v) in golden::files("pi2_") {
+        let vars = get(&v, "variants").as_array().unwrap();
+        for var in vars {
+            let name = format!("{}: {}", path.display(), get(var, "name").as_str().unwrap());
+            out.push((name, load(get(&vars[0], "inputs")), var.clone()));
+        }
+    }
+    out
+}
+
+#[test]
+fn fixed_temperature_updates_match_reference() {
+    for (name, c, var) in variants() {
+        let inputs = get(&var, "inputs");
+        if !get(inputs, "use_fixed_eta").as_bool().unwrap() {
+            continue;
+        }
+        let eta = match &inputs["fixed_eta"] {
+            Value::Array(_) => vec_of(&inputs["fixed_eta"]),
+            v => vec![v.as_f64().unwrap(); c.policy.horizon()],
+        };
+        let params = params_of(&var, TemperatureRule::Fixed(eta.clone()));
+        let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
+        let out = get(&var, "outputs");
+        assert_update(&name, &u, out, REL);
+        assert_close(
+            &format!("{name}: eta_returned"),
+            &u.eta_returned,
+            get(out, "eta_returned"),
+            REL,
+            ABS,
+        );
+        assert_close(
+            &format!("{name}: eta_used"),
+            &u.eta_used,
+            get(out, "eta_used"),
+            REL,
+            ABS,
+        );
+    }
+}
+
+#[test]
+fn dual_temperature_updates_match_reference() {
+    for (name, c, var) in variants() {
+        let inputs = get(&var, "inputs");
+        if get(inputs, "use_fixed_eta").as_bool().unwrap() {
+            continue;
+        }
+        let out = get(&var, "outputs");
+        let eps = get(get(&var, "hyperparams"), "kl_threshold")
+            .as_f64()
+            .unwrap();
+        // Our exact root: the weights meet ε, η and the policy agree with scipy's to 1e-4.
+        let params = params_of(&var, TemperatureRule::Dual { kl_threshold: eps });
+        let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
+        for (t, kl) in u.weights_kl.iter().enumerate() {
+            assert!(
+                (kl - eps).abs() < 1e-4,
+                "{name}: t = {t}: weights' KL {kl} vs ε {eps}"
+            );
+        }
+        assert_close(
+            &format!("{name}: eta_returned"),
+            &u.eta_returned,
+            get(out, "eta_returned"),
+            DUAL_REL,
+            0.0,
+        );
+        assert_update(&name, &u, out, DUAL_REL);
+        // The reference's own temperatures as fixed ones: the closed-form rest at 1e-6.
+        let fixed = params_of(&var, TemperatureRule::Fixed(vec_of(get(out, "eta_used"))));
+        let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &fixed).unwrap();
+        assert_update(&format!("{name} (stored η)"), &u, out, REL);
+    }
+}
