@@ -12,6 +12,9 @@ pub enum PilqrError {
     /// The PI² step failed.
     #[error("PI² step: {0}")]
     Pi2(#[from] pi2::Pi2Error),
+    /// The dynamics fit (or its GMM prior) failed.
+    #[error("dynamics fit: {0}")]
+    Dynamics(#[from] dynfit::DynFitError),
 }
 
 /// Result alias of this crate.

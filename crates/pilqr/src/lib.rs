@@ -14,14 +14,20 @@
 //! Algorithm 1). The bounds `ε_t` follow the residual ratio (§4.4).
 //!
 //! * [`update`] — one PILQR update ([`pilqr_update`]) and its stages;
-//! * [`step_adjust`] — the `res_percent` rule for the step multipliers of `ε_t`.
+//! * [`step_adjust`] — the `res_percent` rule for the step multipliers of `ε_t`;
+//! * [`driver`] — the iteration (fit dynamics, expand the cost, adjust `ε_t`, update) behind the
+//!   [`TrajectoryOptimizer`] trait, implemented by [`Pilqr`].
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 
+pub mod driver;
 pub mod error;
 pub mod step_adjust;
 pub mod update;
 
+pub use driver::{
+    DynamicsModel, IterationReport, Pilqr, PilqrConfig, SampleBatch, TrajectoryOptimizer,
+};
 pub use error::{PilqrError, Result};
 pub use step_adjust::{adjust_step_mult, linspace, StepAdjustParams, StepAdjustment};
 pub use update::{

@@ -1,0 +1,264 @@
+//! The iteration driver (paper Algorithm 1; REFERENCE.md §7.3): one trait,
+//! [`TrajectoryOptimizer`], so the paper's comparison is one switch. An iteration takes the
+//! samples of the current controller from any source (a simulator, a file logged on a robot)
+//! with the cost derivatives along each of them, and:
+//!
+//! 1. fits the TVLG dynamics ([`DynamicsModel`]: plain regression, or the NIW posterior under a
+//!    GMM prior that is kept and updated across iterations);
+//! 2. expands the cost about the samples (`cc, cv, Cm`, and the sampled costs `cs`);
+//! 3. from the second iteration on, adjusts the per-step KL bounds by the residual rule
+//!    ([`crate::step_adjust`]) with ĉ of the current controller under the new dynamics;
+//! 4. runs the algorithm's update ([`crate::pilqr_update`] for [`Pilqr`]).
+//!
+//! The η of the LQR step warm-starts the next iteration.
+
+use dynfit::{fit_lr, fit_with_prior, ClusterInit, DynamicsPriorGmm, FitParams};
+use kl_lqr::KlLqrWorkspace;
+use lingauss::{
+    approximated_cost, expand_cost, CostDerivatives, LinGaussDynamics, LinGaussPolicy,
+    TrajectorySamples,
+};
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::step_adjust::{adjust_step_mult, StepAdjustParams, StepAdjustment};
+use crate::update::{pilqr_update, PilqrInput, PilqrParams, PilqrUpdate};
+
+/// How the dynamics are fitted each iteration.
+#[derive(Clone, Debug)]
+pub enum DynamicsModel {
+    /// Per-step linear regression (`DynamicsLR`).
+    Lr,
+    /// The NIW posterior under a GMM prior over `(x, u, x')`, updated with every batch and kept
+    /// across iterations (`DynamicsLRPrior` + `DynamicsPriorGMM`).
+    GmmPrior(Box<DynamicsPriorGmm>),
+}
+
+impl DynamicsModel {
+    /// Fits the dynamics of `samples` (updating the prior first); `init` seeds the prior's
+    /// first EM (ignored once it is initialised).
+    pub fn fit(
+        &mut self,
+        samples: &TrajectorySamples,
+        params: &FitParams,
+        init: &ClusterInit,
+    ) -> Result<LinGaussDynamics> {
+        Ok(match self {
+            Self::Lr => fit_lr(samples, params)?,
+            Self::GmmPrior(prior) => {
+                prior.update(samples, init)?;
+                fit_with_prior(samples, prior, params)?
+            }
+        })
+    }
+}
+
+/// One batch for an iteration: samples of the current controller (with their stored noise) and
+/// the cost derivatives along each sample (`N` of them), e.g. from `cost::eval_samples`.
+#[derive(Clone, Copy, Debug)]
+pub struct SampleBatch<'a> {
+    /// The samples.
+    pub samples: &'a TrajectorySamples,
+    /// `derivs[n]`: the cost and its derivatives along sample `n`.
+    pub derivs: &'a [CostDerivatives],
+}
+
+/// Diagnostics of one iteration (serialisable).
+#[derive(Clone, Debug, Serialize)]
+pub struct IterationReport {
+    /// Iteration index (0-based).
+    pub iteration: usize,
+    /// Mean over samples of the total sampled cost.
+    pub sampled_cost_mean: f64,
+    /// Standard deviation over samples of the total sampled cost (ddof 0).
+    pub sampled_cost_std: f64,
+    /// Expected cost of the new controller under the fitted model (Laplace).
+    pub predicted_cost: f64,
+    /// KL of the new controller to the sampling one, per step, under the new marginal.
+    pub kl_per_t: Vec<f64>,
+    /// LQR dual per step (the warm start of the next iteration).
+    pub eta: Vec<f64>,
+    /// Step multipliers used this iteration.
+    pub step_mult: Vec<f64>,
+    /// Per-step KL bounds used this iteration.
+    pub epsilon: Vec<f64>,
+    /// The residual rule's ratio of the totals (absent in the first iteration).
+    pub residual_ratio: Option<f64>,
+    /// PI² temperatures of the residual step (empty for LQR-FLM-only).
+    pub pi2_eta: Vec<f64>,
+}
+
+/// An iterative trajectory optimiser: LQR-FLM, PI² or PILQR.
+pub trait TrajectoryOptimizer {
+    /// Short name (`pilqr`, `lqr-flm`, `pi2`).
+    fn name(&self) -> &'static str;
+    /// The controller to draw the next samples with.
+    fn policy(&self) -> &LinGaussPolicy;
+    /// One iteration on samples drawn with [`policy`](Self::policy); `init` seeds a GMM prior's
+    /// first EM.
+    fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport>;
+}
+
+/// Settings of the PILQR driver (`ALG_PILQR` defaults, generated for the horizon).
+#[derive(Clone, Debug)]
+pub struct PilqrConfig {
+    /// Per-step base KL bounds (`kl_step`; `linspace(0.4, 0.2, T)`).
+    pub base_kl_step: Vec<f64>,
+    /// The residual rule.
+    pub step_adjust: StepAdjustParams,
+    /// The update.
+    pub update: PilqrParams,
+    /// The dynamics fit.
+    pub fit: FitParams,
+    /// Initial step multiplier (1).
+    pub initial_step_mult: f64,
+    /// Initial LQR dual (1).
+    pub initial_eta: f64,
+}
+
+impl PilqrConfig {
+    /// The reference's settings for horizon `t_len`.
+    pub fn for_horizon(t_len: usize) -> Self {
+        Self {
+            base_kl_step: crate::linspace(0.4, 0.2, t_len),
+            step_adjust: StepAdjustParams::for_horizon(t_len),
+            update: PilqrParams::default(),
+            fit: FitParams::default(),
+            initial_step_mult: 1.0,
+            initial_eta: 1.0,
+        }
+    }
+}
+
+/// The PILQR driver (Algorithm 1).
+#[derive(Debug)]
+pub struct Pilqr {
+    config: PilqrConfig,
+    dynamics: DynamicsModel,
+    policy: LinGaussPolicy,
+    eta: Vec<f64>,
+    step_mult: Vec<f64>,
+    iteration: usize,
+    workspace: Option<KlLqrWorkspace>,
+    /// The last iteration's stages, for inspection.
+    last: Option<(LinGaussDynamics, Option<StepAdjustment>, PilqrUpdate)>,
+}
+
+impl Pilqr {
+    /// A driver starting from `initial` (e.g. `lingauss::init_lqr`).
+    pub fn new(initial: LinGaussPolicy, dynamics: DynamicsModel, config: PilqrConfig) -> Self {
+        let t_len = initial.horizon();
+        Self {
+            eta: vec![config.initial_eta; t_len],
+            step_mult: vec![config.initial_step_mult; t_len],
+            config,
+            dynamics,
+            policy: initial,
+            iteration: 0,
+            workspace: None,
+            last: None,
+        }
+    }
+
+    /// The LQR dual per step (the next warm start).
+    pub fn eta(&self) -> &[f64] {
+        &self.eta
+    }
+
+    /// The current step multipliers.
+    pub fn step_mult(&self) -> &[f64] {
+        &self.step_mult
+    }
+
+    /// The last iteration's fitted dynamics, step adjustment and update.
+    pub fn last_stages(
+        &self,
+    ) -> Option<(&LinGaussDynamics, Option<&StepAdjustment>, &PilqrUpdate)> {
+        self.last.as_ref().map(|(d, a, u)| (d, a.as_ref(), u))
+    }
+}
+
+fn cost_stats(cs: faer::MatRef<'_, f64>) -> (f64, f64) {
+    let totals: Vec<f64> = (0..cs.nrows())
+        .map(|n| (0..cs.ncols()).map(|t| cs[(n, t)]).sum())
+        .collect();
+    let n = totals.len().max(1) as f64;
+    let mean = totals.iter().sum::<f64>() / n;
+    let var = totals.iter().map(|c| (c - mean) * (c - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+impl TrajectoryOptimizer for Pilqr {
+    fn name(&self) -> &'static str {
+        "pilqr"
+    }
+
+    fn policy(&self) -> &LinGaussPolicy {
+        &self.policy
+    }
+
+    fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport> {
+        let samples = batch.samples;
+        let dynamics = self.dynamics.fit(samples, &self.config.fit, init)?;
+        let expansion = expand_cost(samples, batch.derivs)?;
+        let cs = expansion.cs.as_ref();
+        let adjustment = if self.iteration > 0 {
+            let c_hat = approximated_cost(
+                samples,
+                &self.policy,
+                &dynamics,
+                &expansion.cost,
+                self.config.update.c_hat_start,
+            )?
+            .predicted_cost;
+            let adj = adjust_step_mult(
+                cs,
+                c_hat.as_ref(),
+                &self.step_mult,
+                &self.config.step_adjust,
+            )?;
+            self.step_mult.clone_from(&adj.step_mult);
+            Some(adj)
+        } else {
+            None
+        };
+        let epsilon: Vec<f64> = self
+            .config
+            .base_kl_step
+            .iter()
+            .zip(&self.step_mult)
+            .map(|(b, m)| b * m)
+            .collect();
+        let input = PilqrInput {
+            samples,
+            costs: cs,
+            prev: &self.policy,
+            dynamics: &dynamics,
+            cost_model: &expansion.cost,
+            eta: &self.eta,
+            epsilon: &epsilon,
+        };
+        let update = pilqr_update(&input, &self.config.update, &mut self.workspace)?;
+        let (mean, std) = cost_stats(cs);
+        let m = lingauss::forward(&update.policy, &dynamics)?;
+        let predicted_cost = lingauss::estimate_cost(&m, &expansion.cost)?.iter().sum();
+        let kl_per_t = lingauss::traj_distr_kl(&m, &update.policy, &self.policy)?.per_t;
+        let report = IterationReport {
+            iteration: self.iteration,
+            sampled_cost_mean: mean,
+            sampled_cost_std: std,
+            predicted_cost,
+            kl_per_t,
+            eta: update.lqr.eta.clone(),
+            step_mult: self.step_mult.clone(),
+            epsilon,
+            residual_ratio: adjustment.as_ref().map(|a| a.total_ratio),
+            pi2_eta: update.pi2_eta.clone(),
+        };
+        self.eta.clone_from(&update.lqr.eta);
+        self.policy = update.policy.clone();
+        self.iteration += 1;
+        self.last = Some((dynamics, adjustment, update));
+        Ok(report)
+    }
+}
