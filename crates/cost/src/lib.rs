@@ -47,6 +47,7 @@
 //! | [`CostBilinear`] | `u_tᵀ S_t (x_t − target)`, `S` `[T][dU][dX]` |
 //! | [`CostTimeWeighted`] | `r_t · ℓ'_t` for an inner term and a ramp |
 //! | [`CostSum`] | `Σ_k w_k ℓ^k_t` (reference `CostSum`) |
+//! | [`CostBinaryRegion`] | `inside_cost` if `‖x_t[idx] − target‖₁ ≤ max_distance`, else `outside_cost`; zero derivatives (reference `CostBinaryRegion`) |
 //!
 //! [`CostConfig`] is the serde-tagged union of all terms (unknown fields rejected), so a task
 //! or a config file can describe a cost; [`eval_samples`] evaluates a cost on every sample of
@@ -71,6 +72,6 @@ pub use loss::{
 pub use ramp::{ramp_multiplier, Ramp};
 pub use terms::{
     check_trajectory, eval_samples, sampled_costs, CostAccumulator, CostAction, CostBilinear,
-    CostConfig, CostFunction, CostState, CostSum, CostTimeWeighted, CostWaypoint, StepMut,
-    SyntheticCostParams, Waypoint, WeightedCost,
+    CostBinaryRegion, CostConfig, CostFunction, CostState, CostSum, CostTimeWeighted, CostWaypoint,
+    StepMut, SyntheticCostParams, Waypoint, WeightedCost,
 };

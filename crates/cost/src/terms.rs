@@ -247,6 +247,86 @@ impl CostFunction for CostAction {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Binary region term
+// ---------------------------------------------------------------------------------------------
+
+/// `ℓ_t = inside_cost` if `Σ_i |x_t[idx_i] − target_i| ≤ max_distance`, else `outside_cost`
+/// (the reference's `CostBinaryRegion`, the goal region of the PILQR paper's tasks): a step that a
+/// quadratic model cannot see, so every derivative is zero. (The reference also computes ramped
+/// weights `wp` for it but never uses them; they are not parameters here.)
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CostBinaryRegion {
+    /// State indices of the region's coordinates (each `< dX`). Default: all of `x`.
+    #[serde(default)]
+    pub indices: Option<Vec<usize>>,
+    /// Region centre (one entry per index).
+    pub target: Vec<f64>,
+    /// L1 radius of the region (≥ 0).
+    pub max_distance: f64,
+    /// Cost inside the region.
+    pub inside_cost: f64,
+    /// Cost outside the region.
+    pub outside_cost: f64,
+}
+
+impl CostBinaryRegion {
+    /// Checks indices against `dX`, the target's length and finiteness, and the costs.
+    pub fn validate(&self, dx: usize, _du: usize) -> Result<()> {
+        let dd = match self.indices.as_deref() {
+            Some(idx) => {
+                check_indices("binary_region.indices", idx, dx)?;
+                idx.len()
+            }
+            None => dx,
+        };
+        check_len("binary_region.target", self.target.len(), dd)?;
+        check_finite_slice("binary_region.target", 0, &self.target)?;
+        check_nonneg_scalar("binary_region.max_distance", self.max_distance)?;
+        check_finite_slice(
+            "binary_region.inside_cost, outside_cost",
+            0,
+            &[self.inside_cost, self.outside_cost],
+        )
+    }
+}
+
+impl CostFunction for CostBinaryRegion {
+    fn accumulate(
+        &self,
+        x: MatRef<'_, f64>,
+        u: MatRef<'_, f64>,
+        scale: &[f64],
+        out: &mut CostAccumulator,
+    ) -> Result<()> {
+        check_trajectory(x, u, scale, out)?;
+        self.validate(out.dx(), out.du())?;
+        for t in 0..out.horizon() {
+            let dist: f64 = match self.indices.as_deref() {
+                Some(idx) => idx
+                    .iter()
+                    .zip(&self.target)
+                    .map(|(&i, g)| (x[(t, i)] - g).abs())
+                    .sum(),
+                None => self
+                    .target
+                    .iter()
+                    .enumerate()
+                    .map(|(i, g)| (x[(t, i)] - g).abs())
+                    .sum(),
+            };
+            let c = if dist > self.max_distance {
+                self.outside_cost
+            } else {
+                self.inside_cost
+            };
+            out.l[t] += scale[t] * c;
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // State and waypoint terms
 // ---------------------------------------------------------------------------------------------
 
@@ -765,6 +845,8 @@ pub enum CostConfig {
     TimeWeighted(CostTimeWeighted),
     /// [`CostSum`].
     Sum(CostSum),
+    /// [`CostBinaryRegion`].
+    BinaryRegion(CostBinaryRegion),
 }
 
 impl CostConfig {
@@ -778,6 +860,7 @@ impl CostConfig {
             CostConfig::Bilinear(c) => c.validate(dx, du),
             CostConfig::TimeWeighted(c) => c.validate(dx, du),
             CostConfig::Sum(c) => c.validate(dx, du),
+            CostConfig::BinaryRegion(c) => c.validate(dx, du),
         }
     }
 }
@@ -797,6 +880,7 @@ impl CostFunction for CostConfig {
             CostConfig::Bilinear(c) => c.accumulate(x, u, scale, out),
             CostConfig::TimeWeighted(c) => c.accumulate(x, u, scale, out),
             CostConfig::Sum(c) => c.accumulate(x, u, scale, out),
+            CostConfig::BinaryRegion(c) => c.accumulate(x, u, scale, out),
         }
     }
 }
@@ -829,6 +913,11 @@ impl From<CostTimeWeighted> for CostConfig {
 impl From<CostSum> for CostConfig {
     fn from(c: CostSum) -> Self {
         CostConfig::Sum(c)
+    }
+}
+impl From<CostBinaryRegion> for CostConfig {
+    fn from(c: CostBinaryRegion) -> Self {
+        CostConfig::BinaryRegion(c)
     }
 }
 

@@ -3,6 +3,7 @@
 //! shapes, configuration round trips and typed errors on bad input.
 
 mod bad_input;
+mod binary_region;
 mod common;
 mod config;
 mod finite_diff;
