@@ -262,3 +262,212 @@ impl TrajectoryOptimizer for Pilqr {
         Ok(report)
     }
 }
+
+/// Settings of the LQR-FLM driver: the per-step constraint of the paper's LQR-FLM baseline with
+/// the reference's step adjustment from predicted against actual improvement
+/// (`AlgorithmTrajOpt._stepadjust` + `_set_new_mult`, REFERENCE.md §4, §8).
+#[derive(Clone, Debug)]
+pub struct LqrFlmConfig {
+    /// Per-step base KL bounds.
+    pub base_kl_step: Vec<f64>,
+    /// Lower bounds of the step multipliers, per step.
+    pub min_step_mult: Vec<f64>,
+    /// Upper bounds of the step multipliers, per step.
+    pub max_step_mult: Vec<f64>,
+    /// The LQR step.
+    pub lqr: kl_lqr::StepKlParams,
+    /// The dynamics fit.
+    pub fit: FitParams,
+}
+
+impl LqrFlmConfig {
+    /// The PILQR experiments' bounds (`linspace(0.4, 0.2, T)`, multipliers in
+    /// `[linspace(0.01, 0.5, T), linspace(10, 5, T)]`) for horizon `t_len`.
+    pub fn for_horizon(t_len: usize) -> Self {
+        let p = StepAdjustParams::for_horizon(t_len);
+        Self {
+            base_kl_step: crate::linspace(0.4, 0.2, t_len),
+            min_step_mult: p.min_step_mult,
+            max_step_mult: p.max_step_mult,
+            lqr: kl_lqr::StepKlParams::default(),
+            fit: FitParams::default(),
+        }
+    }
+}
+
+/// The multiplier of the improvement rule: `predicted / (2·max(1e-4, predicted − actual))`,
+/// clipped to `[0.1, 5]` (hard-coded in the reference, REFERENCE.md §13 row 23).
+pub fn improvement_multiplier(predicted: f64, actual: f64) -> f64 {
+    (predicted / (2.0 * (predicted - actual).max(1e-4))).clamp(0.1, 5.0)
+}
+
+/// The LQR-FLM driver.
+#[derive(Debug)]
+pub struct LqrFlm {
+    config: LqrFlmConfig,
+    dynamics: DynamicsModel,
+    policy: LinGaussPolicy,
+    eta: Vec<f64>,
+    step_mult: Vec<f64>,
+    iteration: usize,
+    workspace: Option<KlLqrWorkspace>,
+    /// The previous iteration's sampling controller, dynamics and cost model.
+    prev: Option<(LinGaussPolicy, LinGaussDynamics, lingauss::QuadraticCost)>,
+}
+
+impl LqrFlm {
+    /// A driver starting from `initial`.
+    pub fn new(initial: LinGaussPolicy, dynamics: DynamicsModel, config: LqrFlmConfig) -> Self {
+        let t_len = initial.horizon();
+        Self {
+            eta: vec![1.0; t_len],
+            step_mult: vec![1.0; t_len],
+            config,
+            dynamics,
+            policy: initial,
+            iteration: 0,
+            workspace: None,
+            prev: None,
+        }
+    }
+}
+
+/// Laplace cost of `policy` under `dynamics` and `cost`, summed over steps.
+fn laplace(
+    policy: &LinGaussPolicy,
+    dynamics: &LinGaussDynamics,
+    cost: &lingauss::QuadraticCost,
+) -> Result<f64> {
+    let m = lingauss::forward(policy, dynamics)?;
+    Ok(lingauss::estimate_cost(&m, cost)?.iter().sum())
+}
+
+impl TrajectoryOptimizer for LqrFlm {
+    fn name(&self) -> &'static str {
+        "lqr-flm"
+    }
+
+    fn policy(&self) -> &LinGaussPolicy {
+        &self.policy
+    }
+
+    fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport> {
+        let samples = batch.samples;
+        let dynamics = self.dynamics.fit(samples, &self.config.fit, init)?;
+        let expansion = expand_cost(samples, batch.derivs)?;
+        if let Some((prev_policy, prev_dyn, prev_cost)) = &self.prev {
+            let prev_laplace = laplace(prev_policy, prev_dyn, prev_cost)?;
+            let prev_predicted = laplace(&self.policy, prev_dyn, prev_cost)?;
+            let cur_laplace = laplace(&self.policy, &dynamics, &expansion.cost)?;
+            let predicted = prev_laplace - prev_predicted;
+            let actual = prev_laplace - cur_laplace;
+            let mult = improvement_multiplier(predicted, actual);
+            for t in 0..self.step_mult.len() {
+                self.step_mult[t] = (mult * self.step_mult[t])
+                    .min(self.config.max_step_mult[t])
+                    .max(self.config.min_step_mult[t]);
+            }
+        }
+        let epsilon: Vec<f64> = self
+            .config
+            .base_kl_step
+            .iter()
+            .zip(&self.step_mult)
+            .map(|(b, m)| b * m)
+            .collect();
+        let problem = kl_lqr::LqrProblem::new(&dynamics, &expansion.cost, &self.policy)?;
+        let sizes = (problem.horizon(), problem.dx(), problem.du());
+        let ws = match self.workspace.take() {
+            Some(ws) if ws.sizes() == sizes => ws,
+            _ => KlLqrWorkspace::new(sizes.0, sizes.1, sizes.2),
+        };
+        let mut solver = ws.bind(problem)?;
+        let sol = solver.solve_per_step(&self.eta, &epsilon, &self.config.lqr);
+        self.workspace = Some(solver.into_workspace());
+        let sol = sol?;
+        let (mean, std) = cost_stats(expansion.cs.as_ref());
+        let report = IterationReport {
+            iteration: self.iteration,
+            sampled_cost_mean: mean,
+            sampled_cost_std: std,
+            predicted_cost: sol.predicted_cost,
+            kl_per_t: sol.kl_per_t.clone(),
+            eta: sol.eta.clone(),
+            step_mult: self.step_mult.clone(),
+            epsilon,
+            residual_ratio: None,
+            pi2_eta: Vec::new(),
+        };
+        let sampled = std::mem::replace(&mut self.policy, sol.policy);
+        self.prev = Some((sampled, dynamics, expansion.cost));
+        self.eta = sol.eta;
+        self.iteration += 1;
+        Ok(report)
+    }
+}
+
+/// The PI²-only driver: the reference's `TrajOptPI2` on the sampled costs. PI² uses no model:
+/// the report's `predicted_cost` is the sampled mean, and `kl_per_t`, `step_mult` and `epsilon`
+/// are empty.
+#[derive(Debug)]
+pub struct Pi2Only {
+    params: pi2::Pi2Params,
+    policy: LinGaussPolicy,
+    iteration: usize,
+}
+
+impl Pi2Only {
+    /// A driver starting from `initial` with PI² settings `params` (reference: dual ε = 1,
+    /// damping 2, sampled controls, `K` kept).
+    pub fn new(initial: LinGaussPolicy, params: pi2::Pi2Params) -> Self {
+        Self {
+            params,
+            policy: initial,
+            iteration: 0,
+        }
+    }
+}
+
+impl TrajectoryOptimizer for Pi2Only {
+    fn name(&self) -> &'static str {
+        "pi2"
+    }
+
+    fn policy(&self) -> &LinGaussPolicy {
+        &self.policy
+    }
+
+    fn iterate(&mut self, batch: &SampleBatch<'_>, _init: &ClusterInit) -> Result<IterationReport> {
+        let cs = cost_matrix(batch.derivs, batch.samples)?;
+        let update = pi2::pi2_update(&self.policy, batch.samples, cs.as_ref(), &self.params)?;
+        let (mean, std) = cost_stats(cs.as_ref());
+        let report = IterationReport {
+            iteration: self.iteration,
+            sampled_cost_mean: mean,
+            sampled_cost_std: std,
+            predicted_cost: mean,
+            kl_per_t: Vec::new(),
+            eta: update.eta_used.clone(),
+            step_mult: Vec::new(),
+            epsilon: Vec::new(),
+            residual_ratio: None,
+            pi2_eta: update.eta_used,
+        };
+        self.policy = update.policy;
+        self.iteration += 1;
+        Ok(report)
+    }
+}
+
+/// The sampled costs `cs[N×T]` (`derivs[n].l`), checked against the samples.
+fn cost_matrix(derivs: &[CostDerivatives], samples: &TrajectorySamples) -> Result<faer::Mat<f64>> {
+    lingauss::linalg::check_len("derivs (one per sample)", derivs.len(), samples.len())?;
+    for (n, d) in derivs.iter().enumerate() {
+        lingauss::linalg::check_len(&format!("derivs[{n}].l"), d.horizon(), samples.horizon())?;
+    }
+    Ok(faer::Mat::from_fn(
+        samples.len(),
+        samples.horizon(),
+        |n, t| derivs[n].l()[t],
+    ))
+}

@@ -16,17 +16,21 @@
 //! * [`update`] — one PILQR update ([`pilqr_update`]) and its stages;
 //! * [`step_adjust`] — the `res_percent` rule for the step multipliers of `ε_t`;
 //! * [`driver`] — the iteration (fit dynamics, expand the cost, adjust `ε_t`, update) behind the
-//!   [`TrajectoryOptimizer`] trait, implemented by [`Pilqr`].
+//!   [`TrajectoryOptimizer`] trait, implemented by [`Pilqr`], [`LqrFlm`] and [`Pi2Only`] — the
+//!   paper's three-way comparison is one switch;
+//! * [`synthetic`] — a seeded time-varying linear-Gaussian system to run them on.
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 
 pub mod driver;
 pub mod error;
 pub mod step_adjust;
+pub mod synthetic;
 pub mod update;
 
 pub use driver::{
-    DynamicsModel, IterationReport, Pilqr, PilqrConfig, SampleBatch, TrajectoryOptimizer,
+    improvement_multiplier, DynamicsModel, IterationReport, LqrFlm, LqrFlmConfig, Pi2Only, Pilqr,
+    PilqrConfig, SampleBatch, TrajectoryOptimizer,
 };
 pub use error::{PilqrError, Result};
 pub use step_adjust::{adjust_step_mult, linspace, StepAdjustParams, StepAdjustment};
