@@ -36,6 +36,6 @@ pub mod update;
 pub use error::{Pi2Error, Result};
 pub use temperature::{softmax_weights, solve_temperature, Temperature};
 pub use update::{
-    pi2_update, ControlSource, CovarianceUpdate, Pi2Params, Pi2Update, Refit, RetryRule,
-    TemperatureRule,
+    pi2_update, well_conditioned, ControlSource, CovarianceUpdate, Pi2Params, Pi2Update, Refit,
+    RetryRule, TemperatureRule, PIVOT_RATIO,
 };

@@ -60,12 +60,33 @@ pub fn softmax_weights(s: &[f64], eta: f64, out: &mut [f64]) -> f64 {
     }
     let lse = sum.ln(); // ≥ 0: the minimum contributes exp(0) = 1
     let mut kl = 0.0;
+    let mut spread = 0.0_f64;
     for w in out.iter_mut() {
+        spread = spread.max(-*w);
         let logp = *w - lse;
         *w = logp.exp();
         kl += *w * logp;
     }
-    (kl + (n as f64).ln()).max(0.0)
+    let kl = kl + (n as f64).ln();
+    if spread < 1e-2 {
+        // Near-uniform weights: Σ p ln p + ln N cancels to ~1e-16·ln N absolute. With the
+        // exponents centred on their mean, a_i = z_i − z̄ (all small here),
+        // ln(N p_i) = a_i − ln_1p(mean(expm1(a))) is accurate, and so is the sum.
+        let zbar = s.iter().map(|&si| -(si - min) / eta).sum::<f64>() / n as f64;
+        let l = (s
+            .iter()
+            .map(|&si| (-(si - min) / eta - zbar).exp_m1())
+            .sum::<f64>()
+            / n as f64)
+            .ln_1p();
+        let centred: f64 = s
+            .iter()
+            .zip(out.iter())
+            .map(|(&si, &p)| p * (-(si - min) / eta - zbar - l))
+            .sum();
+        return centred.max(0.0);
+    }
+    kl.max(0.0)
 }
 
 /// `KL(p(η) ‖ uniform)` of the cost-to-go `s`, using `scratch` (same length).

@@ -270,6 +270,9 @@ fn refit_step(
             for j in 0..dx {
                 a[(j, j)] += regularization;
             }
+            if !well_conditioned(a.as_ref()) {
+                return Err(Pi2Error::SingularRefit { t });
+            }
             let llt = a
                 .llt(Side::Lower)
                 .map_err(|_| Pi2Error::SingularRefit { t })?;
@@ -326,11 +329,42 @@ fn new_covariance(
     }
 }
 
-/// Whether a symmetric matrix has a Cholesky factor (and is finite).
-fn positive_definite(s: &Mat<f64>) -> bool {
+/// Smallest accepted ratio of a squared Cholesky pivot to the largest diagonal entry: a
+/// condition number of at most ~1e12. Below it a covariance (or the refit's moment matrix) is
+/// numerically singular, whatever the signs of its round-off pivots say.
+pub const PIVOT_RATIO: f64 = 1e-12;
+
+/// Whether the symmetric part of the square matrix `s` is positive definite with a condition
+/// number within [`PIVOT_RATIO`] and a finite inverse: the test a new covariance must pass (the
+/// same matrix then builds the policy).
+pub fn well_conditioned(s: MatRef<'_, f64>) -> bool {
     let n = s.nrows();
-    let mut buf: Vec<f64> = (0..n * n).map(|k| s[(k % n, k / n)]).collect();
-    chol_lower_packed(&mut buf, n).is_ok()
+    let mut buf: Vec<f64> = (0..n * n)
+        .map(|k| {
+            let (i, j) = (k % n, k / n);
+            0.5 * s[(i, j)] + 0.5 * s[(j, i)]
+        })
+        .collect();
+    let max_diag = (0..n).map(|i| buf[i + i * n]).fold(0.0_f64, f64::max);
+    if !(max_diag.is_finite() && max_diag > 0.0) || chol_lower_packed(&mut buf, n).is_err() {
+        return false;
+    }
+    let min_pivot2 = (0..n)
+        .map(|i| buf[i + i * n] * buf[i + i * n])
+        .fold(f64::INFINITY, f64::min);
+    if min_pivot2 < PIVOT_RATIO * max_diag {
+        return false;
+    }
+    let mut inv = vec![0.0; n * n];
+    lingauss::small::inverse_from_chol_lower_packed(&buf, n, &mut inv);
+    inv.iter().all(|v| v.is_finite())
+}
+
+/// `s` with its symmetric part, `½(s + sᵀ)`.
+fn symmetrised(s: &Mat<f64>) -> Mat<f64> {
+    Mat::from_fn(s.nrows(), s.ncols(), |i, j| {
+        0.5 * s[(i, j)] + 0.5 * s[(j, i)]
+    })
 }
 
 /// The PI² update (module docs) of `policy` from `samples` (`N ≥ 2`, the policy's `T`, `dX`,
@@ -361,6 +395,15 @@ pub fn pi2_update(
     let mut n_retries = 0;
     for t in 0..t_len {
         cost_to_go_into(n_samples, t_len, t, |n, u| costs[(n, u)], &mut s);
+        if let Some(n) = s.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(
+                "costs",
+                format!(
+                    "the cost-to-go of sample {n} from step {t} overflows ({})",
+                    s[n]
+                ),
+            ));
+        }
         let solve = |w: &mut [f64]| match &params.temperature {
             TemperatureRule::Dual { kl_threshold } => {
                 solve_temperature(&s, *kl_threshold, params.min_temperature, w).eta
@@ -376,8 +419,8 @@ pub fn pi2_update(
         let (K, k, cov) = loop {
             let kl = softmax_weights(&s, eta, &mut w);
             let (K, k, c) = refit_step(t, &w, samples, policy, &ff, params.refit)?;
-            let cov = new_covariance(&c, policy, t, params.covariance);
-            if positive_definite(&cov) {
+            let cov = symmetrised(&new_covariance(&c, policy, t, params.covariance));
+            if well_conditioned(cov.as_ref()) {
                 weights_kl[t] = kl;
                 break (K, k, cov);
             }
