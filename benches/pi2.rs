@@ -19,15 +19,13 @@ fn bench_pi2(c: &mut Criterion) {
         let tag = format!("N{N}_{}", size_tag(t_len, dx, du));
         let mut r = rng(31);
         let pol = policy(&mut r, t_len, dx, du);
-        let mut draw = |rows: usize, cols: usize| {
-            Mat::from_fn(rows, cols, |_, _| r.random_range(-1.0..1.0))
-        };
+        let mut draw =
+            |rows: usize, cols: usize| Mat::from_fn(rows, cols, |_, _| r.random_range(-1.0..1.0));
         let X: Vec<Mat<f64>> = (0..N).map(|_| draw(t_len, dx)).collect();
         let U: Vec<Mat<f64>> = (0..N).map(|_| draw(t_len, du)).collect();
         let noise: Vec<Mat<f64>> = (0..N).map(|_| draw(t_len, du)).collect();
         let costs = draw(N, t_len);
-        let samples =
-            TrajectorySamples::new(X, U, Some(noise), None).expect("bench input");
+        let samples = TrajectorySamples::new(X, U, Some(noise), None).expect("bench input");
         for (name, params) in [
             ("reference", Pi2Params::default()),
             (
