@@ -356,3 +356,34 @@ fn generated_step_bounds_are_the_reference_arrays() {
         );
     }
 }
+
+/// The improvement rule of the LQR-FLM driver (`_set_new_mult`, shared with MDGPS) on the
+/// recorded predicted and actual improvements of the MDGPS files (REFERENCE.md §8, §13 row 23).
+#[test]
+fn improvement_multiplier_matches_reference() {
+    for (path, v) in golden::files("mdgps_") {
+        for it in get(&v, "iterations").as_array().unwrap() {
+            let Some(adj) = it.get("mdgps_stepadjust") else {
+                continue;
+            };
+            let f = |k: &str| get(adj, k).as_f64().unwrap();
+            assert_close_scalar(
+                &format!("{}: predicted_impr", path.display()),
+                f("prev_laplace") - f("prev_predicted"),
+                f("predicted_impr"),
+                REL,
+                ABS,
+            );
+            assert_close_scalar(
+                &format!("{}: new_mult_clipped_0.1_5", path.display()),
+                pilqr::improvement_multiplier(f("predicted_impr"), f("actual_impr")),
+                f("new_mult_clipped_0.1_5"),
+                REL,
+                ABS,
+            );
+        }
+    }
+    // The hard-coded clip.
+    assert_eq!(pilqr::improvement_multiplier(1.0, 0.99), 5.0);
+    assert_eq!(pilqr::improvement_multiplier(1.0, -1e9), 0.1);
+}
