@@ -44,7 +44,10 @@ fn config_round_trip_and_validation() {
     let back: CostConfig = serde_json::from_str(&s).unwrap();
     assert_eq!(back, c);
     assert!(c.validate(3, 2).is_ok());
-    assert!(c.validate(2, 2).is_err(), "index 2 is out of range for dX = 2");
+    assert!(
+        c.validate(2, 2).is_err(),
+        "index 2 is out of range for dX = 2"
+    );
     let bad = CostBinaryRegion {
         max_distance: -1.0,
         ..region()
