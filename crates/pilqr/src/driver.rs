@@ -51,6 +51,20 @@ impl DynamicsModel {
             }
         })
     }
+
+    /// The first two stages of every model-based iteration: [`fit`](Self::fit) on the batch's
+    /// samples, and the cost expansion (model `cc, cv, Cm` and sampled costs `cs`) from its
+    /// derivatives.
+    pub fn fit_and_expand(
+        &mut self,
+        batch: &SampleBatch<'_>,
+        params: &FitParams,
+        init: &ClusterInit,
+    ) -> Result<(LinGaussDynamics, lingauss::CostExpansion)> {
+        let dynamics = self.fit(batch.samples, params, init)?;
+        let expansion = expand_cost(batch.samples, batch.derivs)?;
+        Ok((dynamics, expansion))
+    }
 }
 
 /// One batch for an iteration: samples of the current controller (with their stored noise) and
@@ -199,8 +213,9 @@ impl TrajectoryOptimizer for Pilqr {
 
     fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport> {
         let samples = batch.samples;
-        let dynamics = self.dynamics.fit(samples, &self.config.fit, init)?;
-        let expansion = expand_cost(samples, batch.derivs)?;
+        let (dynamics, expansion) = self
+            .dynamics
+            .fit_and_expand(batch, &self.config.fit, init)?;
         let cs = expansion.cs.as_ref();
         let adjustment = if self.iteration > 0 {
             let c_hat = approximated_cost(
@@ -352,9 +367,9 @@ impl TrajectoryOptimizer for LqrFlm {
     }
 
     fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport> {
-        let samples = batch.samples;
-        let dynamics = self.dynamics.fit(samples, &self.config.fit, init)?;
-        let expansion = expand_cost(samples, batch.derivs)?;
+        let (dynamics, expansion) = self
+            .dynamics
+            .fit_and_expand(batch, &self.config.fit, init)?;
         if let Some((prev_policy, prev_dyn, prev_cost)) = &self.prev {
             let prev_laplace = laplace(prev_policy, prev_dyn, prev_cost)?;
             let prev_predicted = laplace(&self.policy, prev_dyn, prev_cost)?;
