@@ -40,6 +40,8 @@ lint: toolchain
 
 test: deps lint
 	cargo test --workspace --exclude pilqr-benches
+	# The checked-in ODE bindings against a fresh bindgen run on the installed libode.
+	cargo test -p ode-sys --features bindgen --test bindings
 
 bench: deps toolchain
 	cargo bench -p pilqr-benches

@@ -1,0 +1,3 @@
+/* The header bindgen reads for ode-sys: the whole public ODE API, double precision. */
+#define dIDEDOUBLE
+#include <ode/ode.h>
