@@ -61,6 +61,9 @@ fuzz_target!(|data: &[u8]| {
         let text = serde_json::to_string(&prior).expect("serialising the prior state failed");
         let back: DynamicsPriorGmm = serde_json::from_str(&text)
             .unwrap_or_else(|e| panic!("prior state (round {round}) does not parse back: {e}"));
-        assert_eq!(serde_json::to_string(&back).ok().as_deref(), Some(text.as_str()));
+        assert_eq!(
+            serde_json::to_string(&back).ok().as_deref(),
+            Some(text.as_str())
+        );
     }
 });

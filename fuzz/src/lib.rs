@@ -113,6 +113,60 @@ impl<'a> ByteReader<'a> {
         m
     }
 
+    /// A small KL-LQR problem (`T ≤ 5`, `dX ≤ 3`, `dU ≤ 2`): a policy with covariances
+    /// `A Aᵀ + 1e-3 I`, dynamics with process covariances `B Bᵀ`, and a symmetric (possibly
+    /// indefinite) cost; `None` when a constructor rejects the numbers.
+    pub fn lqr_problem(
+        &mut self,
+    ) -> Option<(
+        lingauss::LinGaussPolicy,
+        lingauss::LinGaussDynamics,
+        lingauss::QuadraticCost,
+    )> {
+        let (t_len, dx, du) = (self.size(5), self.size(3), self.size(2));
+        let n = dx + du;
+        let spd = |r: &mut Self, k: usize, eps: f64| {
+            let a = r.matrix(k, k);
+            let mut s = &a * a.transpose();
+            for i in 0..k {
+                s[(i, i)] += eps;
+            }
+            s
+        };
+        let policy = lingauss::LinGaussPolicy::new(
+            (0..t_len).map(|_| self.matrix(du, dx)).collect(),
+            (0..t_len)
+                .map(|_| self.matrix(du, 1).col(0).to_owned())
+                .collect(),
+            (0..t_len).map(|_| spd(self, du, 1e-3)).collect(),
+        )
+        .ok()?;
+        let dynamics = lingauss::LinGaussDynamics::new(
+            (0..t_len).map(|_| self.matrix(dx, n)).collect(),
+            (0..t_len)
+                .map(|_| self.matrix(dx, 1).col(0).to_owned())
+                .collect(),
+            (0..t_len).map(|_| spd(self, dx, 0.0)).collect(),
+            self.matrix(dx, 1).col(0).to_owned(),
+            spd(self, dx, 0.0),
+        )
+        .ok()?;
+        let cost = lingauss::QuadraticCost::new(
+            (0..t_len).map(|_| self.number()).collect(),
+            (0..t_len)
+                .map(|_| self.matrix(n, 1).col(0).to_owned())
+                .collect(),
+            (0..t_len)
+                .map(|_| {
+                    let a = self.matrix(n, n);
+                    faer::Mat::from_fn(n, n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]))
+                })
+                .collect(),
+        )
+        .ok()?;
+        Some((policy, dynamics, cost))
+    }
+
     /// Trajectory samples of `N ≤ max_n` samples, `T ≤ 5`, `dX ≤ 3`, `dU ≤ 2` built from the
     /// bytes; `None` when the constructor rejects them (that path is the validators' test).
     pub fn samples(&mut self, max_n: usize) -> Option<lingauss::TrajectorySamples> {
@@ -129,7 +183,26 @@ pub fn check_dynamics(d: &lingauss::LinGaussDynamics, s: &lingauss::TrajectorySa
     assert_eq!((d.horizon(), d.dx(), d.du()), (s.horizon(), s.dx(), s.du()));
     for t in 0..d.horizon() {
         assert!(d.fm(t).col_iter().all(|c| c.iter().all(|v| v.is_finite())));
-        assert!(d.dyn_covar(t).col_iter().all(|c| c.iter().all(|v| v.is_finite())));
+        assert!(d
+            .dyn_covar(t)
+            .col_iter()
+            .all(|c| c.iter().all(|v| v.is_finite())));
     }
     assert!(d.x0mu().iter().all(|v| v.is_finite()));
+}
+
+/// Checks that every field of a policy returned by a solver is finite.
+pub fn check_policy(p: &lingauss::LinGaussPolicy) {
+    for t in 0..p.horizon() {
+        for m in [p.gain(t), p.covar(t), p.chol(t), p.precision(t)] {
+            assert!(
+                m.col_iter().all(|c| c.iter().all(|v| v.is_finite())),
+                "non-finite policy at t = {t}"
+            );
+        }
+        assert!(
+            p.offset(t).iter().all(|v| v.is_finite()),
+            "non-finite offset at t = {t}"
+        );
+    }
 }

@@ -36,6 +36,15 @@ pub enum KlLqrError {
         /// The η in use at that step.
         eta: f64,
     },
+    /// The new policy's KL or its expected cost under the model is not finite at step `t` (the
+    /// cost model or the marginal overflows there), so the solution cannot be reported.
+    #[error("non-finite {what} of the new policy at time step {t}: the cost model or the state marginal overflows")]
+    NonFiniteDiagnostic {
+        /// Which diagnostic (`KL`, `predicted cost`).
+        what: &'static str,
+        /// Time step.
+        t: usize,
+    },
     /// The reference's per-step treatment of a Cholesky failure at `t = 0` (it is taken as
     /// success and leaves the step-0 policy undefined, REFERENCE.md §13 row 14), requested with
     /// [`PdT0::Reference`](crate::PdT0::Reference): reported instead of returning NaNs.

@@ -177,7 +177,16 @@ impl KlLqrSolver<'_> {
         }
         let kl_per_t = self.ws.kl_per_t.clone();
         let kl_total = kl_per_t.iter().sum();
+        if let Some(t) = kl_per_t.iter().position(|v| !v.is_finite()) {
+            return Err(KlLqrError::NonFiniteDiagnostic { what: "KL", t });
+        }
         let predicted_cost_per_t = estimate_cost(&self.ws.marginal, self.problem.cost)?;
+        if let Some(t) = predicted_cost_per_t.iter().position(|v| !v.is_finite()) {
+            return Err(KlLqrError::NonFiniteDiagnostic {
+                what: "predicted cost",
+                t,
+            });
+        }
         let predicted_cost = predicted_cost_per_t.iter().sum();
         Ok(Finish {
             kl_per_t,

@@ -939,3 +939,49 @@ fn invalid_pd_retry_params_are_input_errors() {
         }
     }
 }
+
+/// Regression (found by the `solve_kl_lqr` fuzz target, fixed): a model whose expected cost
+/// overflows (here the initial state mean 1e160 under a unit state cost) once returned `Ok` with
+/// a NaN or infinite predicted cost; it is now `NonFiniteDiagnostic`.
+#[test]
+fn overflowing_diagnostics_are_typed_errors() {
+    let (t_len, dx, du) = (1, 1, 1);
+    let dynamics = LinGaussDynamics::new(
+        vec![Mat::from_fn(
+            dx,
+            dx + du,
+            |_, j| if j == 0 { 1.0 } else { 0.1 },
+        )],
+        vec![Col::zeros(dx)],
+        vec![Mat::zeros(dx, dx)],
+        Col::from_fn(dx, |_| 1e160),
+        Mat::zeros(dx, dx),
+    )
+    .unwrap();
+    let cost = QuadraticCost::new(
+        vec![0.0],
+        vec![Col::zeros(dx + du)],
+        vec![Mat::<f64>::identity(dx + du, dx + du)],
+    )
+    .unwrap();
+    let prev = LinGaussPolicy::new(
+        vec![Mat::zeros(du, dx); t_len],
+        vec![Col::zeros(du); t_len],
+        vec![Mat::<f64>::identity(du, du); t_len],
+    )
+    .unwrap();
+    let problem = LqrProblem::new(&dynamics, &cost, &prev).unwrap();
+    let mut s = kl_lqr::KlLqrSolver::new(problem);
+    let r = s.solve_trajectory(1.0, 0.5, &TrajKlParams::default());
+    assert!(
+        matches!(r, Err(KlLqrError::NonFiniteDiagnostic { t: 0, .. })),
+        "{:?}",
+        r.map(|s| s.predicted_cost)
+    );
+    let r = s.solve_per_step(&[1.0], &[0.5], &StepKlParams::default());
+    assert!(
+        matches!(r, Err(KlLqrError::NonFiniteDiagnostic { t: 0, .. })),
+        "{:?}",
+        r.map(|s| s.predicted_cost)
+    );
+}

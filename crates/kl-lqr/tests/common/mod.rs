@@ -527,5 +527,6 @@ pub fn variant(e: &KlLqrError) -> &'static str {
         KlLqrError::NoPositiveDefiniteSolution { .. } => "NoPositiveDefiniteSolution",
         KlLqrError::NonFinite { .. } => "NonFinite",
         KlLqrError::ReferenceT0Failure => "ReferenceT0Failure",
+        KlLqrError::NonFiniteDiagnostic { .. } => "NonFiniteDiagnostic",
     }
 }
