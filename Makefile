@@ -32,7 +32,7 @@ toolchain:
 	@command -v cargo >/dev/null || { echo "cargo not found: install a Rust toolchain (rustup, Rust >= 1.85)"; exit 1; }
 
 demo: deps toolchain
-	cargo run --release -p dynfit --example prior_demo
+	cargo run --release -p pilqr --example compare
 
 lint: toolchain
 	cargo fmt --all -- --check

@@ -1,5 +1,5 @@
-//! The paper's claims in miniature (Chebotar et al. 2017, §5), on a synthetic time-varying point
-//! mass (`pilqr::synthetic`; dX = 4 position/velocity, dU = 2, T = 20, dt = 0.2), 20 samples
+//! The paper's claims in miniature (Chebotar et al. 2017, §5), on the synthetic time-varying point
+//! mass of `pilqr::synthetic` (dX = 4 position/velocity, dU = 2, T = 20, dt = 0.2), 20 samples
 //! per iteration, fixed seeds, regression dynamics:
 //!
 //! * with a smooth quadratic cost, PILQR and LQR-FLM reach the same cost (within 5 %) and the
@@ -9,16 +9,11 @@
 //!   within 20 iterations, and PI² alone, with the same samples, has not got there.
 //!
 //! Costs are measured on 100 fresh samples of the final controller.
-#![allow(non_snake_case)]
 
-use cost::{
-    eval_samples, CostAction, CostBinaryRegion, CostConfig, CostState, CostSum, Loss, Ramp,
-    WeightedCost,
-};
+use cost::{eval_samples, CostConfig};
 use dynfit::ClusterInit;
-use faer::{Col, Mat};
 use lingauss::LinGaussPolicy;
-use pilqr::synthetic::SyntheticSystem;
+use pilqr::synthetic::{binary_region_cost, point_mass, point_mass_initial_policy, smooth_cost};
 use pilqr::{
     DynamicsModel, IterationReport, LqrFlm, LqrFlmConfig, Pi2Only, Pilqr, PilqrConfig, SampleBatch,
     TrajectoryOptimizer,
@@ -29,66 +24,8 @@ const DT: f64 = 0.2;
 const N: usize = 20;
 const ITERATIONS: usize = 20;
 
-/// A point mass `p' = p + dt v`, `v' = v + dt u` with a slowly rotating velocity coupling.
-fn system() -> SyntheticSystem {
-    let (dx, du) = (4, 2);
-    let A = (0..T - 1)
-        .map(|t| {
-            let wobble = 0.02 * (t as f64 * 0.7).sin();
-            Mat::from_fn(dx, dx, |i, j| match (i, j) {
-                (i, j) if i == j => 1.0,
-                (0, 2) | (1, 3) => DT,
-                (2, 3) => wobble,
-                (3, 2) => -wobble,
-                _ => 0.0,
-            })
-        })
-        .collect();
-    let B = (0..T - 1)
-        .map(|_| Mat::from_fn(dx, du, |i, j| if i == j + 2 { DT } else { 0.0 }))
-        .collect();
-    SyntheticSystem {
-        A,
-        B,
-        c: vec![Col::zeros(dx); T - 1],
-        W_chol: vec![Mat::from_fn(dx, dx, |i, j| if i == j { 1e-3 } else { 0.0 }); T - 1],
-        x0_mean: Col::zeros(dx),
-        x0_std: Col::from_fn(dx, |_| 0.01),
-    }
-}
-
-/// Zero gains and offsets, action standard deviation 0.5.
 fn initial_policy() -> LinGaussPolicy {
-    LinGaussPolicy::new(
-        vec![Mat::zeros(2, 4); T],
-        vec![Col::zeros(2); T],
-        vec![Mat::from_fn(2, 2, |i, j| if i == j { 0.25 } else { 0.0 }); T],
-    )
-    .unwrap()
-}
-
-fn position_cost(goal: [f64; 2], w: f64) -> CostConfig {
-    CostConfig::State(CostState {
-        indices: Some(vec![0, 1]),
-        target: goal.to_vec(),
-        wp: vec![w, w],
-        ramp: Ramp::Constant,
-        wp_final_multiplier: 1.0,
-        loss: Loss::l1l2(0.0, 1.0, 1e-5),
-    })
-}
-
-fn sum(terms: Vec<CostConfig>) -> CostConfig {
-    CostConfig::Sum(CostSum {
-        terms: terms
-            .into_iter()
-            .map(|cost| WeightedCost { weight: 1.0, cost })
-            .collect(),
-    })
-}
-
-fn action_cost(w: f64) -> CostConfig {
-    CostConfig::Action(CostAction { wu: vec![w, w] })
+    point_mass_initial_policy(T, 0.5).unwrap()
 }
 
 /// Runs `ITERATIONS` iterations; returns the reports and the final controller's mean cost on
@@ -98,7 +35,7 @@ fn train(
     cost: &CostConfig,
     seed: u64,
 ) -> (Vec<IterationReport>, f64) {
-    let sys = system();
+    let sys = point_mass(T, DT);
     let mut reports = Vec::new();
     for it in 0..ITERATIONS {
         let samples = sys.rollout(alg.policy(), N, seed + it as u64).unwrap();
@@ -118,21 +55,27 @@ fn train(
     (reports, mean)
 }
 
-#[test]
-fn smooth_cost_pilqr_matches_lqr_flm() {
-    let cost = sum(vec![position_cost([1.0, 0.5], 1.0), action_cost(1e-2)]);
-    let mut pilqr = Pilqr::new(
+fn pilqr() -> Pilqr {
+    Pilqr::new(
         initial_policy(),
         DynamicsModel::Lr,
         PilqrConfig::for_horizon(T),
-    );
-    let (reports, c_pilqr) = train(&mut pilqr, &cost, 1000);
-    let mut lqr = LqrFlm::new(
+    )
+}
+
+fn lqr_flm() -> LqrFlm {
+    LqrFlm::new(
         initial_policy(),
         DynamicsModel::Lr,
         LqrFlmConfig::for_horizon(T),
-    );
-    let (_, c_lqr) = train(&mut lqr, &cost, 1000);
+    )
+}
+
+#[test]
+fn smooth_cost_pilqr_matches_lqr_flm() {
+    let cost = smooth_cost();
+    let (reports, c_pilqr) = train(&mut pilqr(), &cost, 1000);
+    let (_, c_lqr) = train(&mut lqr_flm(), &cost, 1000);
     let start = reports[0].sampled_cost_mean;
     eprintln!("smooth: start {start:.3}, PILQR {c_pilqr:.3}, LQR-FLM {c_lqr:.3}");
     assert!(
@@ -153,33 +96,9 @@ fn smooth_cost_pilqr_matches_lqr_flm() {
 
 #[test]
 fn binary_region_pilqr_beats_lqr_flm_and_pi2_alone() {
-    // A weak quadratic pull towards (1.4, 0) and a region of L1 radius 0.4 around (1, 0)
-    // costing 2 per step outside it: the optimum stays in the region, which the quadratic model
-    // cannot see.
-    let region = CostConfig::BinaryRegion(CostBinaryRegion {
-        indices: Some(vec![0, 1]),
-        target: vec![1.0, 0.0],
-        max_distance: 0.4,
-        inside_cost: 0.0,
-        outside_cost: 2.0,
-    });
-    let cost = sum(vec![
-        position_cost([1.4, 0.0], 0.1),
-        region,
-        action_cost(1e-3),
-    ]);
-    let mut pilqr = Pilqr::new(
-        initial_policy(),
-        DynamicsModel::Lr,
-        PilqrConfig::for_horizon(T),
-    );
-    let (_, c_pilqr) = train(&mut pilqr, &cost, 1000);
-    let mut lqr = LqrFlm::new(
-        initial_policy(),
-        DynamicsModel::Lr,
-        LqrFlmConfig::for_horizon(T),
-    );
-    let (_, c_lqr) = train(&mut lqr, &cost, 1000);
+    let cost = binary_region_cost();
+    let (_, c_pilqr) = train(&mut pilqr(), &cost, 1000);
+    let (_, c_lqr) = train(&mut lqr_flm(), &cost, 1000);
     let mut pi2 = Pi2Only::new(initial_policy(), pi2::Pi2Params::default());
     let (_, c_pi2) = train(&mut pi2, &cost, 1000);
     eprintln!("binary: PILQR {c_pilqr:.3}, LQR-FLM {c_lqr:.3}, PI² {c_pi2:.3}");
