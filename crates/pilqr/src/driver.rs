@@ -18,14 +18,16 @@ use lingauss::{
     approximated_cost, expand_cost, CostDerivatives, LinGaussDynamics, LinGaussPolicy,
     TrajectorySamples,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::step_adjust::{adjust_step_mult, StepAdjustParams, StepAdjustment};
 use crate::update::{pilqr_update, PilqrInput, PilqrParams, PilqrUpdate};
 
-/// How the dynamics are fitted each iteration.
-#[derive(Clone, Debug)]
+/// How the dynamics are fitted each iteration. Its JSON form carries the GMM prior's whole state
+/// (window and mixture), so a run can continue in another process.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum DynamicsModel {
     /// Per-step linear regression (`DynamicsLR`).
     Lr,
@@ -144,6 +146,25 @@ impl PilqrConfig {
     }
 }
 
+/// Everything a [`Pilqr`] driver carries from one iteration to the next (JSON form): the
+/// controller to sample next, the LQR duals, the step multipliers, the iteration count and the
+/// dynamics model with its prior. Saved after an iteration and restored with
+/// [`Pilqr::from_state`], a run continues with the numbers an uninterrupted run would give.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PilqrState {
+    /// Iterations done.
+    pub iteration: usize,
+    /// The controller to draw the next samples with.
+    pub policy: LinGaussPolicy,
+    /// LQR duals per step (the next warm start).
+    pub eta: Vec<f64>,
+    /// Step multipliers per step.
+    pub step_mult: Vec<f64>,
+    /// The dynamics model (and the GMM prior's state).
+    pub dynamics: DynamicsModel,
+}
+
 /// The PILQR driver (Algorithm 1).
 #[derive(Debug)]
 pub struct Pilqr {
@@ -177,6 +198,36 @@ impl Pilqr {
     /// The LQR dual per step (the next warm start).
     pub fn eta(&self) -> &[f64] {
         &self.eta
+    }
+
+    /// The state to carry to the next iteration (see [`PilqrState`]).
+    pub fn state(&self) -> PilqrState {
+        PilqrState {
+            iteration: self.iteration,
+            policy: self.policy.clone(),
+            eta: self.eta.clone(),
+            step_mult: self.step_mult.clone(),
+            dynamics: self.dynamics.clone(),
+        }
+    }
+
+    /// A driver continuing from `state` with `config`; fails when the state's lengths do not fit
+    /// its policy's horizon.
+    pub fn from_state(state: PilqrState, config: PilqrConfig) -> Result<Self> {
+        let t_len = state.policy.horizon();
+        lingauss::linalg::check_len("state.eta", state.eta.len(), t_len)?;
+        lingauss::linalg::check_len("state.step_mult", state.step_mult.len(), t_len)?;
+        lingauss::linalg::check_len("config.base_kl_step", config.base_kl_step.len(), t_len)?;
+        Ok(Self {
+            config,
+            dynamics: state.dynamics,
+            policy: state.policy,
+            eta: state.eta,
+            step_mult: state.step_mult,
+            iteration: state.iteration,
+            workspace: None,
+            last: None,
+        })
     }
 
     /// The current step multipliers.

@@ -30,7 +30,7 @@ pub mod update;
 
 pub use driver::{
     improvement_multiplier, DynamicsModel, IterationReport, LqrFlm, LqrFlmConfig, Pi2Only, Pilqr,
-    PilqrConfig, SampleBatch, TrajectoryOptimizer,
+    PilqrConfig, PilqrState, SampleBatch, TrajectoryOptimizer,
 };
 pub use error::{PilqrError, Result};
 pub use step_adjust::{adjust_step_mult, linspace, StepAdjustParams, StepAdjustment};
