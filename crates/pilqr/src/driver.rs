@@ -378,7 +378,38 @@ pub struct LqrFlm {
     iteration: usize,
     workspace: Option<KlLqrWorkspace>,
     /// The previous iteration's sampling controller, dynamics and cost model.
-    prev: Option<(LinGaussPolicy, LinGaussDynamics, lingauss::QuadraticCost)>,
+    prev: Option<PreviousIteration>,
+}
+
+/// What the improvement rule of [`LqrFlm`] keeps from the previous iteration.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PreviousIteration {
+    /// The controller that drew the previous samples.
+    pub policy: LinGaussPolicy,
+    /// The dynamics fitted to them.
+    pub dynamics: LinGaussDynamics,
+    /// The cost model expanded about them.
+    pub cost: lingauss::QuadraticCost,
+}
+
+/// Everything an [`LqrFlm`] driver carries from one iteration to the next (JSON form; restored
+/// with [`LqrFlm::from_state`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqrFlmState {
+    /// Iterations done.
+    pub iteration: usize,
+    /// The controller to draw the next samples with.
+    pub policy: LinGaussPolicy,
+    /// LQR duals per step.
+    pub eta: Vec<f64>,
+    /// Step multipliers per step.
+    pub step_mult: Vec<f64>,
+    /// The dynamics model (and the GMM prior's state).
+    pub dynamics: DynamicsModel,
+    /// The previous iteration, for the improvement rule.
+    pub previous: Option<PreviousIteration>,
 }
 
 impl LqrFlm {
@@ -395,6 +426,37 @@ impl LqrFlm {
             workspace: None,
             prev: None,
         }
+    }
+
+    /// The state to carry to the next iteration (see [`LqrFlmState`]).
+    pub fn state(&self) -> LqrFlmState {
+        LqrFlmState {
+            iteration: self.iteration,
+            policy: self.policy.clone(),
+            eta: self.eta.clone(),
+            step_mult: self.step_mult.clone(),
+            dynamics: self.dynamics.clone(),
+            previous: self.prev.clone(),
+        }
+    }
+
+    /// A driver continuing from `state` with `config`; fails when the state's lengths do not fit
+    /// its policy's horizon.
+    pub fn from_state(state: LqrFlmState, config: LqrFlmConfig) -> Result<Self> {
+        let t_len = state.policy.horizon();
+        lingauss::linalg::check_len("state.eta", state.eta.len(), t_len)?;
+        lingauss::linalg::check_len("state.step_mult", state.step_mult.len(), t_len)?;
+        lingauss::linalg::check_len("config.base_kl_step", config.base_kl_step.len(), t_len)?;
+        Ok(Self {
+            config,
+            dynamics: state.dynamics,
+            policy: state.policy,
+            eta: state.eta,
+            step_mult: state.step_mult,
+            iteration: state.iteration,
+            workspace: None,
+            prev: state.previous,
+        })
     }
 }
 
@@ -421,9 +483,9 @@ impl TrajectoryOptimizer for LqrFlm {
         let (dynamics, expansion) = self
             .dynamics
             .fit_and_expand(batch, &self.config.fit, init)?;
-        if let Some((prev_policy, prev_dyn, prev_cost)) = &self.prev {
-            let prev_laplace = laplace(prev_policy, prev_dyn, prev_cost)?;
-            let prev_predicted = laplace(&self.policy, prev_dyn, prev_cost)?;
+        if let Some(prev) = &self.prev {
+            let prev_laplace = laplace(&prev.policy, &prev.dynamics, &prev.cost)?;
+            let prev_predicted = laplace(&self.policy, &prev.dynamics, &prev.cost)?;
             let cur_laplace = laplace(&self.policy, &dynamics, &expansion.cost)?;
             let predicted = prev_laplace - prev_predicted;
             let actual = prev_laplace - cur_laplace;
@@ -465,7 +527,11 @@ impl TrajectoryOptimizer for LqrFlm {
             pi2_eta: Vec::new(),
         };
         let sampled = std::mem::replace(&mut self.policy, sol.policy);
-        self.prev = Some((sampled, dynamics, expansion.cost));
+        self.prev = Some(PreviousIteration {
+            policy: sampled,
+            dynamics,
+            cost: expansion.cost,
+        });
         self.eta = sol.eta;
         self.iteration += 1;
         Ok(report)
@@ -482,6 +548,16 @@ pub struct Pi2Only {
     iteration: usize,
 }
 
+/// Everything a [`Pi2Only`] driver carries from one iteration to the next (JSON form).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pi2OnlyState {
+    /// Iterations done.
+    pub iteration: usize,
+    /// The controller to draw the next samples with.
+    pub policy: LinGaussPolicy,
+}
+
 impl Pi2Only {
     /// A driver starting from `initial` with PI² settings `params` (reference: dual ε = 1,
     /// damping 2, sampled controls, `K` kept).
@@ -490,6 +566,23 @@ impl Pi2Only {
             params,
             policy: initial,
             iteration: 0,
+        }
+    }
+
+    /// The state to carry to the next iteration.
+    pub fn state(&self) -> Pi2OnlyState {
+        Pi2OnlyState {
+            iteration: self.iteration,
+            policy: self.policy.clone(),
+        }
+    }
+
+    /// A driver continuing from `state` with PI² settings `params`.
+    pub fn from_state(state: Pi2OnlyState, params: pi2::Pi2Params) -> Self {
+        Self {
+            params,
+            policy: state.policy,
+            iteration: state.iteration,
         }
     }
 }

@@ -29,8 +29,9 @@ pub mod synthetic;
 pub mod update;
 
 pub use driver::{
-    improvement_multiplier, DynamicsModel, IterationReport, LqrFlm, LqrFlmConfig, Pi2Only, Pilqr,
-    PilqrConfig, PilqrState, SampleBatch, TrajectoryOptimizer,
+    improvement_multiplier, DynamicsModel, IterationReport, LqrFlm, LqrFlmConfig, LqrFlmState,
+    Pi2Only, Pi2OnlyState, Pilqr, PilqrConfig, PilqrState, PreviousIteration, SampleBatch,
+    TrajectoryOptimizer,
 };
 pub use error::{PilqrError, Result};
 pub use step_adjust::{adjust_step_mult, linspace, StepAdjustParams, StepAdjustment};
