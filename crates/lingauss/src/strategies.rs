@@ -140,3 +140,42 @@ pub fn quadratic_cost(t_len: usize, n: usize) -> impl Strategy<Value = Quadratic
     )
         .prop_map(|(cc, cv, Cm)| by_construction(QuadraticCost::new(cc, cv, Cm)))
 }
+
+/// Seeded random builders for tests that draw from a fixed-seed generator instead of proptest
+/// (statistical checks, crafted problems): every entry comes from the caller's `rng`, row-major.
+pub mod seeded {
+    use faer::{Col, Mat};
+    use rand::Rng;
+
+    /// Uniform in `[lo, hi]`.
+    pub fn uniform(rng: &mut impl Rng, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * rng.random::<f64>()
+    }
+
+    /// `r × c`, entries uniform in `[lo, hi]`, drawn row by row.
+    pub fn rand_mat(rng: &mut impl Rng, r: usize, c: usize, lo: f64, hi: f64) -> Mat<f64> {
+        let v: Vec<f64> = (0..r * c).map(|_| uniform(rng, lo, hi)).collect();
+        Mat::from_fn(r, c, |i, j| v[i * c + j])
+    }
+
+    /// Length `n`, entries uniform in `[lo, hi]`.
+    pub fn rand_col(rng: &mut impl Rng, n: usize, lo: f64, hi: f64) -> Col<f64> {
+        let v: Vec<f64> = (0..n).map(|_| uniform(rng, lo, hi)).collect();
+        Col::from_fn(n, |i| v[i])
+    }
+
+    /// `scale · A Aᵀ + ridge · I`, `A` uniform in `[−1, 1]`, exactly symmetric.
+    pub fn rand_spd(rng: &mut impl Rng, n: usize, scale: f64, ridge: f64) -> Mat<f64> {
+        let a = rand_mat(rng, n, n, -1.0, 1.0);
+        let mut s = Mat::zeros(n, n);
+        for i in 0..n {
+            for j in 0..=i {
+                let acc: f64 = (0..n).map(|l| a[(i, l)] * a[(j, l)]).sum();
+                s[(i, j)] = scale * acc;
+                s[(j, i)] = scale * acc;
+            }
+            s[(i, i)] += ridge;
+        }
+        s
+    }
+}

@@ -165,6 +165,20 @@ pub struct PilqrState {
     pub dynamics: DynamicsModel,
 }
 
+/// Checks that a restored state's per-step arrays and the config's bounds fit its policy's horizon.
+fn check_state_lengths(
+    policy: &LinGaussPolicy,
+    eta: &[f64],
+    step_mult: &[f64],
+    base_kl_step: &[f64],
+) -> Result<()> {
+    let t_len = policy.horizon();
+    lingauss::linalg::check_len("state.eta", eta.len(), t_len)?;
+    lingauss::linalg::check_len("state.step_mult", step_mult.len(), t_len)?;
+    lingauss::linalg::check_len("config.base_kl_step", base_kl_step.len(), t_len)?;
+    Ok(())
+}
+
 /// The PILQR driver (Algorithm 1).
 #[derive(Debug)]
 pub struct Pilqr {
@@ -214,10 +228,12 @@ impl Pilqr {
     /// A driver continuing from `state` with `config`; fails when the state's lengths do not fit
     /// its policy's horizon.
     pub fn from_state(state: PilqrState, config: PilqrConfig) -> Result<Self> {
-        let t_len = state.policy.horizon();
-        lingauss::linalg::check_len("state.eta", state.eta.len(), t_len)?;
-        lingauss::linalg::check_len("state.step_mult", state.step_mult.len(), t_len)?;
-        lingauss::linalg::check_len("config.base_kl_step", config.base_kl_step.len(), t_len)?;
+        check_state_lengths(
+            &state.policy,
+            &state.eta,
+            &state.step_mult,
+            &config.base_kl_step,
+        )?;
         Ok(Self {
             config,
             dynamics: state.dynamics,
@@ -443,10 +459,12 @@ impl LqrFlm {
     /// A driver continuing from `state` with `config`; fails when the state's lengths do not fit
     /// its policy's horizon.
     pub fn from_state(state: LqrFlmState, config: LqrFlmConfig) -> Result<Self> {
-        let t_len = state.policy.horizon();
-        lingauss::linalg::check_len("state.eta", state.eta.len(), t_len)?;
-        lingauss::linalg::check_len("state.step_mult", state.step_mult.len(), t_len)?;
-        lingauss::linalg::check_len("config.base_kl_step", config.base_kl_step.len(), t_len)?;
+        check_state_lengths(
+            &state.policy,
+            &state.eta,
+            &state.step_mult,
+            &config.base_kl_step,
+        )?;
         Ok(Self {
             config,
             dynamics: state.dynamics,

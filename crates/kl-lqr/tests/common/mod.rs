@@ -6,44 +6,15 @@
 use faer::{Col, Mat, MatRef};
 use kl_lqr::{KlLqrError, KlLqrSolver, LqrProblem};
 use lingauss::{LinGaussDynamics, LinGaussPolicy, QuadraticCost};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+// Not every test binary uses every builder.
+#[allow(unused_imports)]
+pub use lingauss::strategies::seeded::{rand_col, rand_mat, rand_spd, uniform};
 
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
-}
-
-/// Uniform in `[lo, hi]`.
-pub fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
-    lo + (hi - lo) * rng.random::<f64>()
-}
-
-pub fn rand_mat(rng: &mut ChaCha8Rng, r: usize, c: usize, lo: f64, hi: f64) -> Mat<f64> {
-    let v: Vec<f64> = (0..r * c).map(|_| uniform(rng, lo, hi)).collect();
-    Mat::from_fn(r, c, |i, j| v[i * c + j])
-}
-
-pub fn rand_col(rng: &mut ChaCha8Rng, n: usize, lo: f64, hi: f64) -> Col<f64> {
-    let v: Vec<f64> = (0..n).map(|_| uniform(rng, lo, hi)).collect();
-    Col::from_fn(n, |i| v[i])
-}
-
-/// `scale · A Aᵀ + ridge · I`, `A` uniform in `[−1, 1]`, exactly symmetric.
-pub fn rand_spd(rng: &mut ChaCha8Rng, n: usize, scale: f64, ridge: f64) -> Mat<f64> {
-    let a = rand_mat(rng, n, n, -1.0, 1.0);
-    let mut s = Mat::zeros(n, n);
-    for i in 0..n {
-        for j in 0..=i {
-            let mut acc = 0.0;
-            for l in 0..n {
-                acc += a[(i, l)] * a[(j, l)];
-            }
-            s[(i, j)] = scale * acc;
-            s[(j, i)] = scale * acc;
-        }
-        s[(i, i)] += ridge;
-    }
-    s
 }
 
 /// A random orthogonal `n × n` matrix (modified Gram–Schmidt on a uniform matrix).
