@@ -46,7 +46,7 @@
 //! | [`CostWaypoint`] | as `CostState` with a target piecewise linear in t between knots |
 //! | [`CostBilinear`] | `u_tᵀ S_t (x_t − target)`, `S` `[T][dU][dX]` |
 //! | [`CostTimeWeighted`] | `r_t · ℓ'_t` for an inner term and a ramp |
-//! | [`CostSum`] | `Σ_k w_k ℓ^k_t` (reference `CostSum`) |
+//! | [`CostSum`] | `Σ_k w_k ℓ^k_t` (reference `CostSum`); [`WeightedSum`] the same over any term type |
 //! | [`CostBinaryRegion`] | `inside_cost` if `‖x_t[idx] − target‖₁ ≤ max_distance`, else `outside_cost`; zero derivatives (reference `CostBinaryRegion`) |
 //!
 //! [`CostConfig`] is the serde-tagged union of all terms (unknown fields rejected), so a task
@@ -73,5 +73,5 @@ pub use ramp::{ramp_multiplier, Ramp};
 pub use terms::{
     check_trajectory, eval_samples, sampled_costs, CostAccumulator, CostAction, CostBilinear,
     CostBinaryRegion, CostConfig, CostFunction, CostState, CostSum, CostTimeWeighted, CostWaypoint,
-    StepMut, SyntheticCostParams, Waypoint, WeightedCost,
+    StepMut, SyntheticCostParams, Waypoint, WeightedCost, WeightedSum,
 };

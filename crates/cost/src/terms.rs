@@ -794,27 +794,78 @@ impl CostFunction for CostSum {
         scale: &[f64],
         out: &mut CostAccumulator,
     ) -> Result<()> {
-        check_trajectory(x, u, scale, out)?;
-        if self.terms.is_empty() {
-            return Err(CostError::Invalid {
-                what: "sum.terms".to_owned(),
-                reason: "need at least one term".to_owned(),
-            });
-        }
-        let mut inner = vec![0.0; scale.len()];
-        for (index, term) in self.terms.iter().enumerate() {
-            let wrap = |e| CostError::Term {
-                index,
-                source: Box::new(e),
-            };
-            crate::error::check_finite_scalar("weight", term.weight).map_err(wrap)?;
-            for (v, &s) in inner.iter_mut().zip(scale) {
-                *v = s * term.weight;
-            }
-            term.cost.accumulate(x, u, &inner, out).map_err(wrap)?;
-        }
-        Ok(())
+        accumulate_weighted(
+            self.terms.iter().map(|t| (t.weight, &t.cost)),
+            x,
+            u,
+            scale,
+            out,
+        )
     }
+}
+
+/// `ℓ_t = Σ_k w_k ℓ^k_t` over terms of any [`CostFunction`] type — what [`CostSum`] is for
+/// [`CostConfig`] terms, for terms that are not configuration data (e.g. a task's
+/// forward-kinematics term holding its model). At least one term; errors inside term `k` come
+/// back as [`CostError::Term`] with `index = k`.
+#[derive(Clone, Debug, Default)]
+pub struct WeightedSum<C> {
+    /// `(w_k, term_k)`.
+    pub terms: Vec<(f64, C)>,
+}
+
+impl<C: CostFunction> CostFunction for WeightedSum<C> {
+    fn accumulate(
+        &self,
+        x: MatRef<'_, f64>,
+        u: MatRef<'_, f64>,
+        scale: &[f64],
+        out: &mut CostAccumulator,
+    ) -> Result<()> {
+        accumulate_weighted(self.terms.iter().map(|(w, c)| (*w, c)), x, u, scale, out)
+    }
+}
+
+impl<C: CostFunction + ?Sized> CostFunction for std::sync::Arc<C> {
+    fn accumulate(
+        &self,
+        x: MatRef<'_, f64>,
+        u: MatRef<'_, f64>,
+        scale: &[f64],
+        out: &mut CostAccumulator,
+    ) -> Result<()> {
+        (**self).accumulate(x, u, scale, out)
+    }
+}
+
+/// The shared body of the weighted sums: each term accumulates with `scale · w_k`.
+fn accumulate_weighted<'a, C: CostFunction + ?Sized + 'a>(
+    terms: impl ExactSizeIterator<Item = (f64, &'a C)>,
+    x: MatRef<'_, f64>,
+    u: MatRef<'_, f64>,
+    scale: &[f64],
+    out: &mut CostAccumulator,
+) -> Result<()> {
+    check_trajectory(x, u, scale, out)?;
+    if terms.len() == 0 {
+        return Err(CostError::Invalid {
+            what: "sum.terms".to_owned(),
+            reason: "need at least one term".to_owned(),
+        });
+    }
+    let mut inner = vec![0.0; scale.len()];
+    for (index, (weight, cost)) in terms.enumerate() {
+        let wrap = |e| CostError::Term {
+            index,
+            source: Box::new(e),
+        };
+        crate::error::check_finite_scalar("weight", weight).map_err(wrap)?;
+        for (v, &s) in inner.iter_mut().zip(scale) {
+            *v = s * weight;
+        }
+        cost.accumulate(x, u, &inner, out).map_err(wrap)?;
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------

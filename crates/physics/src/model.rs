@@ -178,14 +178,19 @@ impl Model {
 
     /// World axis and anchor of every joint, given the body poses from [`Model::body_poses`].
     pub fn joint_frames(&self, poses: &[Isometry3<f64>]) -> Vec<JointFrame> {
-        self.joints()
-            .enumerate()
-            .map(|(j, (b, joint))| JointFrame {
-                kind: joint.kind,
-                axis: poses[b].rotation * self.axis[j],
-                anchor: poses[b] * joint.anchor,
-            })
-            .collect()
+        let mut frames = Vec::with_capacity(self.nq());
+        self.joint_frames_into(poses, &mut frames);
+        frames
+    }
+
+    /// [`Model::joint_frames`] into a reused buffer (resized to `nq`).
+    pub fn joint_frames_into(&self, poses: &[Isometry3<f64>], out: &mut Vec<JointFrame>) {
+        out.clear();
+        out.extend(self.joints().enumerate().map(|(j, (b, joint))| JointFrame {
+            kind: joint.kind,
+            axis: poses[b].rotation * self.axis[j],
+            anchor: poses[b] * joint.anchor,
+        }));
     }
 
     /// World position of site `s` given the body poses.
@@ -213,7 +218,7 @@ impl Model {
         frames: &[JointFrame],
         out: &mut Matrix3xX<f64>,
     ) {
-        *out = Matrix3xX::zeros(self.nq());
+        zero_resize(out, self.nq());
         let Some(b) = body else { return };
         for &j in &self.chain[b] {
             let f = &frames[j];
@@ -227,7 +232,7 @@ impl Model {
 
     /// The angular Jacobian `∂ω/∂q̇` (3 × nq) of body `b`: hinge axes of its chain.
     pub fn angular_jacobian(&self, b: usize, frames: &[JointFrame], out: &mut Matrix3xX<f64>) {
-        *out = Matrix3xX::zeros(self.nq());
+        zero_resize(out, self.nq());
         for &j in &self.chain[b] {
             if frames[j].kind == JointKind::Hinge {
                 out.set_column(j, &frames[j].axis);
@@ -300,6 +305,15 @@ impl Model {
             m[(j, j)] += joint.armature;
         }
         Ok(m)
+    }
+}
+
+/// Zeroes `m`, reallocating only when it does not have `n` columns.
+fn zero_resize(m: &mut Matrix3xX<f64>, n: usize) {
+    if m.ncols() == n {
+        m.fill(0.0);
+    } else {
+        *m = Matrix3xX::zeros(n);
     }
 }
 

@@ -1,0 +1,39 @@
+//! # tasks — the PILQR tasks on any physics backend, and the rollout sampler
+//!
+//! A [`Task`] bundles what an experiment needs (TASKS.md §0): per-condition models (a
+//! [`physics::Scene`] validated into a [`physics::Model`]), initial joint states, costs, the
+//! horizon, the initial TVLG controller (`init_lqr`, §0.4) and a success [`Metric`]. Tasks are
+//! engine-neutral; a backend ([`physics::Engine`]) builds the worlds.
+//!
+//! * [`reacher`] — Gymnasium's 2-DoF reacher (§1): dX = 16, dU = 2, T = 50, 16 seeded
+//!   training conditions and a seeded test set.
+//! * [`pusher`] — the gripper pusher (§2): dX = 36, dU = 4, T = 100, 4 conditions,
+//!   frictionless block contacts.
+//!
+//! **State** ([`StateLayout`], §0.2): `x = [q | q̇ | sites | site velocities]`, the site
+//! velocities being finite differences `(p_{t+1} − p_t)/dt`, zero at `t = 0`.
+//!
+//! **Costs**: weighted sums ([`TaskCost`]) of `cost` terms and [`CostSites`], the
+//! forward-kinematics term `loss(Σ_k c_k p_k − target)` whose derivatives reach the joint
+//! angles through the site Jacobians, `lx[q] = Jᵀ ∂ℓ/∂d`, `lxx[q,q] = Jᵀ ∂²ℓ/∂d² J`
+//! (Gauss–Newton, the reference's `CostFK` / `CostFKBlock`).
+//!
+//! **Sampling** ([`rollout`]): `u_t = K_t x_t + k_t + U_tᵀ ε_t` with stored noise, the
+//! unclamped action recorded and only the first `T − 1` executed (§0.1); [`sample_conditions`]
+//! runs all (condition, sample) pairs in parallel on rayon with a seeded stream per pair, so
+//! the result is bit-identical for any number of threads.
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod fk_cost;
+pub mod layout;
+pub mod pusher;
+pub mod reacher;
+pub mod rollout;
+pub mod task;
+
+pub use error::{Result, TaskError};
+pub use fk_cost::CostSites;
+pub use layout::StateLayout;
+pub use rollout::{noise, rollout, run, sample_conditions, sample_some, StepFailure, Trajectory};
+pub use task::{Condition, CostTerm, Metric, Task, TaskCost};
