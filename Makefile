@@ -6,7 +6,7 @@ SHELL := /bin/bash
 DEB_PACKAGES := libbullet-dev libode-dev libclang-dev pkg-config clang
 FUZZ_SECONDS ?= 30
 
-.PHONY: help deps toolchain demo test lint bench fuzz
+.PHONY: help deps toolchain demo test lint bench fuzz valgrind
 
 help:
 	@echo "make demo   - run the main job on built-in defaults"
@@ -14,6 +14,7 @@ help:
 	@echo "make lint   - formatting and clippy only"
 	@echo "make bench  - criterion benchmarks (benches/)"
 	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
+	@echo "make valgrind - leak check: 1,000 ODE worlds created, stepped and dropped under valgrind"
 
 # Install the Debian packages that are missing (apt-get, through sudo when not root).
 deps:
@@ -48,3 +49,13 @@ bench: deps toolchain
 
 fuzz: deps toolchain
 	FUZZ_SECONDS=$(FUZZ_SECONDS) bash fuzz/run.sh
+
+# Leak check of the ODE backend (scripts/valgrind-worlds.sh); installs valgrind when missing.
+valgrind: deps toolchain
+	@command -v valgrind >/dev/null || { \
+	  sudo=""; [ "$$(id -u)" -ne 0 ] && sudo="sudo"; \
+	  echo "installing Debian package: valgrind"; \
+	  $$sudo apt-get update -qq && \
+	  $$sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends valgrind; \
+	}
+	bash scripts/valgrind-worlds.sh
