@@ -5,7 +5,7 @@
 //! armature 1 kg·m² (joint 0 unlimited, joint 1 within ±3 rad), a fingertip sphere
 //! (0.0041888 kg) welded at 0.11 m on link 1, two motors of gear 200 clamped to ±1. The target
 //! is a world-fixed site per condition. Physics step 0.002 s, 10 substeps per 0.02 s control
-//! step (§0.6-1), `T = 50`. No geom collides.
+//! step (§0.6-1; [`ReacherConfig::substeps`]), `T = 50`. No geom collides.
 //!
 //! State (§1.4, dX = 16): `q (2) | q̇ (2) | fingertip xyz | target xyz | both points'
 //! finite-difference velocities (6, the target's always 0)`; dU = 2.
@@ -31,9 +31,9 @@ use crate::error::Result;
 use crate::fk_cost::CostSites;
 use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
 
-/// Physics step, s.
-pub const TIMESTEP: f64 = 0.002;
-/// Physics steps per control step (dt = 0.02 s).
+/// Control period, s.
+pub const CONTROL_PERIOD: f64 = 0.02;
+/// Default physics steps per control step (h = 0.002 s, TASKS.md §0.6-1).
 pub const SUBSTEPS: usize = 10;
 /// Episode length.
 pub const HORIZON: usize = 50;
@@ -61,6 +61,11 @@ pub struct ReacherConfig {
     pub test_seed: u64,
     /// Weight `wu` of the torque penalty `½ wu ‖u‖²`. Default 1e-3.
     pub torque_weight: f64,
+    /// Physics steps per 0.02 s control step. Default 10 (h = 0.002 s). The integrator is
+    /// first order: from rest under a constant torque the angle after `n` substeps is
+    /// `(n+1)/n` times the exact one, so a one-control-step response is 10 % high at the
+    /// default and 2.5 % high at 40 substeps; velocities are within 1 % at either.
+    pub substeps: usize,
 }
 
 impl Default for ReacherConfig {
@@ -71,6 +76,7 @@ impl Default for ReacherConfig {
             train_seed: 16,
             test_seed: 300,
             torque_weight: 1e-3,
+            substeps: SUBSTEPS,
         }
     }
 }
@@ -116,9 +122,9 @@ pub fn ring_draws() -> Vec<ReacherDraw> {
     ring(0.08, PI / 8.0).chain(ring(0.16, 0.0)).collect()
 }
 
-/// The scene with the target at `(x, y, 0.01)`.
-pub fn scene(target: [f64; 2]) -> Scene {
-    let mut s = Scene::new("reacher", TIMESTEP, SUBSTEPS);
+/// The scene with the target at `(x, y, 0.01)` and `substeps` physics steps per control step.
+pub fn scene(target: [f64; 2], substeps: usize) -> Scene {
+    let mut s = Scene::new("reacher", CONTROL_PERIOD / substeps as f64, substeps);
     s.gravity = Vector3::new(0.0, 0.0, -9.81);
     let link_inertial = || {
         Inertial::diagonal(
@@ -191,7 +197,7 @@ pub fn task_from_draws(config: &ReacherConfig, draws: &[ReacherDraw]) -> Result<
     let conditions = draws
         .iter()
         .map(|d| {
-            let model = Arc::new(Model::new(scene(d.target))?);
+            let model = Arc::new(Model::new(scene(d.target, config.substeps))?);
             let distance: CostTerm = Arc::new(CostSites::new(
                 model.clone(),
                 vec![(0, 1.0), (1, -1.0)],

@@ -1,0 +1,72 @@
+//! Physics and rollout throughput on the ODE backend: control steps of each task's world
+//! (reported as physics steps per second), and whole-batch rollouts of the tasks' initial
+//! controllers (samples per second) on 1 and 2 rayon threads. The share of rollout time spent
+//! inside libode is measured with `perf` on the `rollout` group (benches/README.md).
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use physics::{Engine, World};
+use physics_ode::OdeEngine;
+use tasks::{pusher, reacher, sample_conditions, Task};
+
+fn tasks_under_test() -> Vec<Task> {
+    vec![
+        reacher::task(&reacher::ReacherConfig::default()).expect("reacher"),
+        pusher::task(&pusher::PusherConfig::default()).expect("pusher"),
+    ]
+}
+
+fn bench_steps(c: &mut Criterion) {
+    let engine = OdeEngine::default();
+    let mut group = c.benchmark_group("physics_step");
+    for task in tasks_under_test() {
+        let cond = &task.conditions[0];
+        let mut world = engine.build(cond.model.scene()).expect("world");
+        let substeps = cond.model.scene().substeps;
+        group.throughput(Throughput::Elements(substeps as u64));
+        // A fixed, moderately exciting control: the worlds stay well inside their limits.
+        let ctrl: Vec<f64> = (0..task.du()).map(|i| 0.3 * (i as f64 + 1.0)).collect();
+        let zero = vec![0.0; task.du()];
+        group.bench_function(format!("ode/{}", task.name), |b| {
+            let mut n = 0u64;
+            b.iter(|| {
+                // Reset every full episode so the arm never drifts into a limit or diverges.
+                if n % task.horizon as u64 == 0 {
+                    world.reset(&cond.initial).expect("reset");
+                }
+                n += 1;
+                let u = if n % 2 == 0 { &ctrl } else { &zero };
+                world.step(u).expect("step");
+            })
+        });
+    }
+    group.finish();
+}
+
+fn bench_rollouts(c: &mut Criterion) {
+    let engine = OdeEngine::default();
+    let mut group = c.benchmark_group("rollout");
+    group.sample_size(10);
+    for task in tasks_under_test() {
+        let policies: Vec<_> = (0..task.conditions.len())
+            .map(|c| task.init_policy(c).expect("policy"))
+            .collect();
+        let samples = 20;
+        group.throughput(Throughput::Elements((samples * policies.len()) as u64));
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            group.bench_function(format!("ode/{}/threads{threads}", task.name), |b| {
+                b.iter(|| {
+                    pool.install(|| sample_conditions(&engine, &task, &policies, samples, 7))
+                        .expect("rollouts")
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_steps, bench_rollouts);
+criterion_main!(benches);
