@@ -282,3 +282,53 @@ fn reacher_on_ode_follows_joint_space_semi_implicit_euler() {
     );
     assert!(worst < 2e-4, "{worst}");
 }
+
+#[test]
+fn a_sweeping_arm_pushes_the_block_frictionlessly_in_the_plane() {
+    // Condition 2's block sits at (0.9, 0.9), 1.27 m from the base: a negative torque on the
+    // shoulder swings the arm from +x towards +z through it, the elbows held straight by PD.
+    let task = pusher_task();
+    let cond = &task.conditions[2];
+    let mut world = OdeEngine::default().build(cond.model.scene()).unwrap();
+    world.reset(&cond.initial).unwrap();
+    let layout = task.layout();
+    let (mut touched_at, mut max_contacts) = (None, 0);
+    for t in 0..60 {
+        let s = world.joint_state();
+        let pd = |j: usize| -20.0 * s.q[j] - 2.0 * s.qd[j];
+        let ctrl = [-1.0, pd(1), pd(2), pd(3)];
+        world.step(&ctrl).unwrap();
+        let s = world.joint_state();
+        max_contacts = max_contacts.max(world.contact_count());
+        if touched_at.is_none() && (s.q[4].abs() > 1e-9 || s.q[5].abs() > 1e-9) {
+            touched_at = Some(t);
+            assert!(
+                world.contact_count() > 0,
+                "the block moved without a contact at step {t}"
+            );
+        }
+    }
+    let t0 = touched_at.expect("the arm never reached the block");
+    assert!(
+        t0 > 2,
+        "the block moved before the arm could reach it (step {t0})"
+    );
+    let s = world.joint_state();
+    let moved = s.q[4].hypot(s.q[5]);
+    assert!(moved > 0.1, "block displacement {moved} m after the sweep");
+    // Frictionless, in-plane: the block site keeps y = 0.025 and the block never rotates.
+    let site = world.site_position(2);
+    assert!(
+        (site.y - 0.025).abs() < 1e-9,
+        "block left the plane: y = {}",
+        site.y
+    );
+    let block = cond.model.scene().body_index("block").unwrap();
+    assert!(world.body_pose(block).rotation.angle() < 1e-9);
+    // Contacts push, never pull: the block ends farther from the base than it started.
+    let start = layout.site(2);
+    let x0 = task.initial_state(2).unwrap();
+    let r0 = x0[start.start].hypot(x0[start.start + 2]);
+    assert!(site.x.hypot(site.z) > r0, "block pulled inwards");
+    eprintln!("first contact at control step {t0}, block moved {moved:.3} m, up to {max_contacts} contacts");
+}
