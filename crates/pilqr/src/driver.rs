@@ -102,6 +102,8 @@ pub struct IterationReport {
     pub residual_ratio: Option<f64>,
     /// PI² temperatures of the residual step (empty for LQR-FLM-only).
     pub pi2_eta: Vec<f64>,
+    /// Wall time of the dynamics fit and cost expansion, s (0 for PI²; not reproducible).
+    pub fit_seconds: f64,
 }
 
 /// An iterative trajectory optimiser: LQR-FLM, PI² or PILQR.
@@ -280,9 +282,11 @@ impl TrajectoryOptimizer for Pilqr {
 
     fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport> {
         let samples = batch.samples;
+        let fit_start = std::time::Instant::now();
         let (dynamics, expansion) = self
             .dynamics
             .fit_and_expand(batch, &self.config.fit, init)?;
+        let fit_seconds = fit_start.elapsed().as_secs_f64();
         let cs = expansion.cs.as_ref();
         let adjustment = if self.iteration > 0 {
             let c_hat = approximated_cost(
@@ -336,6 +340,7 @@ impl TrajectoryOptimizer for Pilqr {
             epsilon,
             residual_ratio: adjustment.as_ref().map(|a| a.total_ratio),
             pi2_eta: update.pi2_eta.clone(),
+            fit_seconds,
         };
         self.eta.clone_from(&update.lqr.eta);
         self.policy = update.policy.clone();
@@ -498,9 +503,11 @@ impl TrajectoryOptimizer for LqrFlm {
     }
 
     fn iterate(&mut self, batch: &SampleBatch<'_>, init: &ClusterInit) -> Result<IterationReport> {
+        let fit_start = std::time::Instant::now();
         let (dynamics, expansion) = self
             .dynamics
             .fit_and_expand(batch, &self.config.fit, init)?;
+        let fit_seconds = fit_start.elapsed().as_secs_f64();
         if let Some(prev) = &self.prev {
             let prev_laplace = laplace(&prev.policy, &prev.dynamics, &prev.cost)?;
             let prev_predicted = laplace(&self.policy, &prev.dynamics, &prev.cost)?;
@@ -543,6 +550,7 @@ impl TrajectoryOptimizer for LqrFlm {
             epsilon,
             residual_ratio: None,
             pi2_eta: Vec::new(),
+            fit_seconds,
         };
         let sampled = std::mem::replace(&mut self.policy, sol.policy);
         self.prev = Some(PreviousIteration {
@@ -629,6 +637,7 @@ impl TrajectoryOptimizer for Pi2Only {
             epsilon: Vec::new(),
             residual_ratio: None,
             pi2_eta: update.eta_used,
+            fit_seconds: 0.0,
         };
         self.policy = update.policy;
         self.iteration += 1;

@@ -1,0 +1,580 @@
+//! The run configuration: one typed, serialisable value resolved from the defaults of the task
+//! and algorithm (TASKS.md §0.5, §1.4, §2.4–2.6), an optional TOML file and the command-line
+//! flags, before any work starts. Unknown keys are errors.
+
+use anyhow::{bail, Context, Result};
+use cost::LogHessian;
+use dynfit::{FitParams, GmmPriorParams};
+use kl_lqr::StepKlParams;
+use pi2::{CovarianceUpdate, Pi2Params, TemperatureRule};
+use pilqr::{LqrFlmConfig, PilqrConfig, PilqrParams, StepAdjustParams};
+use serde::{Deserialize, Serialize};
+use tasks::pusher::{InitLayout, PusherConfig, PusherCostShape};
+use tasks::reacher::{ReacherConfig, TargetDistribution};
+use tasks::Task;
+
+/// The tasks the program knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskName {
+    /// Gymnasium's 2-DoF reacher (TASKS.md §1).
+    Reacher,
+    /// The gripper pusher (TASKS.md §2).
+    Pusher,
+}
+
+/// The trajectory optimisers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlgoName {
+    /// PILQR: LQR-FLM on the quadratic cost model, then PI² on the residual (Algorithm 1).
+    Pilqr,
+    /// LQR-FLM alone (per-step KL bounds).
+    LqrFlm,
+    /// PI² alone (model-free).
+    Pi2,
+}
+
+impl AlgoName {
+    /// The name used in files and tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AlgoName::Pilqr => "pilqr",
+            AlgoName::LqrFlm => "lqr-flm",
+            AlgoName::Pi2 => "pi2",
+        }
+    }
+}
+
+/// The physics backends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum BackendName {
+    /// The Open Dynamics Engine (`physics-ode`).
+    Ode,
+    /// Bullet (`physics-bullet`, not built yet: selecting it is an error).
+    Bullet,
+}
+
+/// `n` values from `start` to `end` inclusive over the horizon (numpy's `linspace`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Linspace {
+    /// Value at `t = 0`.
+    pub start: f64,
+    /// Value at `t = T − 1`.
+    pub end: f64,
+}
+
+impl Linspace {
+    fn new(start: f64, end: f64) -> Self {
+        Self { start, end }
+    }
+
+    /// The per-step values for horizon `t_len`.
+    pub fn values(&self, t_len: usize) -> Vec<f64> {
+        pilqr::linspace(self.start, self.end, t_len)
+    }
+}
+
+/// Reacher settings (TASKS.md §1.4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReacherOptions {
+    /// `disk` (Gym since 2019) or `square` (Gym ≤ 2018).
+    pub targets: Targets,
+    /// Training conditions drawn from the seeded reset distribution.
+    pub train_conditions: usize,
+    /// Seed of the training conditions.
+    pub train_seed: u64,
+    /// Seed of the test set.
+    pub test_seed: u64,
+    /// Weight of `½ wu ‖u‖²`.
+    pub torque_weight: f64,
+    /// Physics steps per 0.02 s control step.
+    pub substeps: usize,
+}
+
+/// Target distribution of the reacher.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Targets {
+    /// Uniform on the disk of radius 0.2.
+    Disk,
+    /// Uniform on the square [−0.2, 0.2]².
+    Square,
+}
+
+impl Default for ReacherOptions {
+    fn default() -> Self {
+        let d = ReacherConfig::default();
+        Self {
+            targets: Targets::Disk,
+            train_conditions: d.train_conditions,
+            train_seed: d.train_seed,
+            test_seed: d.test_seed,
+            torque_weight: d.torque_weight,
+            substeps: d.substeps,
+        }
+    }
+}
+
+impl ReacherOptions {
+    /// The task crate's configuration.
+    pub fn to_task_config(&self) -> ReacherConfig {
+        ReacherConfig {
+            targets: match self.targets {
+                Targets::Disk => TargetDistribution::Disk,
+                Targets::Square => TargetDistribution::Square,
+            },
+            train_conditions: self.train_conditions,
+            train_seed: self.train_seed,
+            test_seed: self.test_seed,
+            torque_weight: self.torque_weight,
+            substeps: self.substeps,
+        }
+    }
+}
+
+/// Pusher settings (TASKS.md §2.4–2.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PusherOptions {
+    /// `log` (the released config) or `sqrt` (the paper's Eq. 8).
+    pub cost_shape: Shape,
+    /// `exact` (default) or `reference` (the reference's log Hessian without the factor 2).
+    pub log_hessian: Hessian,
+    /// `explicit` (arm angles and their velocities) or `contiguous` (the reference's layout).
+    pub init_layout: Layout,
+}
+
+/// Loss shape of the pusher's site terms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Shape {
+    /// `½ α d² + ½ β log(γ + d²)`.
+    Log,
+    /// `½ α d² + β √(γ + d²)`.
+    Sqrt,
+}
+
+/// The log shape's Hessian.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Hessian {
+    /// Exact.
+    Exact,
+    /// The reference's (missing factor 2).
+    Reference,
+}
+
+/// `init_lqr`'s index layout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Layout {
+    /// The arm's angles and velocities.
+    Explicit,
+    /// The reference's first 4 and next 4 state entries.
+    Contiguous,
+}
+
+impl Default for PusherOptions {
+    fn default() -> Self {
+        Self {
+            cost_shape: Shape::Log,
+            log_hessian: Hessian::Exact,
+            init_layout: Layout::Explicit,
+        }
+    }
+}
+
+impl PusherOptions {
+    /// The task crate's configuration.
+    pub fn to_task_config(&self) -> PusherConfig {
+        PusherConfig {
+            shape: match self.cost_shape {
+                Shape::Log => PusherCostShape::Log,
+                Shape::Sqrt => PusherCostShape::Sqrt,
+            },
+            log_hessian: match self.log_hessian {
+                Hessian::Exact => LogHessian::Exact,
+                Hessian::Reference => LogHessian::Reference,
+            },
+            init_layout: match self.init_layout {
+                Layout::Explicit => InitLayout::Explicit,
+                Layout::Contiguous => InitLayout::Contiguous,
+            },
+        }
+    }
+}
+
+/// How the model-based algorithms fit the dynamics (TASKS.md §0.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DynamicsOptions {
+    /// `gmm` (linear regression with a GMM prior kept across iterations) or `lr` (plain).
+    pub model: DynamicsKind,
+    /// The GMM prior.
+    pub prior: GmmPriorParams,
+    /// The per-step fit.
+    pub fit: FitParams,
+}
+
+/// The dynamics model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DynamicsKind {
+    /// Regression under the GMM prior.
+    Gmm,
+    /// Plain per-step regression.
+    Lr,
+}
+
+impl Default for DynamicsOptions {
+    fn default() -> Self {
+        Self {
+            model: DynamicsKind::Gmm,
+            prior: GmmPriorParams {
+                max_clusters: 20,
+                min_samples_per_cluster: 40,
+                max_samples: 20,
+                ..GmmPriorParams::default()
+            },
+            fit: FitParams::default(),
+        }
+    }
+}
+
+/// Per-step KL bounds and their multipliers (TASKS.md §0.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepBounds {
+    /// Base KL bound per step, `ε_t = kl_step_t · step_mult_t`.
+    pub kl_step: Linspace,
+    /// Lower bound of the step multipliers.
+    pub min_step_mult: Linspace,
+    /// Upper bound of the step multipliers.
+    pub max_step_mult: Linspace,
+}
+
+impl StepBounds {
+    fn for_task(task: TaskName) -> Self {
+        Self {
+            kl_step: match task {
+                TaskName::Pusher => Linspace::new(0.6, 0.2),
+                TaskName::Reacher => Linspace::new(0.4, 0.2),
+            },
+            min_step_mult: Linspace::new(0.01, 0.5),
+            max_step_mult: Linspace::new(10.0, 5.0),
+        }
+    }
+}
+
+/// PILQR settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PilqrOptions {
+    /// KL bounds and multipliers.
+    pub bounds: StepBounds,
+    /// `res_percent` rule: halve the multiplier above this residual ratio.
+    pub ratio_dec: f64,
+    /// `res_percent` rule: double it below this ratio.
+    pub ratio_inc: f64,
+    /// The update (LQR step, PI² step on the residual).
+    pub update: PilqrParams,
+}
+
+/// LQR-FLM settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqrFlmOptions {
+    /// KL bounds and multipliers.
+    pub bounds: StepBounds,
+    /// The per-step LQR search.
+    pub lqr: StepKlParams,
+}
+
+/// The PI² settings of the tasks' configs: dual temperature with ε = 1, covariance damping 10.
+fn task_pi2() -> Pi2Params {
+    Pi2Params {
+        temperature: TemperatureRule::Dual { kl_threshold: 1.0 },
+        covariance: CovarianceUpdate::Damped { damping: 10.0 },
+        ..Pi2Params::default()
+    }
+}
+
+/// Everything a run needs. `pilqr config` prints it with comments.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The task.
+    pub task: TaskName,
+    /// The algorithm.
+    pub algo: AlgoName,
+    /// The physics backend.
+    pub backend: BackendName,
+    /// Conditions trained (indices; empty = all).
+    pub conditions: Vec<usize>,
+    /// Iterations.
+    pub iterations: usize,
+    /// Samples per condition and iteration.
+    pub samples: usize,
+    /// Seed of every random draw (sampling noise, EM initialisation).
+    pub seed: u64,
+    /// Rayon threads for the rollouts (0 = one per core).
+    pub threads: usize,
+    /// Evaluation episodes of the final controller per condition (noise as in training).
+    pub eval_samples: usize,
+    /// Reacher settings (present for the reacher).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reacher: Option<ReacherOptions>,
+    /// Pusher settings (present for the pusher).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pusher: Option<PusherOptions>,
+    /// The dynamics model of PILQR and LQR-FLM.
+    pub dynamics: DynamicsOptions,
+    /// PILQR.
+    pub pilqr: PilqrOptions,
+    /// LQR-FLM.
+    pub lqr_flm: LqrFlmOptions,
+    /// PI².
+    pub pi2: Pi2Params,
+}
+
+impl RunConfig {
+    /// The defaults for `task` and `algo`: the reference hyper-parameters (TASKS.md).
+    pub fn defaults(task: TaskName, algo: AlgoName) -> Self {
+        let pi2 = task_pi2();
+        Self {
+            task,
+            algo,
+            backend: BackendName::Ode,
+            conditions: Vec::new(),
+            iterations: match task {
+                TaskName::Pusher => 20,
+                TaskName::Reacher => 10,
+            },
+            samples: match task {
+                TaskName::Pusher => 20,
+                TaskName::Reacher => 3,
+            },
+            seed: 0,
+            threads: 0,
+            eval_samples: 10,
+            reacher: (task == TaskName::Reacher).then(ReacherOptions::default),
+            pusher: (task == TaskName::Pusher).then(PusherOptions::default),
+            dynamics: DynamicsOptions::default(),
+            pilqr: PilqrOptions {
+                bounds: StepBounds::for_task(task),
+                ratio_dec: 0.2,
+                ratio_inc: 0.05,
+                update: PilqrParams {
+                    pi2: pi2.clone(),
+                    ..PilqrParams::default()
+                },
+            },
+            lqr_flm: LqrFlmOptions {
+                bounds: StepBounds::for_task(task),
+                lqr: StepKlParams::default(),
+            },
+            pi2,
+        }
+    }
+
+    /// Parses a TOML file's text; `task` and `algo` may be omitted when given here (the
+    /// defaults of the pair fill every missing key). Unknown keys are errors.
+    pub fn from_toml(text: &str, task: Option<TaskName>, algo: Option<AlgoName>) -> Result<Self> {
+        let mut value: toml::Table = toml::from_str(text).context("malformed TOML")?;
+        let pick = |value: &toml::Table, key: &str| -> Result<Option<String>> {
+            match value.get(key) {
+                None => Ok(None),
+                Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+                Some(v) => bail!("`{key}` must be a string, found {v}"),
+            }
+        };
+        let task = match (pick(&value, "task")?, task) {
+            (Some(s), _) => parse_enum::<TaskName>(&s, "task")?,
+            (None, Some(t)) => t,
+            (None, None) => bail!("the config names no `task` (reacher or pusher)"),
+        };
+        let algo = match (pick(&value, "algo")?, algo) {
+            (Some(s), _) => parse_enum::<AlgoName>(&s, "algo")?,
+            (None, Some(a)) => a,
+            (None, None) => bail!("the config names no `algo` (pilqr, lqr-flm or pi2)"),
+        };
+        let defaults = toml::Table::try_from(Self::defaults(task, algo))?;
+        merge(&mut value, &defaults);
+        let config: Self = serde_path_to_error::deserialize(toml::Value::Table(value))
+            .map_err(|e| anyhow::anyhow!("config key `{}`: {}", e.path(), e.inner()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks what the library crates do not: counts and the backend.
+    pub fn validate(&self) -> Result<()> {
+        if self.iterations == 0 {
+            bail!("iterations must be at least 1");
+        }
+        if self.samples == 0 {
+            bail!("samples must be at least 1");
+        }
+        if self.backend == BackendName::Bullet {
+            bail!("the Bullet backend is not built yet: use `--backend ode`");
+        }
+        match self.task {
+            TaskName::Pusher if self.reacher.is_some() => {
+                bail!("a [reacher] table in a pusher config")
+            }
+            TaskName::Reacher if self.pusher.is_some() => {
+                bail!("a [pusher] table in a reacher config")
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Builds the task.
+    pub fn build_task(&self) -> Result<Task> {
+        Ok(match self.task {
+            TaskName::Reacher => {
+                tasks::reacher::task(&self.reacher.clone().unwrap_or_default().to_task_config())?
+            }
+            TaskName::Pusher => {
+                tasks::pusher::task(&self.pusher.clone().unwrap_or_default().to_task_config())?
+            }
+        })
+    }
+
+    /// The conditions trained, checked against the task.
+    pub fn condition_list(&self, task: &Task) -> Result<Vec<usize>> {
+        if self.conditions.is_empty() {
+            return Ok((0..task.conditions.len()).collect());
+        }
+        for &c in &self.conditions {
+            task.condition(c)?;
+        }
+        Ok(self.conditions.clone())
+    }
+
+    /// The PILQR driver's settings for horizon `t_len`.
+    pub fn pilqr_config(&self, t_len: usize) -> PilqrConfig {
+        let o = &self.pilqr;
+        PilqrConfig {
+            base_kl_step: o.bounds.kl_step.values(t_len),
+            step_adjust: StepAdjustParams {
+                min_step_mult: o.bounds.min_step_mult.values(t_len),
+                max_step_mult: o.bounds.max_step_mult.values(t_len),
+                ratio_dec: o.ratio_dec,
+                ratio_inc: o.ratio_inc,
+                per_step: true,
+            },
+            update: o.update.clone(),
+            fit: self.dynamics.fit.clone(),
+            ..PilqrConfig::for_horizon(t_len)
+        }
+    }
+
+    /// The LQR-FLM driver's settings for horizon `t_len`.
+    pub fn lqr_flm_config(&self, t_len: usize) -> LqrFlmConfig {
+        let o = &self.lqr_flm;
+        LqrFlmConfig {
+            base_kl_step: o.bounds.kl_step.values(t_len),
+            min_step_mult: o.bounds.min_step_mult.values(t_len),
+            max_step_mult: o.bounds.max_step_mult.values(t_len),
+            lqr: o.lqr.clone(),
+            fit: self.dynamics.fit.clone(),
+        }
+    }
+
+    /// The TOML text with a comment above each documented key.
+    pub fn to_commented_toml(&self) -> Result<String> {
+        let text = toml::to_string(self)?;
+        let mut out = String::from(HEADER);
+        let mut section = String::new();
+        for line in text.lines() {
+            let trimmed = line.trim();
+            if trimmed.starts_with('[') {
+                section = trimmed.trim_matches(['[', ']']).to_owned();
+            } else if let Some((key, _)) = trimmed.split_once(" = ") {
+                let path = if section.is_empty() {
+                    key.to_owned()
+                } else {
+                    format!("{section}.{key}")
+                };
+                if let Some(doc) = doc_of(&path) {
+                    out.push_str(&format!("# {doc}\n"));
+                }
+            }
+            out.push_str(line);
+            out.push('\n');
+        }
+        Ok(out)
+    }
+}
+
+/// Fills every key of `defaults` missing in `value`, recursively.
+fn merge(value: &mut toml::Table, defaults: &toml::Table) {
+    for (k, d) in defaults {
+        match (value.get_mut(k), d) {
+            (None, _) => {
+                value.insert(k.clone(), d.clone());
+            }
+            (Some(toml::Value::Table(v)), toml::Value::Table(d)) => merge(v, d),
+            _ => {}
+        }
+    }
+}
+
+fn parse_enum<E: clap::ValueEnum>(s: &str, key: &str) -> Result<E> {
+    E::from_str(s, false).map_err(|_| {
+        let names: Vec<String> = E::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_owned()))
+            .collect();
+        anyhow::anyhow!(
+            "unknown {key} `{s}` (expected one of: {})",
+            names.join(", ")
+        )
+    })
+}
+
+const HEADER: &str = "\
+# pilqr run configuration. Every key is shown with its default; delete what you do not change.
+# Defaults are the reference hyper-parameters (TASKS.md §0.5 and the task's section).
+";
+
+/// Comments of the documented keys (dotted paths).
+fn doc_of(path: &str) -> Option<&'static str> {
+    Some(match path {
+        "task" => "reacher | pusher",
+        "algo" => "pilqr | lqr-flm | pi2",
+        "backend" => "ode (bullet: not built yet)",
+        "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
+        "iterations" => "iterations of the algorithm",
+        "samples" => "rollouts per condition and iteration (pusher 20, reacher 3 in the paper)",
+        "seed" => "seeds every random draw: noise stream per (iteration, condition, sample), EM initialisation",
+        "threads" => "rayon threads for the rollouts; 0 = one per core (results do not depend on it)",
+        "eval_samples" => "rollouts of the final controller per condition, for the final metric",
+        "reacher.targets" => "disk (Gym since 2019) | square (Gym <= 2018)",
+        "reacher.train_conditions" => "training conditions (the paper: 16)",
+        "reacher.train_seed" => "seed of the training conditions",
+        "reacher.test_seed" => "seed of the test set (`pilqr eval`)",
+        "reacher.torque_weight" => "wu of the torque penalty 1/2 wu |u|^2",
+        "reacher.substeps" => "physics steps per 0.02 s control step (10: h = 0.002 s)",
+        "pusher.cost_shape" => "log (the released config) | sqrt (the paper's Eq. 8)",
+        "pusher.log_hessian" => "exact | reference (the reference's missing factor 2)",
+        "pusher.init_layout" => "explicit | contiguous (init_lqr indices; contiguous = the reference)",
+        "dynamics.model" => "gmm (regression under a GMM prior kept across iterations) | lr",
+        "dynamics.prior.max_clusters" => "GMM clusters at most",
+        "dynamics.prior.min_samples_per_cluster" => "points per cluster at least when choosing K",
+        "dynamics.prior.max_samples" => "trajectories in the prior's window",
+        "dynamics.prior.strength" => "prior strength (scales m and n0)",
+        "dynamics.fit.regularization" => "added to the [x, u] block of the joint covariance",
+        "pilqr.ratio_dec" => "res_percent rule: halve the step multiplier when the residual ratio exceeds this",
+        "pilqr.ratio_inc" => "res_percent rule: double it below this",
+        "pilqr.bounds.kl_step" => "base per-step KL bound, linear from t = 0 to t = T-1",
+        "lqr_flm.bounds.kl_step" => "base per-step KL bound, linear from t = 0 to t = T-1",
+        "pi2.min_temperature" => "lower bound of the dual's temperature",
+        "pi2.max_retries" => "temperature increases at most per step on a singular covariance",
+        _ => return None,
+    })
+}

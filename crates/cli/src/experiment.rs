@@ -1,0 +1,622 @@
+//! The training loop shared by `train` and `compare`: sample every condition's controller on
+//! the backend, cost the samples, run one iteration of the algorithm per condition, log, and
+//! checkpoint. Every random draw is seeded by `(seed, iteration, condition, sample)`, so a run
+//! resumed from its last checkpoint gives the numbers of an uninterrupted one.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use dynfit::{ClusterInit, DynamicsPriorGmm};
+use lingauss::{LinGaussPolicy, TrajectorySamples};
+use physics_ode::OdeEngine;
+use pilqr::{
+    DynamicsModel, IterationReport, LqrFlm, LqrFlmState, Pi2Only, Pi2OnlyState, Pilqr, PilqrState,
+    SampleBatch, TrajectoryOptimizer,
+};
+use serde::{Deserialize, Serialize};
+use tasks::Task;
+
+use crate::config::{AlgoName, DynamicsKind, RunConfig};
+use crate::output::{csv_opt, read_json, write_atomic, write_json};
+use crate::progress::Progress;
+
+/// A condition's optimiser.
+pub enum Optimizer {
+    /// PILQR.
+    Pilqr(Box<Pilqr>),
+    /// LQR-FLM.
+    LqrFlm(Box<LqrFlm>),
+    /// PI².
+    Pi2(Box<Pi2Only>),
+}
+
+/// The serialisable state of an [`Optimizer`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "algo", rename_all = "kebab-case")]
+pub enum OptimizerState {
+    /// PILQR.
+    Pilqr(PilqrState),
+    /// LQR-FLM.
+    LqrFlm(Box<LqrFlmState>),
+    /// PI².
+    Pi2(Pi2OnlyState),
+}
+
+impl Optimizer {
+    /// A fresh optimiser of `config.algo` from `initial`.
+    pub fn new(config: &RunConfig, initial: LinGaussPolicy) -> Result<Self> {
+        let t_len = initial.horizon();
+        Ok(match config.algo {
+            AlgoName::Pilqr => Self::Pilqr(Box::new(Pilqr::new(
+                initial,
+                dynamics_model(config)?,
+                config.pilqr_config(t_len),
+            ))),
+            AlgoName::LqrFlm => Self::LqrFlm(Box::new(LqrFlm::new(
+                initial,
+                dynamics_model(config)?,
+                config.lqr_flm_config(t_len),
+            ))),
+            AlgoName::Pi2 => Self::Pi2(Box::new(Pi2Only::new(initial, config.pi2.clone()))),
+        })
+    }
+
+    /// Restores an optimiser; the state must be of `config.algo`.
+    pub fn from_state(config: &RunConfig, state: OptimizerState) -> Result<Self> {
+        Ok(match (config.algo, state) {
+            (AlgoName::Pilqr, OptimizerState::Pilqr(s)) => {
+                let t_len = s.policy.horizon();
+                Self::Pilqr(Box::new(Pilqr::from_state(s, config.pilqr_config(t_len))?))
+            }
+            (AlgoName::LqrFlm, OptimizerState::LqrFlm(s)) => {
+                let t_len = s.policy.horizon();
+                Self::LqrFlm(Box::new(LqrFlm::from_state(
+                    *s,
+                    config.lqr_flm_config(t_len),
+                )?))
+            }
+            (AlgoName::Pi2, OptimizerState::Pi2(s)) => {
+                Self::Pi2(Box::new(Pi2Only::from_state(s, config.pi2.clone())))
+            }
+            (algo, _) => bail!("the saved state is not of algorithm {}", algo.as_str()),
+        })
+    }
+
+    /// The state to save.
+    pub fn state(&self) -> OptimizerState {
+        match self {
+            Self::Pilqr(o) => OptimizerState::Pilqr(o.state()),
+            Self::LqrFlm(o) => OptimizerState::LqrFlm(Box::new(o.state())),
+            Self::Pi2(o) => OptimizerState::Pi2(o.state()),
+        }
+    }
+
+    /// The driver behind the common trait.
+    pub fn driver(&mut self) -> &mut dyn TrajectoryOptimizer {
+        match self {
+            Self::Pilqr(o) => o.as_mut(),
+            Self::LqrFlm(o) => o.as_mut(),
+            Self::Pi2(o) => o.as_mut(),
+        }
+    }
+
+    /// The controller to sample next.
+    pub fn policy(&self) -> &LinGaussPolicy {
+        match self {
+            Self::Pilqr(o) => o.policy(),
+            Self::LqrFlm(o) => o.policy(),
+            Self::Pi2(o) => o.policy(),
+        }
+    }
+}
+
+fn dynamics_model(config: &RunConfig) -> Result<DynamicsModel> {
+    Ok(match config.dynamics.model {
+        DynamicsKind::Lr => DynamicsModel::Lr,
+        DynamicsKind::Gmm => DynamicsModel::GmmPrior(Box::new(DynamicsPriorGmm::new(
+            config.dynamics.prior.clone(),
+        )?)),
+    })
+}
+
+/// One row of `log.csv`: an iteration of one condition, from the samples of the controller the
+/// iteration started with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LogRow {
+    /// Iteration (0-based).
+    pub iteration: usize,
+    /// Condition index.
+    pub condition: usize,
+    /// Episodes of this condition sampled so far, including this iteration's.
+    pub episodes: usize,
+    /// Mean over samples of the total cost.
+    pub cost_mean: f64,
+    /// Standard deviation of the total cost.
+    pub cost_std: f64,
+    /// Mean task metric of the samples' final states.
+    pub metric_mean: f64,
+    /// Its standard deviation.
+    pub metric_std: f64,
+    /// Fraction of samples that solve the task.
+    pub success_rate: f64,
+    /// Expected cost of the new controller under the fitted model (PI²: the sampled mean).
+    pub predicted_cost: f64,
+    /// KL of the new controller from the old, summed over steps.
+    pub kl: f64,
+    /// Mean LQR dual over steps (PI²: mean temperature).
+    pub eta: f64,
+    /// Mean step multiplier over steps.
+    pub step_mult: f64,
+    /// The residual rule's ratio (PILQR from the second iteration).
+    pub residual_ratio: Option<f64>,
+    /// Seconds since the start of the run (not part of the reproducible numbers).
+    pub wall_time: f64,
+}
+
+const CSV_HEADER: &str = "iteration,condition,episodes,cost_mean,cost_std,metric_mean,metric_std,success_rate,predicted_cost,kl,eta,step_mult,residual_ratio,wall_time\n";
+
+impl LogRow {
+    fn csv(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}\n",
+            self.iteration,
+            self.condition,
+            self.episodes,
+            self.cost_mean,
+            self.cost_std,
+            self.metric_mean,
+            self.metric_std,
+            self.success_rate,
+            self.predicted_cost,
+            self.kl,
+            self.eta,
+            self.step_mult,
+            csv_opt(self.residual_ratio),
+            self.wall_time
+        )
+    }
+}
+
+/// Seconds spent in each stage.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Rollouts on the physics backend.
+    pub simulation: f64,
+    /// Cost evaluation of the samples.
+    pub cost: f64,
+    /// Dynamics fit and cost expansion.
+    pub dynamics_fit: f64,
+    /// The algorithm's update (everything of an iteration after the fit).
+    pub update: f64,
+}
+
+/// What `checkpoint.json` holds: everything the next iteration needs.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkpoint {
+    /// The run's resolved configuration.
+    pub config: RunConfig,
+    /// Iterations completed.
+    pub iterations_done: usize,
+    /// The conditions trained.
+    pub conditions: Vec<usize>,
+    /// Per condition, the optimiser after the last completed iteration.
+    pub optimizers: Vec<OptimizerState>,
+    /// Every log row so far.
+    pub log: Vec<LogRow>,
+    /// Time spent so far.
+    pub timing: Timing,
+}
+
+/// The controllers of a run, one per trained condition (`policy.json`, `policy-NNN.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicySet {
+    /// Task name.
+    pub task: String,
+    /// Condition indices, one per policy.
+    pub conditions: Vec<usize>,
+    /// The TVLG controllers (lingauss JSON form).
+    pub policies: Vec<LinGaussPolicy>,
+}
+
+impl PolicySet {
+    /// The policy of `condition`.
+    pub fn for_condition(&self, condition: usize) -> Result<&LinGaussPolicy> {
+        self.conditions
+            .iter()
+            .position(|&c| c == condition)
+            .map(|i| &self.policies[i])
+            .with_context(|| {
+                format!(
+                    "the policy file has no controller for condition {condition} (it has {:?})",
+                    self.conditions
+                )
+            })
+    }
+
+    /// Reads a policy set, or a single lingauss policy (then valid for every condition).
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        if let Ok(set) = serde_json::from_str::<PolicySet>(&text) {
+            return Ok(set);
+        }
+        let policy: LinGaussPolicy = read_json(path)?;
+        Ok(Self {
+            task: String::new(),
+            conditions: Vec::new(),
+            policies: vec![policy],
+        })
+    }
+
+    /// The policy for `condition`, accepting a single bare policy for any condition.
+    pub fn pick(&self, condition: usize) -> Result<&LinGaussPolicy> {
+        if self.conditions.is_empty() && self.policies.len() == 1 {
+            Ok(&self.policies[0])
+        } else {
+            self.for_condition(condition)
+        }
+    }
+}
+
+/// Final per-condition result of a run (`summary.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ConditionSummary {
+    /// Condition index.
+    pub condition: usize,
+    /// Mean final task metric of the evaluation rollouts of the final controller.
+    pub final_metric: f64,
+    /// Its standard deviation.
+    pub final_metric_std: f64,
+    /// Whether the mean metric solves the task.
+    pub solved: bool,
+    /// Fraction of evaluation rollouts that solve it.
+    pub success_rate: f64,
+    /// Mean total cost of the evaluation rollouts.
+    pub final_cost: f64,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    /// Task name.
+    pub task: String,
+    /// Algorithm.
+    pub algo: String,
+    /// The metric's meaning.
+    pub metric: String,
+    /// Success threshold of the metric.
+    pub success_below: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Training episodes per condition.
+    pub episodes_per_condition: usize,
+    /// Per condition.
+    pub conditions: Vec<ConditionSummary>,
+    /// Seconds per stage.
+    pub timing: Timing,
+}
+
+/// Deterministic 64-bit mixing (splitmix64).
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The sampling seed of iteration `it` (each (condition, sample) then has its own stream).
+pub fn iteration_seed(seed: u64, it: usize) -> u64 {
+    mix(seed ^ mix((it as u64).wrapping_add(1)))
+}
+
+fn em_seed(seed: u64, it: usize, condition: usize) -> u64 {
+    mix(iteration_seed(seed, it) ^ mix(condition as u64 + 0x5EED))
+}
+
+/// Statistics of a batch: total costs and final metrics.
+pub struct BatchStats {
+    /// Mean and std of the total cost.
+    pub cost: (f64, f64),
+    /// Mean and std of the final metric.
+    pub metric: (f64, f64),
+    /// Fraction solved.
+    pub success_rate: f64,
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
+/// Costs and metrics of one condition's samples.
+pub fn batch_stats(task: &Task, samples: &TrajectorySamples, totals: &[f64]) -> Result<BatchStats> {
+    let t_last = task.horizon - 1;
+    let metrics: Vec<f64> = (0..samples.len())
+        .map(|n| {
+            let x = samples.x(n);
+            let row: Vec<f64> = (0..task.dx()).map(|j| x[(t_last, j)]).collect();
+            task.metric(&row)
+        })
+        .collect::<tasks::Result<_>>()?;
+    let solved = metrics.iter().filter(|&&m| task.solved(m)).count();
+    Ok(BatchStats {
+        cost: mean_std(totals),
+        metric: mean_std(&metrics),
+        success_rate: solved as f64 / metrics.len() as f64,
+    })
+}
+
+/// A running (or resumed) training run writing into `out`.
+pub struct Run {
+    /// Configuration.
+    pub config: RunConfig,
+    /// The task.
+    pub task: Task,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Conditions trained.
+    pub conditions: Vec<usize>,
+    optimizers: Vec<Optimizer>,
+    /// Log rows so far.
+    pub log: Vec<LogRow>,
+    /// Time so far.
+    pub timing: Timing,
+    iterations_done: usize,
+    pool: rayon::ThreadPool,
+}
+
+impl Run {
+    /// Starts a new run in `out` (created; it must not hold a checkpoint already).
+    pub fn start(config: RunConfig, out: &Path) -> Result<Self> {
+        config.validate()?;
+        let task = config.build_task()?;
+        let conditions = config.condition_list(&task)?;
+        if out.join("checkpoint.json").exists() {
+            bail!(
+                "{} already holds a run: continue it with --resume or choose another --out",
+                out.display()
+            );
+        }
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        let optimizers = conditions
+            .iter()
+            .map(|&c| Optimizer::new(&config, task.init_policy(c)?))
+            .collect::<Result<Vec<_>>>()?;
+        let text = config.to_commented_toml()?;
+        write_atomic(&out.join("config.toml"), text.as_bytes())?;
+        let pool = pool(config.threads)?;
+        Ok(Self {
+            config,
+            task,
+            out: out.to_owned(),
+            conditions,
+            optimizers,
+            log: Vec::new(),
+            timing: Timing::default(),
+            iterations_done: 0,
+            pool,
+        })
+    }
+
+    /// Continues the run in `out` from its `checkpoint.json`; `iterations` may extend it.
+    pub fn resume(out: &Path, iterations: Option<usize>) -> Result<Self> {
+        let ck: Checkpoint = read_json(&out.join("checkpoint.json"))
+            .with_context(|| format!("cannot resume the run in {}", out.display()))?;
+        let mut config = ck.config;
+        if let Some(n) = iterations {
+            config.iterations = n;
+        }
+        config.validate()?;
+        let task = config.build_task()?;
+        let optimizers = ck
+            .optimizers
+            .into_iter()
+            .map(|s| Optimizer::from_state(&config, s))
+            .collect::<Result<Vec<_>>>()?;
+        let pool = pool(config.threads)?;
+        Ok(Self {
+            config,
+            task,
+            out: out.to_owned(),
+            conditions: ck.conditions,
+            optimizers,
+            log: ck.log,
+            timing: ck.timing,
+            iterations_done: ck.iterations_done,
+            pool,
+        })
+    }
+
+    /// Iterations completed.
+    pub fn iterations_done(&self) -> usize {
+        self.iterations_done
+    }
+
+    /// The current controllers.
+    pub fn policies(&self) -> PolicySet {
+        PolicySet {
+            task: self.task.name.clone(),
+            conditions: self.conditions.clone(),
+            policies: self.optimizers.iter().map(|o| o.policy().clone()).collect(),
+        }
+    }
+
+    /// Runs the remaining iterations, checkpointing after each.
+    pub fn train(&mut self, progress: &mut Progress) -> Result<()> {
+        let start = Instant::now()
+            - std::time::Duration::from_secs_f64(self.log.last().map_or(0.0, |r| r.wall_time));
+        let engine = OdeEngine::default();
+        while self.iterations_done < self.config.iterations {
+            let it = self.iterations_done;
+            let policies: Vec<LinGaussPolicy> =
+                self.optimizers.iter().map(|o| o.policy().clone()).collect();
+            let t0 = Instant::now();
+            let seed = iteration_seed(self.config.seed, it);
+            let batches = self.pool.install(|| {
+                tasks::sample_some(
+                    &engine,
+                    &self.task,
+                    &self.conditions,
+                    &policies,
+                    self.config.samples,
+                    seed,
+                )
+            })?;
+            self.timing.simulation += t0.elapsed().as_secs_f64();
+            for (i, &c) in self.conditions.iter().enumerate() {
+                let t1 = Instant::now();
+                let derivs = self.task.cost_derivatives(c, &batches[i])?;
+                let totals: Vec<f64> = derivs.iter().map(|d| d.l().iter().sum()).collect();
+                let stats = batch_stats(&self.task, &batches[i], &totals)?;
+                self.timing.cost += t1.elapsed().as_secs_f64();
+                let batch = SampleBatch {
+                    samples: &batches[i],
+                    derivs: &derivs,
+                };
+                let t2 = Instant::now();
+                let report = self.optimizers[i]
+                    .driver()
+                    .iterate(
+                        &batch,
+                        &ClusterInit::Seeded(em_seed(self.config.seed, it, c)),
+                    )
+                    .with_context(|| format!("iteration {it}, condition {c}"))?;
+                let elapsed = t2.elapsed().as_secs_f64();
+                self.timing.dynamics_fit += report.fit_seconds;
+                self.timing.update += elapsed - report.fit_seconds;
+                let row = log_row(
+                    it,
+                    c,
+                    (it + 1) * self.config.samples,
+                    &stats,
+                    &report,
+                    start,
+                );
+                progress.row(&row, self.config.iterations);
+                self.log.push(row);
+            }
+            self.iterations_done += 1;
+            self.save()?;
+            progress.iteration_done();
+        }
+        Ok(())
+    }
+
+    /// Writes the checkpoint, the log and the current policies (`policy-NNN.json`).
+    fn save(&self) -> Result<()> {
+        let n = self.iterations_done;
+        write_json(
+            &self.out.join(format!("policy-{n:03}.json")),
+            &self.policies(),
+        )?;
+        let mut csv = String::from(CSV_HEADER);
+        for row in &self.log {
+            csv.push_str(&row.csv());
+        }
+        write_atomic(&self.out.join("log.csv"), csv.as_bytes())?;
+        let ck = Checkpoint {
+            config: self.config.clone(),
+            iterations_done: n,
+            conditions: self.conditions.clone(),
+            optimizers: self.optimizers.iter().map(Optimizer::state).collect(),
+            log: self.log.clone(),
+            timing: self.timing.clone(),
+        };
+        write_json(&self.out.join("checkpoint.json"), &ck)
+    }
+
+    /// Evaluates the final controllers (`eval_samples` rollouts each, noise as in training) and
+    /// writes `policy.json` and `summary.json`.
+    pub fn finish(&mut self) -> Result<Summary> {
+        let engine = OdeEngine::default();
+        let policies = self.policies();
+        let seed = iteration_seed(self.config.seed, usize::MAX);
+        let t0 = Instant::now();
+        let n_eval = self.config.eval_samples.max(1);
+        let batches = self.pool.install(|| {
+            tasks::sample_some(
+                &engine,
+                &self.task,
+                &self.conditions,
+                &policies.policies,
+                n_eval,
+                seed,
+            )
+        })?;
+        self.timing.simulation += t0.elapsed().as_secs_f64();
+        let mut conditions = Vec::new();
+        for (i, &c) in self.conditions.iter().enumerate() {
+            let derivs = self.task.cost_derivatives(c, &batches[i])?;
+            let totals: Vec<f64> = derivs.iter().map(|d| d.l().iter().sum()).collect();
+            let s = batch_stats(&self.task, &batches[i], &totals)?;
+            conditions.push(ConditionSummary {
+                condition: c,
+                final_metric: s.metric.0,
+                final_metric_std: s.metric.1,
+                solved: self.task.solved(s.metric.0),
+                success_rate: s.success_rate,
+                final_cost: s.cost.0,
+            });
+        }
+        let summary = Summary {
+            task: self.task.name.clone(),
+            algo: self.config.algo.as_str().to_owned(),
+            metric: self.task.metric.description.to_owned(),
+            success_below: self.task.metric.success_below,
+            iterations: self.iterations_done,
+            episodes_per_condition: self.iterations_done * self.config.samples,
+            conditions,
+            timing: self.timing.clone(),
+        };
+        write_json(&self.out.join("policy.json"), &policies)?;
+        write_json(&self.out.join("summary.json"), &summary)?;
+        Ok(summary)
+    }
+}
+
+fn log_row(
+    it: usize,
+    c: usize,
+    episodes: usize,
+    s: &BatchStats,
+    r: &IterationReport,
+    start: Instant,
+) -> LogRow {
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let eta = if r.eta.is_empty() { &r.pi2_eta } else { &r.eta };
+    LogRow {
+        iteration: it,
+        condition: c,
+        episodes,
+        cost_mean: s.cost.0,
+        cost_std: s.cost.1,
+        metric_mean: s.metric.0,
+        metric_std: s.metric.1,
+        success_rate: s.success_rate,
+        predicted_cost: r.predicted_cost,
+        kl: r.kl_per_t.iter().sum(),
+        eta: mean(eta),
+        step_mult: mean(&r.step_mult),
+        residual_ratio: r.residual_ratio,
+        wall_time: start.elapsed().as_secs_f64(),
+    }
+}
+
+/// A rayon pool of `threads` threads (0 = one per core).
+pub fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the rollout threads")
+}
