@@ -33,7 +33,7 @@ toolchain:
 	@command -v cargo >/dev/null || { echo "cargo not found: install a Rust toolchain (rustup, Rust >= 1.85)"; exit 1; }
 
 demo: deps toolchain
-	cargo run --release -p pilqr --example compare
+	cargo run --release -p pilqr-cli --bin pilqr -- compare --task pusher
 
 lint: toolchain
 	cargo fmt --all -- --check

@@ -390,7 +390,7 @@ impl Run {
         let text = config.to_commented_toml()?;
         write_atomic(&out.join("config.toml"), text.as_bytes())?;
         let pool = pool(config.threads)?;
-        Ok(Self {
+        let run = Self {
             config,
             task,
             out: out.to_owned(),
@@ -400,7 +400,10 @@ impl Run {
             timing: Timing::default(),
             iterations_done: 0,
             pool,
-        })
+        };
+        // A checkpoint before the first iteration: a run killed at any point can be resumed.
+        run.save()?;
+        Ok(run)
     }
 
     /// Continues the run in `out` from its `checkpoint.json`; `iterations` may extend it.

@@ -1,0 +1,483 @@
+//! The `pilqr` binary end to end on tiny budgets: train, resume (also after a kill in the
+//! middle of a run) with bit-identical numbers, the default config round trip, rollout of
+//! actions and policies, eval, compare, and every user error ending in one `error:` line and a
+//! non-zero exit, never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn pilqr() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pilqr"))
+}
+
+/// A fresh, empty folder under the system temp dir.
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pilqr-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed:\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs a command that must fail with a clear message: non-zero exit, an `error:` line
+/// containing `needle`, no panic or backtrace.
+fn run_err(cmd: &mut Command, needle: &str) {
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{cmd:?} should fail");
+    assert!(err.contains("error"), "no error line: {err}");
+    assert!(err.contains(needle), "message lacks `{needle}`: {err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "panic: {err}"
+    );
+}
+
+fn tiny_train(out: &Path, iterations: usize) -> Command {
+    let mut c = pilqr();
+    c.args([
+        "train",
+        "--task",
+        "pusher",
+        "--algo",
+        "pilqr",
+        "--condition",
+        "0",
+        "--samples",
+        "6",
+    ])
+    .args([
+        "--iterations",
+        &iterations.to_string(),
+        "--seed",
+        "3",
+        "--quiet",
+        "--out",
+    ])
+    .arg(out);
+    c
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// `log.csv` without the wall-time column (the only non-reproducible number).
+fn log_numbers(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("log.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_owned())
+        .collect()
+}
+
+#[test]
+fn train_writes_every_output_and_resume_is_bit_identical() {
+    let dir = temp_dir("train");
+    let straight = dir.join("straight");
+    run_ok(&mut tiny_train(&straight, 3));
+    for f in [
+        "config.toml",
+        "log.csv",
+        "curve.svg",
+        "curve.png",
+        "summary.json",
+        "policy.json",
+        "policy-001.json",
+        "policy-003.json",
+        "checkpoint.json",
+    ] {
+        assert!(straight.join(f).exists(), "missing {f}");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&straight)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    let summary = json(&straight.join("summary.json"));
+    assert_eq!(summary["episodes_per_condition"], 18);
+    assert!(summary["conditions"][0]["final_metric"].as_f64().unwrap() > 0.0);
+    assert_eq!(log_numbers(&straight).len(), 4, "header + 3 rows");
+    // Two iterations, then resume to three: the same numbers.
+    let resumed = dir.join("resumed");
+    run_ok(&mut tiny_train(&resumed, 2));
+    run_ok(
+        pilqr()
+            .args(["train", "--resume", "--iterations", "3", "--quiet", "--out"])
+            .arg(&resumed),
+    );
+    assert_eq!(
+        json(&straight.join("policy.json")),
+        json(&resumed.join("policy.json"))
+    );
+    assert_eq!(log_numbers(&straight), log_numbers(&resumed));
+    assert_eq!(
+        json(&straight.join("summary.json"))["conditions"],
+        json(&resumed.join("summary.json"))["conditions"]
+    );
+    // The resolved config reproduces the run.
+    let again = dir.join("again");
+    run_ok(
+        pilqr()
+            .args(["train", "--quiet", "--config"])
+            .arg(straight.join("config.toml"))
+            .arg("--out")
+            .arg(&again),
+    );
+    assert_eq!(
+        json(&straight.join("policy.json")),
+        json(&again.join("policy.json"))
+    );
+    // A folder holding a run is not overwritten.
+    run_err(&mut tiny_train(&straight, 3), "already holds a run");
+}
+
+#[test]
+fn a_run_killed_mid_iteration_resumes_to_the_same_numbers() {
+    let dir = temp_dir("kill");
+    let straight = dir.join("straight");
+    run_ok(&mut tiny_train(&straight, 5));
+    let killed = dir.join("killed");
+    let mut child = tiny_train(&killed, 5)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    // Kill it once the first iteration is under way (the checkpoint of iteration 0 exists).
+    while !killed.join("policy-001.json").exists() && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().ok();
+    child.wait().unwrap();
+    run_ok(
+        pilqr()
+            .args(["train", "--resume", "--quiet", "--out"])
+            .arg(&killed),
+    );
+    assert_eq!(
+        json(&straight.join("policy.json")),
+        json(&killed.join("policy.json"))
+    );
+    assert_eq!(log_numbers(&straight), log_numbers(&killed));
+}
+
+#[test]
+fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
+    let dir = temp_dir("config");
+    for (task, algo) in [
+        ("pusher", "pilqr"),
+        ("reacher", "lqr-flm"),
+        ("pusher", "pi2"),
+    ] {
+        let out = run_ok(pilqr().args(["config", "--task", task, "--algo", algo]));
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(text.contains("# ") && text.contains(&format!("task = \"{task}\"")));
+        let path = dir.join(format!("{task}-{algo}.toml"));
+        std::fs::write(&path, &text).unwrap();
+        // Training from it with one tiny iteration works.
+        run_ok(
+            pilqr()
+                .args([
+                    "train",
+                    "--quiet",
+                    "--iterations",
+                    "1",
+                    "--samples",
+                    "2",
+                    "--condition",
+                    "0",
+                    "--config",
+                ])
+                .arg(&path)
+                .arg("--out")
+                .arg(dir.join(format!("run-{task}-{algo}"))),
+        );
+    }
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "task = \"pusher\"\nalgo = \"pilqr\"\nsampels = 3\n").unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.join("x")),
+        "sampels",
+    );
+    std::fs::write(&bad, "task = \"pusher\"\nalgo = \"pilqr\"\n[pilqr]\nratio_dec = \"high\"\n").unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.join("x")),
+        "pilqr.ratio_dec",
+    );
+    std::fs::write(
+        &bad,
+        "task = \"pusher\"\nalgo = \"pilqr\"\n[reacher]\nsubsteps = 4\n",
+    )
+    .unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.join("x")),
+        "[reacher]",
+    );
+    std::fs::write(&bad, "task = \"door\"\n").unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.join("x")),
+        "unknown task `door`",
+    );
+    std::fs::write(&bad, "task = [1\n").unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.join("x")),
+        "malformed TOML",
+    );
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(dir.join("missing.toml"))
+            .arg("--out")
+            .arg(dir.join("x")),
+        "missing.toml",
+    );
+}
+
+#[test]
+fn user_errors_end_with_one_clear_message() {
+    let dir = temp_dir("errors");
+    // clap's own errors (unknown task or algorithm) exit non-zero with usage, never a panic.
+    let out = pilqr()
+        .args(["train", "--task", "door", "--out"])
+        .arg(dir.join("x"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'door'"));
+    run_err(
+        pilqr().args(["train", "--out"]).arg(dir.join("x")),
+        "--task",
+    );
+    run_err(
+        pilqr()
+            .args(["train", "--task", "pusher", "--backend", "bullet", "--out"])
+            .arg(dir.join("x")),
+        "Bullet",
+    );
+    run_err(
+        pilqr()
+            .args(["train", "--task", "pusher", "--condition", "7", "--out"])
+            .arg(dir.join("x")),
+        "condition",
+    );
+    run_err(
+        pilqr()
+            .args(["train", "--resume", "--out"])
+            .arg(dir.join("nothing")),
+        "checkpoint.json",
+    );
+    run_err(
+        pilqr()
+            .args(["eval", "--task", "pusher", "--policy"])
+            .arg(dir.join("nope.json")),
+        "nope.json",
+    );
+    std::fs::write(dir.join("garbage.json"), "{\"K\": [").unwrap();
+    run_err(
+        pilqr()
+            .args(["eval", "--task", "pusher", "--policy"])
+            .arg(dir.join("garbage.json")),
+        "garbage.json",
+    );
+    std::fs::write(dir.join("actions.json"), "{\"U\": [[0.0, 1.0]]}").unwrap();
+    run_err(
+        pilqr()
+            .args(["rollout", "--task", "pusher", "--actions"])
+            .arg(dir.join("actions.json"))
+            .arg("--out")
+            .arg(dir.join("s.json")),
+        "T = 100",
+    );
+}
+
+#[test]
+fn rollout_replays_actions_and_policies_and_eval_reports_the_metric() {
+    let dir = temp_dir("rollout");
+    // Zero actions from condition 1: the pusher stays at its initial state.
+    let zeros: Vec<Vec<f64>> = vec![vec![0.0; 4]; 100];
+    std::fs::write(
+        dir.join("zero.json"),
+        serde_json::json!({ "U": zeros }).to_string(),
+    )
+    .unwrap();
+    run_ok(
+        pilqr()
+            .args([
+                "rollout",
+                "--task",
+                "pusher",
+                "--condition",
+                "1",
+                "--actions",
+            ])
+            .arg(dir.join("zero.json"))
+            .arg("--out")
+            .arg(dir.join("states.json")),
+    );
+    let s = json(&dir.join("states.json"));
+    let x = s["X"].as_array().unwrap();
+    assert_eq!(x.len(), 100);
+    assert_eq!(x[0].as_array().unwrap().len(), 36);
+    assert_eq!(x[0], x[99], "zero torque keeps the pusher at rest");
+    assert!(
+        (x[0][18].as_f64().unwrap() - 1.025).abs() < 1e-12,
+        "block site x of condition 1"
+    );
+    // Saturating actions are reported clamped.
+    let big: Vec<Vec<f64>> = vec![vec![5.0, -5.0, 0.0, 0.0]; 100];
+    std::fs::write(
+        dir.join("big.json"),
+        serde_json::json!({ "U": big }).to_string(),
+    )
+    .unwrap();
+    run_ok(
+        pilqr()
+            .args(["rollout", "--task", "pusher", "--actions"])
+            .arg(dir.join("big.json"))
+            .arg("--out")
+            .arg(dir.join("big-states.json")),
+    );
+    assert_eq!(
+        json(&dir.join("big-states.json"))["U_applied"][0],
+        serde_json::json!([2.0, -2.0, 0.0, 0.0])
+    );
+    // Train a policy, roll it out (mean and seeded), evaluate it.
+    let run = dir.join("run");
+    run_ok(&mut tiny_train(&run, 1));
+    for extra in [vec![], vec!["--seed", "4"]] {
+        run_ok(
+            pilqr()
+                .args([
+                    "rollout",
+                    "--task",
+                    "pusher",
+                    "--condition",
+                    "0",
+                    "--policy",
+                ])
+                .arg(run.join("policy.json"))
+                .args(&extra)
+                .arg("--out")
+                .arg(dir.join("policy-states.json")),
+        );
+    }
+    let out = run_ok(
+        pilqr()
+            .args(["eval", "--task", "pusher", "--episodes", "4", "--policy"])
+            .arg(run.join("policy.json")),
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("success rate") && text.contains("| 0 "),
+        "{text}"
+    );
+    // A policy trained on condition 0 cannot be evaluated on condition 2.
+    run_err(
+        pilqr()
+            .args(["eval", "--task", "pusher", "--condition", "2", "--policy"])
+            .arg(run.join("policy.json")),
+        "condition 2",
+    );
+}
+
+#[test]
+fn compare_writes_a_plot_and_a_table_and_continues_where_it_stopped() {
+    let dir = temp_dir("compare");
+    let cmd = || {
+        let mut c = pilqr();
+        c.args([
+            "compare",
+            "--task",
+            "pusher",
+            "--algos",
+            "pilqr,pi2",
+            "--seeds",
+            "2",
+            "--iterations",
+            "1",
+            "--samples",
+            "3",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&dir);
+        c
+    };
+    let out = run_ok(&mut cmd());
+    let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert!(
+        table.contains("| pilqr") && table.contains("| pi2"),
+        "{table}"
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("table.md"));
+    for f in [
+        "curve.svg",
+        "curve.png",
+        "pilqr-seed0/summary.json",
+        "pi2-seed1/summary.json",
+    ] {
+        assert!(dir.join(f).exists(), "missing {f}");
+    }
+    // A second call reuses the finished runs and writes the same table.
+    run_ok(&mut cmd());
+    assert_eq!(
+        std::fs::read_to_string(dir.join("table.md"))
+            .unwrap()
+            .lines()
+            .filter(|l| l.starts_with("| p"))
+            .map(|l| l
+                .rsplit_once('|')
+                .unwrap()
+                .0
+                .rsplit_once('|')
+                .unwrap()
+                .0
+                .to_owned())
+            .collect::<Vec<_>>(),
+        table
+            .lines()
+            .filter(|l| l.starts_with("| p"))
+            .map(|l| l
+                .rsplit_once('|')
+                .unwrap()
+                .0
+                .rsplit_once('|')
+                .unwrap()
+                .0
+                .to_owned())
+            .collect::<Vec<_>>()
+    );
+}
