@@ -75,11 +75,24 @@ pub fn run(args: Args) -> Result<()> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
-            RunConfig::from_toml(
+            let mut config = RunConfig::from_toml(
                 &text,
                 args.task.or(Some(TaskName::Reacher)),
                 Some(args.algo),
-            )?
+            )
+            .with_context(|| format!("invalid config {}", path.display()))?;
+            // The file's `task` and `algo` keys must not silently override the flags.
+            if let Some(task) = args.task.filter(|&t| t != config.task) {
+                let name = |t: TaskName| format!("{t:?}").to_lowercase();
+                bail!(
+                    "{} is a config for task {} but --task is {}",
+                    path.display(),
+                    name(config.task),
+                    name(task)
+                );
+            }
+            config.algo = args.algo;
+            config
         }
         None => RunConfig::defaults(args.task.unwrap_or(TaskName::Reacher), args.algo),
     };
@@ -122,13 +135,18 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     write_json(&args.out, optimizer.policy())?;
     write_json(&args.state, &optimizer.state())?;
+    // PI² reports no KL (an empty list, whose f64 sum is −0.0).
+    let kl = if report.kl_per_t.is_empty() {
+        "n/a".to_owned()
+    } else {
+        format!("{:.4}", report.kl_per_t.iter().sum::<f64>())
+    };
     println!(
-        "iteration {}: sampled cost {:.6} ± {:.6}, predicted {:.6}, KL {:.4}; wrote {} and {}",
+        "iteration {}: sampled cost {:.6} ± {:.6}, predicted {:.6}, KL {kl}; wrote {} and {}",
         report.iteration,
         report.sampled_cost_mean,
         report.sampled_cost_std,
         report.predicted_cost,
-        report.kl_per_t.iter().sum::<f64>(),
         args.out.display(),
         args.state.display()
     );
