@@ -142,8 +142,9 @@ pub struct LogRow {
     pub success_rate: f64,
     /// Expected cost of the new controller under the fitted model (PI²: the sampled mean).
     pub predicted_cost: f64,
-    /// KL of the new controller from the old, summed over steps.
-    pub kl: f64,
+    /// KL of the new controller from the old, summed over steps (absent for PI², whose
+    /// driver does not measure it).
+    pub kl: Option<f64>,
     /// Mean LQR dual over steps (PI²: mean temperature).
     pub eta: f64,
     /// Mean step multiplier over steps.
@@ -169,7 +170,7 @@ impl LogRow {
             self.metric_std,
             self.success_rate,
             self.predicted_cost,
-            self.kl,
+            csv_opt(self.kl),
             self.eta,
             self.step_mult,
             csv_opt(self.residual_ratio),
@@ -608,7 +609,7 @@ fn log_row(
         metric_std: s.metric.1,
         success_rate: s.success_rate,
         predicted_cost: r.predicted_cost,
-        kl: r.kl_per_t.iter().sum(),
+        kl: (!r.kl_per_t.is_empty()).then(|| r.kl_per_t.iter().sum()),
         eta: mean(eta),
         step_mult: mean(&r.step_mult),
         residual_ratio: r.residual_ratio,

@@ -38,9 +38,12 @@ impl Progress {
 
     /// One condition's row of an iteration.
     pub fn row(&mut self, row: &LogRow, iterations: usize) {
+        let kl = row
+            .kl
+            .map_or_else(String::new, |kl| format!(" | KL {kl:.3}"));
         let text = format!(
-            "cond {} | episodes {} | cost {:.4} ± {:.4} | metric {:.4} | KL {:.3}",
-            row.condition, row.episodes, row.cost_mean, row.cost_std, row.metric_mean, row.kl
+            "cond {} | episodes {} | cost {:.4} ± {:.4} | metric {:.4}{kl}",
+            row.condition, row.episodes, row.cost_mean, row.cost_std, row.metric_mean
         );
         match &self.bar {
             Some(bar) => bar.set_message(text),

@@ -206,7 +206,7 @@ fn tabulate(args: &Args, runs: &[Finished]) -> (Figure, String) {
         "wall time per run (s)",
     ];
     let table = format!(
-        "Final {metric} (evaluation rollouts of the final controller; solved below {threshold}):\n\n{}",
+        "Metric: {metric}, of evaluation rollouts of the final controllers (solved below {threshold}).\n\n{}",
         plot::markdown_table(&headers, &rows)
     );
     (fig, table)
