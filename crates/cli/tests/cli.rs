@@ -216,7 +216,11 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
             .arg(dir.join("x")),
         "sampels",
     );
-    std::fs::write(&bad, "task = \"pusher\"\nalgo = \"pilqr\"\n[pilqr]\nratio_dec = \"high\"\n").unwrap();
+    std::fs::write(
+        &bad,
+        "task = \"pusher\"\nalgo = \"pilqr\"\n[pilqr]\nratio_dec = \"high\"\n",
+    )
+    .unwrap();
     run_err(
         pilqr()
             .args(["train", "--config"])
@@ -237,6 +241,14 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
             .arg("--out")
             .arg(dir.join("x")),
         "[reacher]",
+    );
+    run_err(
+        pilqr()
+            .args(["train", "--task", "reacher", "--config"])
+            .arg(dir.join("pusher-pilqr.toml"))
+            .arg("--out")
+            .arg(dir.join("x")),
+        "is a config for task Pusher but --task is Reacher",
     );
     std::fs::write(&bad, "task = \"door\"\n").unwrap();
     run_err(

@@ -77,6 +77,15 @@ impl RunFlags {
                 RunConfig::defaults(task, algo.unwrap_or(AlgoName::Pilqr))
             }
         };
+        if let (Some(t), Some(path)) = (task, &self.config) {
+            if t != config.task {
+                bail!(
+                    "{} is a config for task {:?} but --task is {t:?}",
+                    path.display(),
+                    config.task
+                );
+            }
+        }
         if let Some(t) = task {
             config.task = t;
         }
