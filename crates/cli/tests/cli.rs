@@ -416,6 +416,51 @@ fn rollout_replays_actions_and_policies_and_eval_reports_the_metric() {
         text.contains("success rate") && text.contains("| 0 "),
         "{text}"
     );
+    // The reacher's test set, each episode with the nearest training condition's controller.
+    let reach = dir.join("reach");
+    run_ok(
+        pilqr()
+            .args([
+                "train",
+                "--task",
+                "reacher",
+                "--algo",
+                "pi2",
+                "--condition",
+                "0,5",
+                "--iterations",
+                "1",
+                "--samples",
+                "2",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&reach),
+    );
+    let out = run_ok(
+        pilqr()
+            .args([
+                "eval",
+                "--task",
+                "reacher",
+                "--test-set",
+                "--episodes",
+                "6",
+                "--policy",
+            ])
+            .arg(reach.join("policy.json")),
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("6 test episodes (seed 300)") && text.contains("| test set"),
+        "{text}"
+    );
+    run_err(
+        pilqr()
+            .args(["eval", "--task", "pusher", "--test-set", "--policy"])
+            .arg(run.join("policy.json")),
+        "reacher only",
+    );
     // A policy trained on condition 0 cannot be evaluated on condition 2.
     run_err(
         pilqr()

@@ -1,5 +1,10 @@
-//! `pilqr eval`: success rate and metric distribution of a policy on seeded episodes of its
-//! conditions (the stochastic controller, noise as in training, or its mean with --mean).
+//! `pilqr eval`: success rate and metric distribution of a policy on seeded episodes — of the
+//! policy's own conditions (the stochastic controllers, noise as in training), or, for the
+//! reacher with `--test-set`, of the seeded test set (TASKS.md §1.4: draws from the reset
+//! distribution with the test seed), each test episode run by the controller of the training
+//! condition whose target is nearest. A TVLG controller is only meant for its own condition, so
+//! this measures how far the local controllers generalise; the paper's test-set figure is that
+//! of the MDGPS global policy.
 
 use std::path::PathBuf;
 
@@ -35,6 +40,10 @@ pub struct Args {
     /// Rollout threads, 0 = one per core.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Reacher: evaluate on `--episodes` test-set conditions (one episode each, the nearest
+    /// training condition's controller) instead of the policy's own conditions.
+    #[arg(long)]
+    pub test_set: bool,
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -50,8 +59,12 @@ pub fn run(args: Args) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let task = RunConfig::defaults(args.task, AlgoName::Pilqr).build_task()?;
+    let config = RunConfig::defaults(args.task, AlgoName::Pilqr);
+    let task = config.build_task()?;
     let set = PolicySet::read(&args.policy)?;
+    if args.test_set {
+        return test_set(&args, &config, &task, &set);
+    }
     let conditions = match &args.condition {
         Some(c) if !c.0.is_empty() => c.0.clone(),
         _ if set.conditions.is_empty() => vec![0],
@@ -74,31 +87,51 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     let mut rows = Vec::new();
     for (i, &c) in conditions.iter().enumerate() {
-        let b = &batches[i];
-        let mut m: Vec<f64> = (0..b.len())
-            .map(|n| {
-                let x = b.x(n);
-                let last: Vec<f64> = (0..task.dx()).map(|j| x[(task.horizon - 1, j)]).collect();
-                task.metric(&last)
-            })
-            .collect::<tasks::Result<_>>()?;
-        m.sort_by(f64::total_cmp);
-        let mean = m.iter().sum::<f64>() / m.len() as f64;
-        let std = (m.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / m.len() as f64).sqrt();
-        let success = m.iter().filter(|&&v| task.solved(v)).count() as f64 / m.len() as f64;
-        rows.push(vec![
-            c.to_string(),
-            format!("{success:.3}"),
-            format!("{mean:.4} ± {std:.4}"),
-            format!("{:.4}", m[0]),
-            format!("{:.4}", quantile(&m, 0.5)),
-            format!("{:.4}", quantile(&m, 0.9)),
-            format!("{:.4}", m[m.len() - 1]),
-        ]);
+        let metrics = final_metrics(&task, std::slice::from_ref(&batches[i]))?;
+        rows.push(distribution_row(c.to_string(), &task, metrics));
     }
+    print_table(
+        &format!("{} episodes per condition", args.episodes),
+        &task,
+        &rows,
+    );
+    Ok(())
+}
+
+/// The task metric of every sample's final state.
+fn final_metrics(task: &tasks::Task, batches: &[lingauss::TrajectorySamples]) -> Result<Vec<f64>> {
+    let mut m = Vec::new();
+    for b in batches {
+        for n in 0..b.len() {
+            let x = b.x(n);
+            let last: Vec<f64> = (0..task.dx()).map(|j| x[(task.horizon - 1, j)]).collect();
+            m.push(task.metric(&last)?);
+        }
+    }
+    Ok(m)
+}
+
+/// `label | success rate | mean ± std | min | median | 90 % | max`.
+fn distribution_row(label: String, task: &tasks::Task, mut m: Vec<f64>) -> Vec<String> {
+    m.sort_by(f64::total_cmp);
+    let mean = m.iter().sum::<f64>() / m.len() as f64;
+    let std = (m.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / m.len() as f64).sqrt();
+    let success = m.iter().filter(|&&v| task.solved(v)).count() as f64 / m.len() as f64;
+    vec![
+        label,
+        format!("{success:.3}"),
+        format!("{mean:.4} ± {std:.4}"),
+        format!("{:.4}", m[0]),
+        format!("{:.4}", quantile(&m, 0.5)),
+        format!("{:.4}", quantile(&m, 0.9)),
+        format!("{:.4}", m[m.len() - 1]),
+    ]
+}
+
+fn print_table(what: &str, task: &tasks::Task, rows: &[Vec<String>]) {
     println!(
-        "{} episodes per condition; metric: {} (solved below {}):\n",
-        args.episodes, task.metric.description, task.metric.success_below
+        "{what}; metric: {} (solved below {}):\n",
+        task.metric.description, task.metric.success_below
     );
     println!(
         "{}",
@@ -112,8 +145,62 @@ pub fn run(args: Args) -> Result<()> {
                 "90 %",
                 "max"
             ],
-            &rows
+            rows
         )
+    );
+}
+
+/// The reacher's test set, each episode run by the nearest training condition's controller.
+fn test_set(args: &Args, config: &RunConfig, train: &tasks::Task, set: &PolicySet) -> Result<()> {
+    if args.task != TaskName::Reacher {
+        bail!("--test-set exists for the reacher only (the pusher has its 4 conditions)");
+    }
+    if set.conditions.is_empty() {
+        bail!("--test-set needs a run's policy.json (controllers with their training conditions)");
+    }
+    let options = config.reacher.clone().unwrap_or_default().to_task_config();
+    let test = tasks::reacher::test_task(&options, args.episodes)?;
+    let target = |task: &tasks::Task, c: usize| -> Result<[f64; 2]> {
+        let x0 = task.initial_state(c)?;
+        let r = task.layout().site(1);
+        Ok([x0[r.start], x0[r.start + 1]])
+    };
+    let trained = set
+        .conditions
+        .iter()
+        .map(|&c| target(train, c))
+        .collect::<Result<Vec<_>>>()?;
+    let mut policies = Vec::with_capacity(args.episodes);
+    for j in 0..args.episodes {
+        let g = target(&test, j)?;
+        let d = |i: usize| (trained[i][0] - g[0]).hypot(trained[i][1] - g[1]);
+        let nearest = (1..trained.len()).fold(0, |best, i| if d(i) < d(best) { i } else { best });
+        policies.push(set.policies[nearest].clone());
+    }
+    let conditions: Vec<usize> = (0..args.episodes).collect();
+    let seed = iteration_seed(args.seed, usize::MAX - 2);
+    let batches = pool(args.threads)?.install(|| {
+        tasks::sample_some(
+            &OdeEngine::default(),
+            &test,
+            &conditions,
+            &policies,
+            1,
+            seed,
+        )
+    })?;
+    let row = distribution_row(
+        "test set".to_owned(),
+        &test,
+        final_metrics(&test, &batches)?,
+    );
+    print_table(
+        &format!(
+            "{} test episodes (seed {}), nearest training condition's controller",
+            args.episodes, options.test_seed
+        ),
+        &test,
+        &[row],
     );
     Ok(())
 }
