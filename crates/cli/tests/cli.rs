@@ -207,41 +207,32 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
         );
     }
     let bad = dir.join("bad.toml");
-    std::fs::write(&bad, "task = \"pusher\"\nalgo = \"pilqr\"\nsampels = 3\n").unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--config"])
-            .arg(&bad)
-            .arg("--out")
-            .arg(dir.join("x")),
-        "sampels",
-    );
-    std::fs::write(
-        &bad,
-        "task = \"pusher\"\nalgo = \"pilqr\"\n[pilqr]\nratio_dec = \"high\"\n",
-    )
-    .unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--config"])
-            .arg(&bad)
-            .arg("--out")
-            .arg(dir.join("x")),
-        "pilqr.ratio_dec",
-    );
-    std::fs::write(
-        &bad,
-        "task = \"pusher\"\nalgo = \"pilqr\"\n[reacher]\nsubsteps = 4\n",
-    )
-    .unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--config"])
-            .arg(&bad)
-            .arg("--out")
-            .arg(dir.join("x")),
-        "[reacher]",
-    );
+    for (text, needle) in [
+        (
+            "task = \"pusher\"\nalgo = \"pilqr\"\nsampels = 3\n",
+            "sampels",
+        ),
+        (
+            "task = \"pusher\"\nalgo = \"pilqr\"\n[pilqr]\nratio_dec = \"high\"\n",
+            "pilqr.ratio_dec",
+        ),
+        (
+            "task = \"pusher\"\nalgo = \"pilqr\"\n[reacher]\nsubsteps = 4\n",
+            "[reacher]",
+        ),
+        ("task = \"door\"\n", "unknown task `door`"),
+        ("task = [1\n", "malformed TOML"),
+    ] {
+        std::fs::write(&bad, text).unwrap();
+        run_err(
+            pilqr()
+                .args(["train", "--config"])
+                .arg(&bad)
+                .arg("--out")
+                .arg(dir.join("x")),
+            needle,
+        );
+    }
     run_err(
         pilqr()
             .args(["train", "--task", "reacher", "--config"])
@@ -249,24 +240,6 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
             .arg("--out")
             .arg(dir.join("x")),
         "is a config for task Pusher but --task is Reacher",
-    );
-    std::fs::write(&bad, "task = \"door\"\n").unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--config"])
-            .arg(&bad)
-            .arg("--out")
-            .arg(dir.join("x")),
-        "unknown task `door`",
-    );
-    std::fs::write(&bad, "task = [1\n").unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--config"])
-            .arg(&bad)
-            .arg("--out")
-            .arg(dir.join("x")),
-        "malformed TOML",
     );
     run_err(
         pilqr()
