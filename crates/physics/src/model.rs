@@ -90,7 +90,7 @@ impl Model {
     pub fn joints(&self) -> impl ExactSizeIterator<Item = (usize, &Joint)> + '_ {
         self.joint_body.iter().map(|&b| {
             let joint = self.scene.bodies[b].joint.as_ref();
-            (b, joint.expect("joint_body lists bodies with joints"))
+            (b, joint.expect("joint_body lists bodies with joints")) // ok: Model::new builds joint_body from bodies with joints
         })
     }
 

@@ -151,7 +151,7 @@ impl CostFunction for CostSites {
                     reason: e.to_string(),
                 })?;
             let s = scale[t];
-            let mut step = out.step_mut(t).expect("t < T");
+            let mut step = out.step_mut(t).expect("t < T"); // ok: t < T = out.horizon() by the loop
             *step.l += s * l;
             for a in 0..nq {
                 let ja = ws.jac.column(a);

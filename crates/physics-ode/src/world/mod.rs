@@ -246,7 +246,7 @@ impl OdeWorld {
         for (j, jr) in self.joints.iter().enumerate() {
             let dv = self.h * self.tau[j].abs() / jr.inertia_min;
             if dv > guard || dv.is_nan() {
-                let (b, joint) = self.model.joints().nth(j).expect("joint index in range");
+                let (b, joint) = self.model.joints().nth(j).expect("joint index in range"); // ok: j < nq by the loop
                 return Err(PhysicsError::InvalidInput {
                     what: format!("ctrl (joint {j} \"{}\" of body {b})", joint.name),
                     reason: format!(
@@ -397,7 +397,7 @@ impl OdeWorld {
                     let q = pos + TAU * ((prev - pos) / TAU).round();
                     let mismatch = (q - prev - self.h * rate).abs();
                     if mismatch > FRAC_PI_2 || mismatch.is_nan() {
-                        let name = &self.model.joints().nth(j).expect("joint in range").1.name;
+                        let name = &self.model.joints().nth(j).expect("joint in range").1.name; // ok: j < nq by the loop
                         return Err(PhysicsError::Diverged {
                             step: self.steps,
                             what: format!(
