@@ -452,8 +452,8 @@ impl Run {
 
     /// Runs the remaining iterations, checkpointing after each.
     pub fn train(&mut self, progress: &mut Progress) -> Result<()> {
-        let start = Instant::now()
-            - std::time::Duration::from_secs_f64(self.log.last().map_or(0.0, |r| r.wall_time));
+        // Wall time continues from the checkpoint's (an `Instant` cannot reach before boot).
+        let start = (Instant::now(), self.log.last().map_or(0.0, |r| r.wall_time));
         let engine = OdeEngine::default();
         while self.iterations_done < self.config.iterations {
             let it = self.iterations_done;
@@ -589,7 +589,7 @@ fn log_row(
     episodes: usize,
     s: &BatchStats,
     r: &IterationReport,
-    start: Instant,
+    (start, offset): (Instant, f64),
 ) -> LogRow {
     let mean = |v: &[f64]| {
         if v.is_empty() {
@@ -613,7 +613,7 @@ fn log_row(
         eta: mean(eta),
         step_mult: mean(&r.step_mult),
         residual_ratio: r.residual_ratio,
-        wall_time: start.elapsed().as_secs_f64(),
+        wall_time: offset + start.elapsed().as_secs_f64(),
     }
 }
 
