@@ -327,7 +327,8 @@ pub struct BatchStats {
     pub success_rate: f64,
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
+/// Mean and standard deviation (divisor `n`) of a non-empty slice.
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
@@ -336,14 +337,7 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 
 /// Costs and metrics of one condition's samples.
 pub fn batch_stats(task: &Task, samples: &TrajectorySamples, totals: &[f64]) -> Result<BatchStats> {
-    let t_last = task.horizon - 1;
-    let metrics: Vec<f64> = (0..samples.len())
-        .map(|n| {
-            let x = samples.x(n);
-            let row: Vec<f64> = (0..task.dx()).map(|j| x[(t_last, j)]).collect();
-            task.metric(&row)
-        })
-        .collect::<tasks::Result<_>>()?;
+    let metrics = task.final_metrics(samples)?;
     let solved = metrics.iter().filter(|&&m| task.solved(m)).count();
     Ok(BatchStats {
         cost: mean_std(totals),

@@ -188,6 +188,21 @@ impl Task {
             .sqrt())
     }
 
+    /// The metric of every sample's final state `x_{T−1}` (`N` values).
+    pub fn final_metrics(&self, samples: &TrajectorySamples) -> Result<Vec<f64>> {
+        let t_last = samples.horizon() - 1;
+        let mut row = vec![0.0; samples.dx()];
+        (0..samples.len())
+            .map(|n| {
+                let x = samples.x(n);
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = x[(t_last, j)];
+                }
+                self.metric(&row)
+            })
+            .collect()
+    }
+
     /// Whether a metric value counts as solved.
     pub fn solved(&self, metric: f64) -> bool {
         metric < self.metric.success_below

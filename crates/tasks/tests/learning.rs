@@ -23,15 +23,8 @@ fn lqr_flm_drives_the_reacher_tip_to_a_test_target() {
         LqrFlmConfig::for_horizon(task.horizon),
     );
     let final_distance = |samples: &lingauss::TrajectorySamples| {
-        let n = samples.len();
-        (0..n)
-            .map(|i| {
-                let x = samples.x(i);
-                let last: Vec<f64> = (0..task.dx()).map(|j| x[(task.horizon - 1, j)]).collect();
-                task.metric(&last).unwrap()
-            })
-            .sum::<f64>()
-            / n as f64
+        let m = task.final_metrics(samples).unwrap();
+        m.iter().sum::<f64>() / m.len() as f64
     };
     let mut distances = Vec::new();
     for it in 0..ITERATIONS {

@@ -10,7 +10,7 @@ use plot::{CurvePoint, Figure, Series};
 use crate::cmd::train::train_run;
 use crate::cmd::RunFlags;
 use crate::config::{AlgoName, TaskName};
-use crate::experiment::{Checkpoint, Run, Summary};
+use crate::experiment::{mean_std, Checkpoint, Run, Summary};
 use crate::output::{read_json, write_atomic};
 use crate::report::{metric_curve, write_figure};
 
@@ -114,15 +114,6 @@ fn task_str(task: TaskName) -> &'static str {
         TaskName::Reacher => "reacher",
         TaskName::Pusher => "pusher",
     }
-}
-
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (
-        m,
-        (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt(),
-    )
 }
 
 /// The figure (one series per algorithm, mean ± std over seeds) and the Markdown table.

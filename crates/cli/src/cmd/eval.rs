@@ -12,7 +12,7 @@ use anyhow::{bail, Result};
 use physics_ode::OdeEngine;
 
 use crate::config::{AlgoName, BackendName, RunConfig, TaskName};
-use crate::experiment::{iteration_seed, pool, PolicySet};
+use crate::experiment::{iteration_seed, mean_std, pool, PolicySet};
 
 /// Evaluate a policy.
 #[derive(clap::Args, Debug)]
@@ -98,15 +98,11 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The task metric of every sample's final state.
+/// The task metric of every sample's final state, over all batches.
 fn final_metrics(task: &tasks::Task, batches: &[lingauss::TrajectorySamples]) -> Result<Vec<f64>> {
     let mut m = Vec::new();
     for b in batches {
-        for n in 0..b.len() {
-            let x = b.x(n);
-            let last: Vec<f64> = (0..task.dx()).map(|j| x[(task.horizon - 1, j)]).collect();
-            m.push(task.metric(&last)?);
-        }
+        m.extend(task.final_metrics(b)?);
     }
     Ok(m)
 }
@@ -114,8 +110,7 @@ fn final_metrics(task: &tasks::Task, batches: &[lingauss::TrajectorySamples]) ->
 /// `label | success rate | mean ± std | min | median | 90 % | max`.
 fn distribution_row(label: String, task: &tasks::Task, mut m: Vec<f64>) -> Vec<String> {
     m.sort_by(f64::total_cmp);
-    let mean = m.iter().sum::<f64>() / m.len() as f64;
-    let std = (m.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / m.len() as f64).sqrt();
+    let (mean, std) = mean_std(&m);
     let success = m.iter().filter(|&&v| task.solved(v)).count() as f64 / m.len() as f64;
     vec![
         label,
