@@ -24,6 +24,11 @@
 //! * `weighted_gram` — `C = Yᵀ·diag(w)·Y` with `Y` of `1881×76` (the EM's sufficient statistics
 //!   of the dynamics prior), at `n = 76` only; `faer_lower` computes the lower triangle only.
 //!
+//! * `small_gemm` — faer's `matmul` (triangular `matmul` for a lower part) against
+//!   `lingauss::gemm::matmul` on the per-step products of an LQR backward pass at the pusher size:
+//!   `V·Fm` (36×36·36×40), the lower triangle of `Fmᵀ·(V Fm)` (40×36·36×40, `Fmᵀ` stored
+//!   column-major) and the lower triangle of `Q_xu·K` (36×4·4×36).
+//!
 //! Before timing, every pair of results is checked to agree to `1e-9` relative.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -396,11 +401,85 @@ fn bench_weighted_gram(c: &mut Criterion) {
     group.finish();
 }
 
+fn bench_small_gemm(c: &mut Criterion) {
+    use lingauss::gemm::{self, Part};
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut group = c.benchmark_group("small_gemm");
+    // (name, m, n, k, part)
+    let shapes = [
+        ("V_Fm_36x40x36", 36, 40, 36, Part::Full),
+        ("FmT_VFm_lower_40x40x36", 40, 40, 36, Part::Lower),
+        ("Qxu_K_lower_36x36x4", 36, 36, 4, Part::Lower),
+    ];
+    for (name, m, n, k, part) in shapes {
+        let a = Dense::random(&mut rng, m, k).faer;
+        let b = Dense::random(&mut rng, k, n).faer;
+        let mut ours = Mat::<f64>::zeros(m, n);
+        let mut theirs = Mat::<f64>::zeros(m, n);
+        let faer_product = |dst: &mut Mat<f64>| match part {
+            Part::Full => matmul(
+                dst.as_mut(),
+                Accum::Replace,
+                a.as_ref(),
+                b.as_ref(),
+                1.0,
+                Par::Seq,
+            ),
+            Part::Lower => tri::matmul(
+                dst.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Replace,
+                a.as_ref(),
+                BlockStructure::Rectangular,
+                b.as_ref(),
+                BlockStructure::Rectangular,
+                1.0,
+                Par::Seq,
+            ),
+        };
+        faer_product(&mut theirs);
+        gemm::matmul(
+            ours.as_mut(),
+            Accum::Replace,
+            a.as_ref(),
+            b.as_ref(),
+            1.0,
+            part,
+        );
+        for j in 0..n {
+            for i in j * usize::from(part == Part::Lower)..m {
+                let (x, y) = (ours[(i, j)], theirs[(i, j)]);
+                assert!(
+                    (x - y).abs() <= CHECK_TOL * (1.0 + y.abs()),
+                    "{name} ({i}, {j})"
+                );
+            }
+        }
+        group.bench_function(BenchmarkId::new("faer", name), |bch| {
+            bch.iter(|| faer_product(black_box(&mut theirs)))
+        });
+        group.bench_function(BenchmarkId::new("lingauss_gemm", name), |bch| {
+            bch.iter(|| {
+                gemm::matmul(
+                    black_box(&mut ours).as_mut(),
+                    Accum::Replace,
+                    a.as_ref(),
+                    b.as_ref(),
+                    1.0,
+                    part,
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     bench_chol,
     bench_matmul,
     bench_sandwich,
-    bench_weighted_gram
+    bench_weighted_gram,
+    bench_small_gemm
 );
 criterion_main!(benches);

@@ -30,11 +30,11 @@ fn bench_steps(c: &mut Criterion) {
             let mut n = 0u64;
             b.iter(|| {
                 // Reset every full episode so the arm never drifts into a limit or diverges.
-                if n % task.horizon as u64 == 0 {
+                if n.is_multiple_of(task.horizon as u64) {
                     world.reset(&cond.initial).expect("reset");
                 }
                 n += 1;
-                let u = if n % 2 == 0 { &ctrl } else { &zero };
+                let u = if n.is_multiple_of(2) { &ctrl } else { &zero };
                 world.step(u).expect("step");
             })
         });

@@ -24,7 +24,7 @@
 //! Paper Eq. 8, `ℓ(z) = ½ α‖z‖² + β √(γ + ‖z‖²)`, is the sqrt shape with `wp = 1`,
 //! `l2 = α`, `l1 = β`, `alpha = γ`.
 
-use faer::{Accum, Col, ColMut, ColRef, Mat, MatMut, MatRef, Par};
+use faer::{Accum, Col, ColMut, ColRef, Mat, MatMut, MatRef};
 use lingauss::linalg::matmul;
 use serde::{Deserialize, Serialize};
 
@@ -278,24 +278,15 @@ impl Loss {
             jd.transpose(),
             ws.d1.as_ref().as_mat(),
             1.0,
-            Par::Seq,
         );
         // lxx = Jdᵀ (d2 Jd)
-        matmul(
-            ws.tmp.as_mut(),
-            Accum::Replace,
-            ws.d2.as_ref(),
-            jd,
-            1.0,
-            Par::Seq,
-        );
+        matmul(ws.tmp.as_mut(), Accum::Replace, ws.d2.as_ref(), jd, 1.0);
         matmul(
             lxx.as_mut(),
             Accum::Replace,
             jd.transpose(),
             ws.tmp.as_ref(),
             1.0,
-            Par::Seq,
         );
         if let Some(jdd) = jdd {
             let dx = lxx.nrows();

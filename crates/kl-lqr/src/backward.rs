@@ -24,8 +24,8 @@
 //! A step whose `M` is not positive definite makes the pass fail at that step; the searches
 //! react by raising η there ([`PdRetryParams`]).
 
-use faer::linalg::matmul::triangular::{self as tri, BlockStructure};
-use faer::{unzip, zip, Accum, Col, Mat, MatMut, MatRef, Par};
+use faer::{unzip, zip, Accum, Col, Mat, MatMut, MatRef};
+use lingauss::gemm::{self, Part};
 use lingauss::linalg::{clear_upper_simd_state, matmul};
 use lingauss::small::{chol_lower_packed, inverse_from_chol_lower_packed, solve_chol_lower_rows};
 use lingauss::{ForwardWorkspace, KlWorkspace, LinGaussPolicy, TrajDistribution};
@@ -120,11 +120,13 @@ struct PrevTerms {
     pk: Vec<f64>,
     /// `P̄_t k̄_t` (`dU` per step).
     pkv: Vec<f64>,
-    /// `PKLm_t` (`(dX+dU)²` per step), built on the first trajectory-level pass.
-    pkl_m: Vec<f64>,
+    /// `K̄_tᵀ` (`dX × dU` per step), the left factor of `PKLm_t`'s state block `K̄ᵀ(P̄K̄)`, which
+    /// every trajectory-level pass recomputes (a rank-`dU` product is cheaper than streaming a
+    /// stored `(dX+dU)²` matrix per step); built on the first trajectory-level pass.
+    gain_t: Vec<f64>,
     /// `PKLv_t` (`dX+dU` per step).
     pkl_v: Vec<f64>,
-    /// Whether `pkl_m`, `pkl_v` hold the bound problem's terms.
+    /// Whether `gain_t`, `pkl_v` hold the bound problem's terms.
     pkl_ready: bool,
 }
 
@@ -174,17 +176,21 @@ pub struct KlLqrWorkspace {
     pub(crate) fwd: ForwardWorkspace,
     pub(crate) kl: KlWorkspace,
     pub(crate) kl_per_t: Vec<f64>,
-    /// `½(Cm_t + Cm_tᵀ)`, `(dX+dU)²` per step: the cost's quadratic term, exactly symmetric.
-    cost_sym: Vec<f64>,
+    /// The lower triangle of `½(Cm_t + Cm_tᵀ)`, column by column (`(dX+dU)(dX+dU+1)/2` per
+    /// step): the cost's quadratic term, exactly symmetric.
+    cost_lower: Vec<f64>,
     /// `cv_t`, `dX+dU` per step.
     cost_v: Vec<f64>,
+    /// `Fm_tᵀ`, `(dX+dU) × dX` per step, column-major (the left factor of both products of
+    /// `Fm_tᵀ V Fm_t`, whose kernel reads its left factor by contiguous columns).
+    fm_t: Vec<f64>,
     // Pass scratch.
     /// `V_{t+1}` then `V_t` (`dX × dX`, exactly symmetric).
     V: Vec<f64>,
     /// `v_{t+1}` then `v_t` (`dX`).
     v: Vec<f64>,
-    VFm: Mat<f64>,
-    Vfv: Vec<f64>,
+    /// `Fm_tᵀ V_{t+1}` (`(dX+dU) × dX`).
+    FmtV: Mat<f64>,
     /// `Q_t` (`(dX+dU)²`); only its lower triangle is kept up to date.
     Q: Vec<f64>,
     /// `q_t` (`dX+dU`).
@@ -226,11 +232,13 @@ fn all_finite_slice(x: &[f64]) -> bool {
     (acc.iter().sum::<f64>() + tail) == 0.0
 }
 
-/// Copies the strictly lower triangle of the packed `n × n` matrix `a` onto its upper one.
+/// Copies the strictly lower triangle of the packed `n × n` matrix `a` onto its upper one:
+/// column `i` above the diagonal from row `i` left of it.
 fn mirror_lower(a: &mut [f64], n: usize) {
-    for j in 0..n {
-        for i in j + 1..n {
-            a[j + i * n] = a[i + j * n];
+    for i in 1..n {
+        let (left, col) = a.split_at_mut(i * n);
+        for (upper, lower) in col[..i].iter_mut().zip(left[i..].iter().step_by(n)) {
+            *upper = *lower;
         }
     }
 }
@@ -246,7 +254,7 @@ impl KlLqrWorkspace {
             prev_terms: PrevTerms {
                 pk: vec![0.0; t_len * du * dx],
                 pkv: vec![0.0; t_len * du],
-                pkl_m: vec![0.0; t_len * n * n],
+                gain_t: vec![0.0; t_len * dx * du],
                 pkl_v: vec![0.0; t_len * n],
                 pkl_ready: false,
             },
@@ -258,12 +266,12 @@ impl KlLqrWorkspace {
             fwd: ForwardWorkspace::new(dx, du),
             kl: KlWorkspace::new(dx, du),
             kl_per_t: vec![0.0; t_len],
-            cost_sym: vec![0.0; t_len * n * n],
+            cost_lower: vec![0.0; t_len * n * (n + 1) / 2],
             cost_v: vec![0.0; t_len * n],
+            fm_t: vec![0.0; t_len * n * dx],
             V: vec![0.0; dx * dx],
             v: vec![0.0; dx],
-            VFm: Mat::zeros(dx, n),
-            Vfv: vec![0.0; dx],
+            FmtV: Mat::zeros(n, dx),
             Q: vec![0.0; n * n],
             q: vec![0.0; n],
             m_buf: vec![0.0; du * du],
@@ -329,7 +337,6 @@ impl KlLqrWorkspace {
                 prev.precision(t),
                 prev.gain(t),
                 1.0,
-                Par::Seq,
             );
             matmul(
                 view_mut(&mut self.prev_terms.pkv[t * du..(t + 1) * du], du, 1),
@@ -337,23 +344,26 @@ impl KlLqrWorkspace {
                 prev.precision(t),
                 prev.offset(t).as_mat(),
                 1.0,
-                Par::Seq,
             );
-            // ½(C + Cᵀ) as ½a + ½b (no overflow near the float limit), through the packed
-            // buffer: copy C, then average each pair.
-            let out = &mut self.cost_sym[t * n * n..(t + 1) * n * n];
-            view_mut(out, n, n).copy_from(problem.cost.cm(t));
+            // The lower triangle of ½(C + Cᵀ), each pair as ½a + ½b (no overflow near the float
+            // limit).
+            let tri = n * (n + 1) / 2;
+            let out = &mut self.cost_lower[t * tri..(t + 1) * tri];
+            let cm = problem.cost.cm(t);
+            let mut at = 0;
             for j in 0..n {
+                out[at] = cm[(j, j)];
                 for i in j + 1..n {
-                    let s = 0.5 * out[i + j * n] + 0.5 * out[j + i * n];
-                    out[i + j * n] = s;
-                    out[j + i * n] = s;
+                    out[at + i - j] = 0.5 * cm[(i, j)] + 0.5 * cm[(j, i)];
                 }
+                at += n - j;
             }
             let cv = problem.cost.cv(t);
             for i in 0..n {
                 self.cost_v[t * n + i] = cv[i];
             }
+            view_mut(&mut self.fm_t[t * n * dx..(t + 1) * n * dx], n, dx)
+                .copy_from(problem.dynamics.fm(t).transpose());
         }
         self.prev_terms.pkl_ready = false;
         self.prev_marginal_ready = false;
@@ -431,7 +441,7 @@ impl<'a> KlLqrSolver<'a> {
         Ok(())
     }
 
-    /// Builds `PKLm`, `PKLv` once per bound problem (trajectory-level passes only).
+    /// Builds `K̄ᵀ` and `PKLv` once per bound problem (trajectory-level passes only).
     fn ensure_pkl(&mut self) {
         if self.ws.prev_terms.pkl_ready {
             return;
@@ -441,31 +451,9 @@ impl<'a> KlLqrSolver<'a> {
         let n = dx + du;
         let terms = &mut self.ws.prev_terms;
         for t in 0..t_len {
-            let pk = &terms.pk[t * du * dx..(t + 1) * du * dx];
             let pkv = &terms.pkv[t * du..(t + 1) * du];
-            let m = &mut terms.pkl_m[t * n * n..(t + 1) * n * n];
-            // K̄ᵀ (P̄ K̄) into the state block, then the action blocks.
-            matmul(
-                view_mut(m, n, n).submatrix_mut(0, 0, dx, dx),
-                Accum::Replace,
-                prev.gain(t).transpose(),
-                view(pk, du, dx),
-                1.0,
-                Par::Seq,
-            );
-            clear_upper_simd_state();
-            let P = prev.precision(t);
-            for j in 0..dx {
-                for i in 0..du {
-                    m[dx + i + j * n] = -pk[i + j * du];
-                    m[j + (dx + i) * n] = -pk[i + j * du];
-                }
-            }
-            for j in 0..du {
-                for i in 0..du {
-                    m[dx + i + (dx + j) * n] = P[(i, j)];
-                }
-            }
+            view_mut(&mut terms.gain_t[t * dx * du..(t + 1) * dx * du], dx, du)
+                .copy_from(prev.gain(t).transpose());
             let v = &mut terms.pkl_v[t * n..(t + 1) * n];
             matmul(
                 view_mut(&mut v[..dx], dx, 1),
@@ -473,7 +461,6 @@ impl<'a> KlLqrSolver<'a> {
                 prev.gain(t).transpose(),
                 view(pkv, du, 1),
                 1.0,
-                Par::Seq,
             );
             for i in 0..du {
                 v[dx + i] = -pkv[i];
@@ -533,77 +520,86 @@ impl<'a> KlLqrSolver<'a> {
     /// `Q_t`, `q_t` into `self.ws.Q` (lower triangle only), `self.ws.q` from the value buffers
     /// (`V_{t+1}`, `v_{t+1}`).
     pub(crate) fn q_function(&mut self, t: usize, dual: Dual<'_>) {
-        let par = Par::Seq;
         let (t_len, dx) = (self.problem.horizon(), self.problem.dx());
         let n = self.ws.q.len();
-        let cm = &self.ws.cost_sym[t * n * n..(t + 1) * n * n];
+        let du = n - dx;
+        let tri = n * (n + 1) / 2;
+        let cm = &self.ws.cost_lower[t * tri..(t + 1) * tri];
         let cv = &self.ws.cost_v[t * n..(t + 1) * n];
-        match dual {
-            Dual::Trajectory { eta, max_ent } => {
-                let a = 1.0 / (eta + max_ent);
-                let b = eta / (eta + max_ent);
-                let pm = &self.ws.prev_terms.pkl_m[t * n * n..(t + 1) * n * n];
-                let pv = &self.ws.prev_terms.pkl_v[t * n..(t + 1) * n];
-                // Lower triangle only: column j from row j down.
-                for j in 0..n {
-                    let r = j * n + j..(j + 1) * n;
-                    for ((q, c), p) in self.ws.Q[r.clone()]
-                        .iter_mut()
-                        .zip(&cm[r.clone()])
-                        .zip(&pm[r])
-                    {
-                        *q = a * c + b * p;
-                    }
-                }
-                for ((q, c), p) in self.ws.q.iter_mut().zip(cv).zip(pv) {
-                    *q = a * c + b * p;
+        // Lower triangle only: column j from row j down, scaled by `a`.
+        let a = match dual {
+            Dual::Trajectory { eta, max_ent } => 1.0 / (eta + max_ent),
+            Dual::PerStep { .. } => 1.0,
+        };
+        let mut at = 0;
+        for j in 0..n {
+            let col = &mut self.ws.Q[j * n + j..(j + 1) * n];
+            for (q, c) in col.iter_mut().zip(&cm[at..at + n - j]) {
+                *q = a * c;
+            }
+            at += n - j;
+        }
+        if let Dual::Trajectory { eta, max_ent } = dual {
+            // + b·PKLm = b·[[K̄ᵀ(P̄K̄), ·], [−P̄K̄, P̄]] (lower triangle), + b·PKLv.
+            let b = eta / (eta + max_ent);
+            let terms = &self.ws.prev_terms;
+            let pk = &terms.pk[t * du * dx..(t + 1) * du * dx];
+            for j in 0..dx {
+                for i in 0..du {
+                    self.ws.Q[dx + i + j * n] -= b * pk[i + j * du];
                 }
             }
-            Dual::PerStep { .. } => {
-                for j in 0..n {
-                    let r = j * n + j..(j + 1) * n;
-                    self.ws.Q[r.clone()].copy_from_slice(&cm[r]);
+            let P = self.problem.prev.precision(t);
+            for j in 0..du {
+                for i in j..du {
+                    self.ws.Q[dx + i + (dx + j) * n] += b * P[(i, j)];
                 }
-                self.ws.q.copy_from_slice(cv);
             }
+            gemm::matmul(
+                view_mut(&mut self.ws.Q, n, n).submatrix_mut(0, 0, dx, dx),
+                Accum::Add,
+                view(&terms.gain_t[t * dx * du..(t + 1) * dx * du], dx, du),
+                view(pk, du, dx),
+                b,
+                Part::Lower,
+            );
+            let pv = &terms.pkl_v[t * n..(t + 1) * n];
+            for ((q, c), p) in self.ws.q.iter_mut().zip(cv).zip(pv) {
+                *q = a * c + b * p;
+            }
+        } else {
+            self.ws.q.copy_from_slice(cv);
         }
         if t + 1 < t_len {
-            let Fm = self.problem.dynamics.fm(t);
             let fv = self.problem.dynamics.fv(t);
+            let FmT = view(&self.ws.fm_t[t * n * dx..(t + 1) * n * dx], n, dx);
             let V = view(&self.ws.V, dx, dx);
-            // V Fm (dX × n), then the lower triangle of Fmᵀ (V Fm).
-            matmul(self.ws.VFm.as_mut(), Accum::Replace, V, Fm, 1.0, par);
-            tri::matmul(
-                view_mut(&mut self.ws.Q, n, n),
-                BlockStructure::TriangularLower,
-                Accum::Add,
-                Fm.transpose(),
-                BlockStructure::Rectangular,
-                self.ws.VFm.as_ref(),
-                BlockStructure::Rectangular,
-                1.0,
-                par,
-            );
-            // v + V fv, then q += Fmᵀ (v + V fv).
-            self.ws.Vfv.copy_from_slice(&self.ws.v);
-            matmul(
-                view_mut(&mut self.ws.Vfv, dx, 1),
-                Accum::Add,
+            // Fmᵀ V (n × dX), then the lower triangle of (Fmᵀ V) Fm: both products have
+            // n = dX+dU rows, the kernel's fast dimension, and read Fm only through its stored
+            // transpose (one copy of the dynamics streamed per pass).
+            gemm::matmul(
+                self.ws.FmtV.as_mut(),
+                Accum::Replace,
+                FmT,
                 V,
-                fv.as_mat(),
                 1.0,
-                par,
+                Part::Full,
             );
-            matmul(
-                view_mut(&mut self.ws.q, n, 1),
+            gemm::matmul(
+                view_mut(&mut self.ws.Q, n, n),
                 Accum::Add,
-                Fm.transpose(),
-                view(&self.ws.Vfv, dx, 1),
+                self.ws.FmtV.as_ref(),
+                FmT.transpose(),
                 1.0,
-                par,
+                Part::Lower,
             );
+            // q += Fmᵀ v + (Fmᵀ V) fv.
+            let mut q = view_mut(&mut self.ws.q, n, 1);
+            let v = view(&self.ws.v, dx, 1);
+            gemm::matmul(q.as_mut(), Accum::Add, FmT, v, 1.0, Part::Full);
+            let FmtV = self.ws.FmtV.as_ref();
+            gemm::matmul(q, Accum::Add, FmtV, fv.as_mat(), 1.0, Part::Full);
         }
-        clear_upper_simd_state();
     }
 
     /// The policy at step `t` from `self.ws.Q`, `self.ws.q` (module docs); writes step `t` of
@@ -681,67 +677,49 @@ impl<'a> KlLqrSolver<'a> {
     /// `V_t`, `v_t` into the value buffers from `self.ws.Q`, `self.ws.q` and step `t` of the policy;
     /// `V_t` is built on its lower triangle and mirrored (exactly symmetric).
     fn value_update(&mut self, t: usize, dual: Dual<'_>) {
-        let par = Par::Seq;
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let n = dx + du;
         for j in 0..dx {
             self.ws.V[j * dx + j..(j + 1) * dx].copy_from_slice(&self.ws.Q[j * n + j..j * n + dx]);
         }
         self.ws.v.copy_from_slice(&self.ws.q[..dx]);
+        // Q_xu (the upper-right block) from Q_ux, so that it has contiguous columns.
+        for j in 0..du {
+            for i in 0..dx {
+                self.ws.Q[i + (dx + j) * n] = self.ws.Q[dx + j + i * n];
+            }
+        }
         let Q = view(&self.ws.Q, n, n);
         let Qux = Q.submatrix(dx, 0, du, dx);
-        let Qxu = Qux.transpose();
+        let Qxu = Q.submatrix(0, dx, dx, du);
         let K = self.policy.gain(t);
         let k = self.policy.offset(t);
         let mut V = view_mut(&mut self.ws.V, dx, dx);
-        let mut lower = |lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>| {
-            tri::matmul(
-                V.as_mut(),
-                BlockStructure::TriangularLower,
-                Accum::Add,
-                lhs,
-                BlockStructure::Rectangular,
-                rhs,
-                BlockStructure::Rectangular,
-                1.0,
-                par,
-            )
-        };
         let mut v = view_mut(&mut self.ws.v, dx, 1);
-        match dual {
-            Dual::Trajectory { .. } => {
-                // V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
-                lower(Qxu, K);
-            }
-            Dual::PerStep { .. } => {
-                // W = Q_ux + Q_uu K; V = Q_xx + Kᵀ W + Q_xu K.
-                let Quu = view(&self.ws.quu_buf, du, du);
-                self.ws.W.copy_from(Qux);
-                matmul(self.ws.W.as_mut(), Accum::Add, Quu, K, 1.0, par);
-                lower(K.transpose(), self.ws.W.as_ref());
-                lower(Qxu, K);
-                // w = q_u + Q_uu k; v = q_x + Kᵀ w + Q_xu k.
-                self.ws.w.copy_from(view(&self.ws.q[dx..], du, 1).col(0));
-                matmul(
-                    self.ws.w.as_mut().as_mat_mut(),
-                    Accum::Add,
-                    Quu,
-                    k.as_mat(),
-                    1.0,
-                    par,
-                );
-                matmul(
-                    v.as_mut(),
-                    Accum::Add,
-                    K.transpose(),
-                    self.ws.w.as_ref().as_mat(),
-                    1.0,
-                    par,
-                );
-            }
+        if let Dual::PerStep { .. } = dual {
+            // W = Q_ux + Q_uu K; V = Q_xx + Kᵀ W + Q_xu K.
+            let Quu = view(&self.ws.quu_buf, du, du);
+            self.ws.W.copy_from(Qux);
+            gemm::matmul(self.ws.W.as_mut(), Accum::Add, Quu, K, 1.0, Part::Full);
+            let Kt = K.transpose();
+            gemm::matmul(
+                V.as_mut(),
+                Accum::Add,
+                Kt,
+                self.ws.W.as_ref(),
+                1.0,
+                Part::Lower,
+            );
+            // w = q_u + Q_uu k; v = q_x + Kᵀ w + Q_xu k.
+            self.ws.w.copy_from(view(&self.ws.q[dx..], du, 1).col(0));
+            let w = self.ws.w.as_mut().as_mat_mut();
+            gemm::matmul(w, Accum::Add, Quu, k.as_mat(), 1.0, Part::Full);
+            let w = self.ws.w.as_ref().as_mat();
+            gemm::matmul(v.as_mut(), Accum::Add, Kt, w, 1.0, Part::Full);
         }
-        matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, par);
-        clear_upper_simd_state();
+        // Trajectory level: V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
+        gemm::matmul(V, Accum::Add, Qxu, K, 1.0, Part::Lower);
+        gemm::matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, Part::Full);
         mirror_lower(&mut self.ws.V, dx);
     }
 

@@ -16,7 +16,7 @@
 //! Both preallocate once per call; nothing allocates per time step.
 
 use crate::linalg::matmul;
-use faer::{Accum, Col, ColRef, Mat, MatRef, Par};
+use faer::{Accum, Col, ColRef, Mat, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::dynamics::LinGaussDynamics;
@@ -51,7 +51,6 @@ fn quadratic_value(
         Cm,
         y.as_mat(),
         1.0,
-        Par::Seq,
     );
     let mut quad = 0.0;
     let mut lin = 0.0;
@@ -164,7 +163,6 @@ pub fn approximated_cost(
                     dynamics.fm(t),
                     y.as_ref().as_mat(),
                     1.0,
-                    Par::Seq,
                 );
                 y.as_mut().subrows_mut(0, dx).copy_from(xn.as_ref());
             }

@@ -16,7 +16,7 @@
 //! [`QuadraticCost`] (`cc[T]`, `cv[T][dX+dU]`, `Cm[T][(dX+dU)²]`) and `cs[N×T]`.
 
 use crate::linalg::matmul;
-use faer::{Accum, Col, Mat, Par};
+use faer::{Accum, Col, Mat};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{LinGaussError, Result};
@@ -91,7 +91,6 @@ pub fn expand_cost(
                 cm_n.as_ref(),
                 yhat.as_ref().as_mat(),
                 1.0,
-                Par::Seq,
             );
             let (mut y_cv, mut y_cm_y) = (0.0, 0.0);
             for i in 0..nxu {

@@ -20,7 +20,7 @@
 
 use crate::linalg::matmul;
 use faer::prelude::{Reborrow, ReborrowMut};
-use faer::{Accum, Col, ColRef, Mat, MatRef, Par};
+use faer::{Accum, Col, ColRef, Mat, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::dynamics::LinGaussDynamics;
@@ -223,7 +223,6 @@ pub fn forward_in_place(
             found: format!("{:?}", (ws.fm_sigma.nrows(), ws.fm_sigma.ncols())),
         });
     }
-    let par = Par::Seq;
     out.sigma[0].fill(0.0);
     out.sigma[0]
         .as_mut()
@@ -239,19 +238,19 @@ pub fn forward_in_place(
             let (top, bot) = out.sigma[t].as_mut().split_at_row_mut(dx);
             let (sxx, mut sxu) = top.split_at_col_mut(dx);
             let sxx = sxx.rb();
-            matmul(sxu.rb_mut(), Accum::Replace, sxx, K.transpose(), 1.0, par);
+            matmul(sxu.rb_mut(), Accum::Replace, sxx, K.transpose(), 1.0);
             let (mut sux, mut suu) = bot.split_at_col_mut(dx);
             // K Σxx = (Σxx Kᵀ)ᵀ: a copy instead of a product. (faer takes a slow path for this
             // product when dU < 8 and the destination starts at row dX not a multiple of the
             // SIMD width: 36 µs per step at dX = 38, dU = 6.)
             sux.copy_from(sxu.rb().transpose());
             suu.copy_from(policy.covar(t));
-            matmul(suu.rb_mut(), Accum::Add, K, sxu.rb(), 1.0, par);
+            matmul(suu.rb_mut(), Accum::Add, K, sxu.rb(), 1.0);
         }
         {
             let (mx, mut mu_u) = out.mu[t].as_mut().split_at_row_mut(dx);
             mu_u.copy_from(policy.offset(t));
-            matmul(mu_u.as_mat_mut(), Accum::Add, K, mx.rb().as_mat(), 1.0, par);
+            matmul(mu_u.as_mat_mut(), Accum::Add, K, mx.rb().as_mat(), 1.0);
         }
         if t + 1 < t_len {
             let Fm = dynamics.fm(t);
@@ -263,19 +262,11 @@ pub fn forward_in_place(
                 Fm,
                 sig_t.as_ref(),
                 1.0,
-                par,
             );
             sig_next.fill(0.0);
             let mut nxx = sig_next.as_mut().submatrix_mut(0, 0, dx, dx);
             nxx.copy_from(dynamics.dyn_covar(t));
-            matmul(
-                nxx,
-                Accum::Add,
-                ws.fm_sigma.as_ref(),
-                Fm.transpose(),
-                1.0,
-                par,
-            );
+            matmul(nxx, Accum::Add, ws.fm_sigma.as_ref(), Fm.transpose(), 1.0);
             let (mhead, mtail) = out.mu.split_at_mut(t + 1);
             let mut nx = mtail[0].as_mut();
             nx.fill(0.0);
@@ -287,7 +278,6 @@ pub fn forward_in_place(
                 Fm,
                 mhead[t].as_ref().as_mat(),
                 1.0,
-                par,
             );
         }
     }

@@ -34,7 +34,7 @@
 
 use crate::linalg::matmul;
 use faer::linalg::solvers::Solve;
-use faer::{Accum, Col, Mat, Par, Side};
+use faer::{Accum, Col, Mat, Side};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{LinGaussError, Result};
@@ -285,7 +285,6 @@ pub fn init_lqr(
     for i in 0..dx {
         l[i] = -L[(i, i)] * x0[i];
     }
-    let par = Par::Seq;
     let mut V = Mat::<f64>::zeros(dx, dx);
     let mut v = Col::<f64>::zeros(dx);
     let mut Q = Mat::<f64>::zeros(n, n);
@@ -308,7 +307,6 @@ pub fn init_lqr(
             Fd.transpose(),
             V.as_ref(),
             1.0,
-            par,
         );
         Q.copy_from(&L);
         for j in 0..n {
@@ -316,7 +314,7 @@ pub fn init_lqr(
                 Q[(i, j)] *= w;
             }
         }
-        matmul(Q.as_mut(), Accum::Add, FtV.as_ref(), Fd.as_ref(), 1.0, par);
+        matmul(Q.as_mut(), Accum::Add, FtV.as_ref(), Fd.as_ref(), 1.0);
         vf.copy_from(&v);
         matmul(
             vf.as_mut().as_mat_mut(),
@@ -324,7 +322,6 @@ pub fn init_lqr(
             V.as_ref(),
             fc.as_ref().as_mat(),
             1.0,
-            par,
         );
         for i in 0..n {
             q[i] = w * l[i];
@@ -335,7 +332,6 @@ pub fn init_lqr(
             Fd.transpose(),
             vf.as_ref().as_mat(),
             1.0,
-            par,
         );
         let Quu = Q.as_ref().submatrix(dx, dx, du, du).to_owned();
         let llt = Quu.llt(Side::Lower).map_err(
@@ -361,7 +357,7 @@ pub fn init_lqr(
         // V = sym(Q_xx + Q_xu K), v = q_x + Q_xu k.
         let Qxu = Q.as_ref().submatrix(0, dx, dx, du);
         V.copy_from(Q.as_ref().submatrix(0, 0, dx, dx));
-        matmul(V.as_mut(), Accum::Add, Qxu, Kt.as_ref(), 1.0, par);
+        matmul(V.as_mut(), Accum::Add, Qxu, Kt.as_ref(), 1.0);
         symmetrize_in_place(V.as_mut());
         v.copy_from(q.as_ref().subrows(0, dx));
         matmul(
@@ -370,7 +366,6 @@ pub fn init_lqr(
             Qxu,
             kt_col.as_ref().as_mat(),
             1.0,
-            par,
         );
         let mut P = Quu;
         symmetrize_in_place(P.as_mut());

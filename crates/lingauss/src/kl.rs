@@ -156,19 +156,18 @@ fn add_quadratic_form(
     sign: f64,
 ) -> f64 {
     let (dx, du) = (ws.dx, ws.du);
-    let par = Par::Seq;
     let P = if use_new {
         ws.p_new.as_ref()
     } else {
         ws.p_prev.as_ref()
     };
     // KᵀP (dX×dU).
-    matmul(ws.kt_p.as_mut(), Accum::Replace, K.transpose(), P, 1.0, par);
+    matmul(ws.kt_p.as_mut(), Accum::Replace, K.transpose(), P, 1.0);
     let (top, bot) = ws.dm.as_mut().split_at_row_mut(dx);
     let (mxx, mut mxu) = top.split_at_col_mut(dx);
     let (mux, mut muu) = bot.split_at_col_mut(dx);
-    matmul(mxx, Accum::Add, ws.kt_p.as_ref(), K, sign, par);
-    matmul(mux, Accum::Add, P, K, -sign, par);
+    matmul(mxx, Accum::Add, ws.kt_p.as_ref(), K, sign);
+    matmul(mux, Accum::Add, P, K, -sign);
     for j in 0..du {
         for i in 0..dx {
             mxu[(i, j)] -= sign * ws.kt_p[(i, j)];
@@ -184,7 +183,6 @@ fn add_quadratic_form(
         ws.kt_p.as_ref(),
         k.as_mat(),
         sign,
-        par,
     );
     matmul(
         ws.pk.as_mut().as_mat_mut(),
@@ -192,7 +190,6 @@ fn add_quadratic_form(
         P,
         k.as_mat(),
         1.0,
-        par,
     );
     let mut vu = vu;
     for i in 0..du {
@@ -245,7 +242,6 @@ pub fn traj_distr_kl_step(
         ws.dm.as_ref(),
         mu.as_mat(),
         1.0,
-        Par::Seq,
     );
     let quad = dot(mu, ws.z.as_ref());
     let lin = dot(mu, ws.dv.as_ref());
@@ -311,7 +307,6 @@ pub fn traj_distr_kl_alt_step(
     prev: &LinGaussPolicy,
     ws: &mut KlWorkspace,
 ) -> f64 {
-    let par = Par::Seq;
     let (dx, du) = (ws.dx, ws.du);
     debug_assert_eq!(mu_x.nrows(), dx);
     let P = prev.precision(t);
@@ -334,7 +329,6 @@ pub fn traj_distr_kl_alt_step(
         ws.dk.as_ref(),
         mu_x.as_mat(),
         1.0,
-        par,
     );
     matmul(
         ws.pk.as_mut().as_mat_mut(),
@@ -342,25 +336,16 @@ pub fn traj_distr_kl_alt_step(
         P,
         ws.d.as_ref().as_mat(),
         1.0,
-        par,
     );
     let quad = dot(ws.d.as_ref(), ws.pk.as_ref());
     // tr(P ΔK Σ_x ΔKᵀ).
-    matmul(
-        ws.w.as_mut(),
-        Accum::Replace,
-        ws.dk.as_ref(),
-        sigma_x,
-        1.0,
-        par,
-    );
+    matmul(ws.w.as_mut(), Accum::Replace, ws.dk.as_ref(), sigma_x, 1.0);
     matmul(
         ws.v.as_mut(),
         Accum::Replace,
         ws.w.as_ref(),
         ws.dk.as_ref().transpose(),
         1.0,
-        par,
     );
     let sn = new.covar(t);
     let (mut tr_gain, mut tr_cov) = (0.0, 0.0);

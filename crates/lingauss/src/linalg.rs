@@ -280,18 +280,18 @@ pub fn clear_upper_simd_state() {
     Arch::new().dispatch(ZeroUpper);
 }
 
-/// faer's [`matmul`](faer::linalg::matmul::matmul) `dst = beta·dst + alpha·lhs·rhs` on `f64`
-/// matrices, followed by [`clear_upper_simd_state`] so that scalar code after it runs at full
-/// speed. Use it instead of faer's in loops that mix products with scalar arithmetic.
+/// `dst = beta·dst + alpha·lhs·rhs` on `f64` matrices, sequential: the full product of
+/// [`gemm::matmul`](crate::gemm::matmul) (its own kernel at the small per-step sizes, faer's
+/// otherwise, followed by [`clear_upper_simd_state`] so that scalar code after it runs at full
+/// speed). Use it instead of faer's in loops that mix products with scalar arithmetic.
 #[inline]
 pub fn matmul(
-    dst: impl faer::mat::AsMatMut<T = f64, Rows = usize, Cols = usize>,
+    mut dst: impl faer::mat::AsMatMut<T = f64, Rows = usize, Cols = usize>,
     beta: faer::Accum,
     lhs: impl faer::mat::AsMatRef<T = f64, Rows = usize, Cols = usize>,
     rhs: impl faer::mat::AsMatRef<T = f64, Rows = usize, Cols = usize>,
     alpha: f64,
-    par: faer::Par,
 ) {
-    faer::linalg::matmul::matmul(dst, beta, lhs, rhs, alpha, par);
-    clear_upper_simd_state();
+    let (dst, lhs, rhs) = (dst.as_mat_mut(), lhs.as_mat_ref(), rhs.as_mat_ref());
+    crate::gemm::matmul(dst, beta, lhs, rhs, alpha, crate::gemm::Part::Full);
 }

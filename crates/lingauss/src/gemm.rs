@@ -1,0 +1,251 @@
+//! Small dense products `C ← β C + α A B` for the per-time-step loops: the `dX`-sized sandwiches
+//! of the LQR backward pass (`V Fm`, `Fmᵀ (V Fm)`, `Q_xu K`).
+//!
+//! At these sizes (`m, n, k ≈ 4 … 80`) faer's general `matmul` spends more time in dispatch and
+//! packing than in arithmetic (`benches/README.md`: ≈ 2.8 µs for a 36×36 · 36×40 product whose
+//! fused multiply-adds take about 1 µs). On CPUs with AVX-512F, [`matmul`] therefore runs a
+//! register-blocked kernel of its own: no packing; `C` in blocks of 24 × 8 held in 24 zmm
+//! registers; `A` read as contiguous columns, the row tail through masked loads (which never touch
+//! memory outside the masked lanes); `B` broadcast entry by entry, so `B` may have any strides.
+//! A product whose `A` or `C` does not have contiguous columns, whose `A` exceeds
+//! [`KERNEL_MAX_LHS`], and every product on other CPUs, goes to faer instead (followed by
+//! [`clear_upper_simd_state`]).
+//!
+//! Each entry is one sequential sum over the inner dimension, `c_ij = β c_ij + α Σ_p a_ip b_pj`
+//! (fused multiply-adds, `p` ascending), so results agree with faer's to round-off, not bit for
+//! bit.
+
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::{Accum, MatMut, MatRef, Par};
+
+use crate::linalg::clear_upper_simd_state;
+
+/// Largest `lhs` (`m·k` entries, 64 KiB) the kernel takes: each block column of `C` reads all of
+/// `lhs` again, which pays only while `lhs` stays in cache; larger products go to faer's blocked
+/// GEMM.
+pub const KERNEL_MAX_LHS: usize = 8192;
+
+/// Which entries of `C` a product must produce.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    /// Every entry.
+    Full,
+    /// The lower triangle `i ≥ j` (square `C`). Entries above the diagonal are left unspecified:
+    /// callers of a symmetric result mirror the lower triangle afterwards.
+    Lower,
+}
+
+/// `dst ← dst + α·lhs·rhs` ([`Accum::Add`]) or `dst ← α·lhs·rhs` ([`Accum::Replace`]), on the
+/// entries `part` names (the others may be overwritten, see [`Part::Lower`]).
+///
+/// Panics if the shapes do not chain (`dst` is `m × n`, `lhs` `m × k`, `rhs` `k × n`) or `part`
+/// is [`Part::Lower`] and `dst` is not square: shapes are fixed by the caller's workspace, not by
+/// input data.
+pub fn matmul(
+    mut dst: MatMut<'_, f64>,
+    accum: Accum,
+    lhs: MatRef<'_, f64>,
+    rhs: MatRef<'_, f64>,
+    alpha: f64,
+    part: Part,
+) {
+    let (m, n, k) = (dst.nrows(), dst.ncols(), lhs.ncols());
+    assert!(
+        lhs.nrows() == m && rhs.nrows() == k && rhs.ncols() == n,
+        "gemm::matmul: dst {m}×{n}, lhs {}×{k}, rhs {}×{}",
+        lhs.nrows(),
+        rhs.nrows(),
+        rhs.ncols()
+    );
+    assert!(
+        part == Part::Full || m == n,
+        "gemm::matmul: a lower-triangle product needs a square dst, got {m}×{n}"
+    );
+    if m == 0 || n == 0 {
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if m * k <= KERNEL_MAX_LHS
+        && lhs.row_stride() == 1
+        && dst.row_stride() == 1
+        && std::is_x86_feature_detected!("avx512f")
+    {
+        let op = avx512::Operands {
+            m,
+            n,
+            k,
+            a: lhs.as_ptr(),
+            lda: lhs.col_stride(),
+            b: rhs.as_ptr(),
+            rsb: rhs.row_stride(),
+            csb: rhs.col_stride(),
+            c: dst.as_ptr_mut(),
+            ldc: dst.col_stride(),
+            alpha,
+            add: matches!(accum, Accum::Add),
+            lower: part == Part::Lower,
+        };
+        // SAFETY: AVX-512F is available (checked above). The pointers and strides come from faer
+        // views of the stated shapes, so every `a + i + p·lda` (i < m, p < k), `b + p·rsb +
+        // j·csb` (p < k, j < n) and `c + i + j·ldc` (i < m, j < n) is in bounds, with unit row
+        // strides for `a` and `c` as checked; `dst` is a unique mutable view, so `c` aliases
+        // neither `a` nor `b`.
+        unsafe { avx512::gemm(&op) };
+        return;
+    }
+    match part {
+        Part::Full => faer::linalg::matmul::matmul(dst, accum, lhs, rhs, alpha, Par::Seq),
+        Part::Lower => triangular::matmul(
+            dst.as_mut(),
+            BlockStructure::TriangularLower,
+            accum,
+            lhs,
+            BlockStructure::Rectangular,
+            rhs,
+            BlockStructure::Rectangular,
+            alpha,
+            Par::Seq,
+        ),
+    }
+    clear_upper_simd_state();
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use core::arch::x86_64::{
+        __m512d, __mmask8, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mask_storeu_pd,
+        _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_set1_pd, _mm512_setzero_pd,
+    };
+
+    /// Lanes of a zmm register.
+    const LANES: usize = 8;
+    /// Rows of a block of `C`: three registers per column.
+    const MR: usize = 3 * LANES;
+    /// Columns of a block of `C` (3 × 8 accumulators leave 8 registers for `A` and `B`).
+    const NR: usize = 8;
+
+    /// `C (m×n, column stride ldc, unit row stride) ← [C +] α A B` with `A` `m×k` (column stride
+    /// `lda`, unit row stride) and `B` `k×n` (strides `rsb`, `csb`); with `lower`, only the
+    /// blocks that meet the lower triangle are computed.
+    pub(super) struct Operands {
+        pub(super) m: usize,
+        pub(super) n: usize,
+        pub(super) k: usize,
+        pub(super) a: *const f64,
+        pub(super) lda: isize,
+        pub(super) b: *const f64,
+        pub(super) rsb: isize,
+        pub(super) csb: isize,
+        pub(super) c: *mut f64,
+        pub(super) ldc: isize,
+        pub(super) alpha: f64,
+        pub(super) add: bool,
+        pub(super) lower: bool,
+    }
+
+    /// Runs the product in blocks: columns in chunks of 8, 4, 2, 1; rows in chunks of 24 from
+    /// row 0 (or, with `lower`, from the block's first column).
+    ///
+    /// # Safety
+    /// AVX-512F must be available and the operands must describe valid, non-overlapping
+    /// (`C` against `A`, `B`) memory as [`Operands`] says.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn gemm(op: &Operands) {
+        let mut j0 = 0;
+        while j0 < op.n {
+            let rest = op.n - j0;
+            let nr = if rest >= NR {
+                NR
+            } else if rest >= 4 {
+                4
+            } else if rest >= 2 {
+                2
+            } else {
+                1
+            };
+            let mut i0 = if op.lower { j0 } else { 0 };
+            while i0 < op.m {
+                let mr = (op.m - i0).min(MR);
+                let vectors = mr.div_ceil(LANES);
+                let tail = mr - (vectors - 1) * LANES;
+                let mask = (((1u16) << tail) - 1) as __mmask8;
+                // SAFETY: the block `[i0, i0+mr) × [j0, j0+nr)` lies inside `C`, its rows inside
+                // `A` and its columns inside `B`; the caller guarantees the rest.
+                unsafe {
+                    match (vectors, nr) {
+                        (3, 8) => block::<3, 8>(op, i0, j0, mask),
+                        (3, 4) => block::<3, 4>(op, i0, j0, mask),
+                        (3, 2) => block::<3, 2>(op, i0, j0, mask),
+                        (3, _) => block::<3, 1>(op, i0, j0, mask),
+                        (2, 8) => block::<2, 8>(op, i0, j0, mask),
+                        (2, 4) => block::<2, 4>(op, i0, j0, mask),
+                        (2, 2) => block::<2, 2>(op, i0, j0, mask),
+                        (2, _) => block::<2, 1>(op, i0, j0, mask),
+                        (_, 8) => block::<1, 8>(op, i0, j0, mask),
+                        (_, 4) => block::<1, 4>(op, i0, j0, mask),
+                        (_, 2) => block::<1, 2>(op, i0, j0, mask),
+                        (_, _) => block::<1, 1>(op, i0, j0, mask),
+                    }
+                }
+                i0 += mr;
+            }
+            j0 += nr;
+        }
+    }
+
+    /// One block of `C`: rows `i0 … i0 + 8·(V−1) + popcount(mask)`, columns `j0 … j0+C`.
+    /// The last of the `V` row vectors is masked.
+    ///
+    /// # Safety
+    /// As [`gemm`], with the block inside `C`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn block<const V: usize, const C: usize>(
+        op: &Operands,
+        i0: usize,
+        j0: usize,
+        mask: __mmask8,
+    ) {
+        let mut acc = [[_mm512_setzero_pd(); C]; V];
+        // SAFETY: all pointer arithmetic, loads and stores below stay in bounds: rows
+        // `i0 + 8v + lane` of unmasked lanes are `< m`, columns `j0 + j < n`, inner indices
+        // `p < k`; masked-out lanes are neither read nor written by the masked loads and stores.
+        unsafe {
+            let a0 = op.a.add(i0);
+            let b0 = op.b.offset(j0 as isize * op.csb);
+            for p in 0..op.k as isize {
+                let ap = a0.offset(p * op.lda);
+                let mut a = [_mm512_setzero_pd(); V];
+                for (v, a) in a.iter_mut().enumerate() {
+                    *a = if v + 1 == V {
+                        _mm512_maskz_loadu_pd(mask, ap.add(v * LANES))
+                    } else {
+                        _mm512_loadu_pd(ap.add(v * LANES))
+                    };
+                }
+                let bp = b0.offset(p * op.rsb);
+                for j in 0..C {
+                    let b = _mm512_set1_pd(*bp.offset(j as isize * op.csb));
+                    for v in 0..V {
+                        acc[v][j] = _mm512_fmadd_pd(a[v], b, acc[v][j]);
+                    }
+                }
+            }
+            let alpha = _mm512_set1_pd(op.alpha);
+            let c0 = op.c.add(i0).offset(j0 as isize * op.ldc);
+            for j in 0..C {
+                let cj = c0.offset(j as isize * op.ldc);
+                for (v, acc) in acc.iter().enumerate() {
+                    let m = if v + 1 == V { mask } else { 0xff };
+                    let ptr = cj.add(v * LANES);
+                    let r: __m512d = if op.add {
+                        _mm512_fmadd_pd(acc[j], alpha, _mm512_maskz_loadu_pd(m, ptr))
+                    } else {
+                        _mm512_mul_pd(acc[j], alpha)
+                    };
+                    _mm512_mask_storeu_pd(ptr, m, r);
+                }
+            }
+        }
+    }
+}

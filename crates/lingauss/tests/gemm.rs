@@ -1,0 +1,155 @@
+//! `lingauss::gemm::matmul` against a naive triple loop, on random shapes that cover every block
+//! size of the AVX-512 kernel (row tails 1 … 24, column chunks 8/4/2/1), strided views inside
+//! larger matrices (whose surroundings must stay untouched), transposed operands (faer's path),
+//! both accumulation modes and both parts.
+
+use faer::{Accum, Mat};
+use lingauss::gemm::{matmul, Part};
+use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
+
+fn cfg() -> ProptestConfig {
+    ProptestConfig {
+        cases: 400,
+        rng_seed: RngSeed::Fixed(20_261_214),
+        ..ProptestConfig::default()
+    }
+}
+
+/// A deterministic pseudo-random matrix (entries in [−1, 1)).
+fn filled(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    Mat::from_fn(rows, cols, |_, _| {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    })
+}
+
+#[derive(Debug, Clone)]
+struct Case {
+    m: usize,
+    n: usize,
+    k: usize,
+    /// Offsets of the views inside their parent matrices.
+    off: (usize, usize),
+    lhs_transposed: bool,
+    rhs_transposed: bool,
+    add: bool,
+    lower: bool,
+    alpha: f64,
+    seed: u64,
+}
+
+fn case() -> impl Strategy<Value = Case> {
+    (
+        0usize..60,
+        0usize..45,
+        0usize..50,
+        (0usize..3, 0usize..3),
+        any::<(bool, bool, bool, bool)>(),
+        prop_oneof![Just(1.0), Just(-1.0), -3.0..3.0f64],
+        any::<u64>(),
+    )
+        .prop_map(|(m, n, k, off, (lt, rt, add, lower), alpha, seed)| Case {
+            m,
+            n: if lower { m } else { n },
+            k,
+            off,
+            lhs_transposed: lt,
+            rhs_transposed: rt,
+            add,
+            lower,
+            alpha,
+            seed,
+        })
+}
+
+proptest! {
+    #![proptest_config(cfg())]
+
+    #[test]
+    fn agrees_with_the_naive_product(c in case()) {
+        let (m, n, k) = (c.m, c.n, c.k);
+        let (r0, c0) = c.off;
+        // Parents one row and column larger than the views on each side.
+        let lhs_parent = if c.lhs_transposed {
+            filled(k + r0 + 1, m + c0 + 1, c.seed)
+        } else {
+            filled(m + r0 + 1, k + c0 + 1, c.seed)
+        };
+        let rhs_parent = if c.rhs_transposed {
+            filled(n + r0 + 1, k + c0 + 1, c.seed ^ 1)
+        } else {
+            filled(k + r0 + 1, n + c0 + 1, c.seed ^ 1)
+        };
+        let lhs = if c.lhs_transposed {
+            lhs_parent.submatrix(r0, c0, k, m).transpose()
+        } else {
+            lhs_parent.submatrix(r0, c0, m, k)
+        };
+        let rhs = if c.rhs_transposed {
+            rhs_parent.submatrix(r0, c0, n, k).transpose()
+        } else {
+            rhs_parent.submatrix(r0, c0, k, n)
+        };
+        let before = filled(m + r0 + 1, n + c0 + 1, c.seed ^ 2);
+        let mut dst_parent = before.clone();
+        matmul(
+            dst_parent.submatrix_mut(r0, c0, m, n),
+            if c.add { Accum::Add } else { Accum::Replace },
+            lhs,
+            rhs,
+            c.alpha,
+            if c.lower { Part::Lower } else { Part::Full },
+        );
+        for j in 0..n + c0 + 1 {
+            for i in 0..m + r0 + 1 {
+                let got = dst_parent[(i, j)];
+                let inside = (r0..r0 + m).contains(&i) && (c0..c0 + n).contains(&j);
+                if !inside {
+                    prop_assert_eq!(got.to_bits(), before[(i, j)].to_bits(), "outside ({}, {})", i, j);
+                    continue;
+                }
+                let (vi, vj) = (i - r0, j - c0);
+                if c.lower && vi < vj {
+                    continue;
+                }
+                let mut want = 0.0;
+                let mut scale = 0.0;
+                for p in 0..k {
+                    want += lhs[(vi, p)] * rhs[(p, vj)];
+                    scale += (lhs[(vi, p)] * rhs[(p, vj)]).abs();
+                }
+                let base = if c.add { before[(i, j)] } else { 0.0 };
+                let want = base + c.alpha * want;
+                let tol = 1e-14 * (1.0 + base.abs() + c.alpha.abs() * scale);
+                prop_assert!((got - want).abs() <= tol, "({}, {}): {} vs {}", vi, vj, got, want);
+            }
+        }
+    }
+}
+
+/// `Replace` never reads the destination: NaN garbage there does not leak into the result.
+#[test]
+fn replace_ignores_nan_in_the_destination() {
+    for (m, n, k) in [(36, 40, 36), (5, 3, 7), (24, 8, 1)] {
+        let (a, b) = (filled(m, k, 3), filled(k, n, 4));
+        let mut c = Mat::<f64>::from_fn(m, n, |_, _| f64::NAN);
+        matmul(
+            c.as_mut(),
+            Accum::Replace,
+            a.as_ref(),
+            b.as_ref(),
+            1.0,
+            Part::Full,
+        );
+        let want = &a * &b;
+        for j in 0..n {
+            for i in 0..m {
+                assert!((c[(i, j)] - want[(i, j)]).abs() < 1e-13, "({i}, {j})");
+            }
+        }
+    }
+}
