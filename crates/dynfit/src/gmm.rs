@@ -41,11 +41,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{EmParams, EmStop};
-use lingauss::linalg::clear_upper_simd_state;
+use lingauss::linalg::{clear_upper_simd_state, mirror_lower};
 
-use crate::util::{
-    check_finite, check_shape, chol_buffer, chol_in_place, exp_or_zero, logsumexp, mirror_lower,
-};
+use crate::util::{check_finite, check_shape, chol_buffer, chol_in_place, exp_or_zero, logsumexp};
 
 /// Diagonal added to every initial cluster covariance (the reference's `2e-6 I`).
 pub const INIT_SIGMA_REG: f64 = 2e-6;

@@ -23,9 +23,9 @@ use lingauss::{LinGaussDynamics, TrajectorySamples};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{FitParams, Regularization, X0Prior};
-use lingauss::linalg::clear_upper_simd_state;
+use lingauss::linalg::{clear_upper_simd_state, mirror_lower};
 
-use crate::util::{check_psd_scaled, chol_buffer, chol_in_place, mirror_lower};
+use crate::util::{check_psd_scaled, chol_buffer, chol_in_place};
 
 /// Preallocated scratch of the per-step kernel for `N` samples, state `dX`, action `dU`.
 /// Made once per fit; the per-step loop does not allocate.

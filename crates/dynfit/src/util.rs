@@ -81,16 +81,6 @@ pub(crate) fn chol_in_place(
     Ok(())
 }
 
-/// Copies the lower triangle onto the upper one.
-pub(crate) fn mirror_lower(mut a: MatMut<'_, f64>) {
-    let n = a.nrows();
-    for j in 0..n {
-        for i in 0..j {
-            a[(i, j)] = a[(j, i)];
-        }
-    }
-}
-
 /// `log Σ exp(v)`, stable; `−∞` for an empty slice or all `−∞` (the reference's `logsum`).
 pub(crate) fn logsumexp(v: &[f64]) -> f64 {
     let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);

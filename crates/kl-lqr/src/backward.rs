@@ -232,17 +232,6 @@ fn all_finite_slice(x: &[f64]) -> bool {
     (acc.iter().sum::<f64>() + tail) == 0.0
 }
 
-/// Copies the strictly lower triangle of the packed `n × n` matrix `a` onto its upper one:
-/// column `i` above the diagonal from row `i` left of it.
-fn mirror_lower(a: &mut [f64], n: usize) {
-    for i in 1..n {
-        let (left, col) = a.split_at_mut(i * n);
-        for (upper, lower) in col[..i].iter_mut().zip(left[i..].iter().step_by(n)) {
-            *upper = *lower;
-        }
-    }
-}
-
 impl KlLqrWorkspace {
     /// Allocates every buffer for horizon `t_len`, state dimension `dx`, action dimension `du`.
     pub fn new(t_len: usize, dx: usize, du: usize) -> Self {
@@ -720,7 +709,7 @@ impl<'a> KlLqrSolver<'a> {
         // Trajectory level: V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
         gemm::matmul(V, Accum::Add, Qxu, K, 1.0, Part::Lower);
         gemm::matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, Part::Full);
-        mirror_lower(&mut self.ws.V, dx);
+        lingauss::linalg::mirror_lower(view_mut(&mut self.ws.V, dx, dx));
     }
 
     /// The error for a step whose `M_t` stays indefinite at the η of `dual`.

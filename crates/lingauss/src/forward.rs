@@ -18,7 +18,8 @@
 //! [`forward_in_place`] reuses both (what a dual search calling the forward pass many times
 //! wants). Neither allocates per time step.
 
-use crate::linalg::matmul;
+use crate::gemm::{self, Part};
+use crate::linalg::{matmul, mirror_lower};
 use faer::prelude::{Reborrow, ReborrowMut};
 use faer::{Accum, Col, ColRef, Mat, MatRef};
 use serde::{Deserialize, Serialize};
@@ -266,7 +267,17 @@ pub fn forward_in_place(
             sig_next.fill(0.0);
             let mut nxx = sig_next.as_mut().submatrix_mut(0, 0, dx, dx);
             nxx.copy_from(dynamics.dyn_covar(t));
-            matmul(nxx, Accum::Add, ws.fm_sigma.as_ref(), Fm.transpose(), 1.0);
+            // Σ_x,t+1 = Σ_dyn + (Fm Σ) Fmᵀ on its lower triangle, mirrored: exactly symmetric.
+            let fm_sigma = ws.fm_sigma.as_ref();
+            gemm::matmul(
+                nxx.rb_mut(),
+                Accum::Add,
+                fm_sigma,
+                Fm.transpose(),
+                1.0,
+                Part::Lower,
+            );
+            mirror_lower(nxx);
             let (mhead, mtail) = out.mu.split_at_mut(t + 1);
             let mut nx = mtail[0].as_mut();
             nx.fill(0.0);

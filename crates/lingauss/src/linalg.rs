@@ -106,6 +106,17 @@ pub fn max_abs(a: MatRef<'_, f64>) -> f64 {
     m
 }
 
+/// Copies the strict lower triangle of the square `a` onto its upper one, making a matrix
+/// computed on its lower triangle exactly symmetric.
+pub fn mirror_lower(mut a: MatMut<'_, f64>) {
+    let n = a.ncols();
+    for j in 0..n {
+        for i in j + 1..n {
+            a[(j, i)] = a[(i, j)];
+        }
+    }
+}
+
 /// Replaces `a` by `(a + aᵀ) / 2`, as the reference does after every covariance update.
 pub fn symmetrize_in_place(mut a: MatMut<'_, f64>) {
     let n = a.nrows();
