@@ -52,12 +52,8 @@ fn quadratic_value(
         y.as_mat(),
         1.0,
     );
-    let mut quad = 0.0;
-    let mut lin = 0.0;
-    for i in 0..y.nrows() {
-        quad += y[i] * tmp[i];
-        lin += y[i] * cv[i];
-    }
+    let quad: f64 = y.transpose() * tmp.as_ref();
+    let lin: f64 = y.transpose() * cv;
     cc + 0.5 * quad + lin
 }
 
@@ -70,12 +66,8 @@ pub fn estimate_cost(marginal: &TrajDistribution, cost: &QuadraticCost) -> Resul
     let mut out = Vec::with_capacity(t_len);
     for t in 0..t_len {
         let (sig, Cm) = (marginal.sigma(t), cost.cm(t));
-        let mut tr = 0.0;
-        for j in 0..n {
-            for i in 0..n {
-                tr += sig[(i, j)] * Cm[(i, j)];
-            }
-        }
+        // tr(Σ Cm) = Σ_ij Σ_ij Cm_ij (Σ symmetric), as column dot products (vectorised).
+        let tr: f64 = (0..n).map(|j| sig.col(j).transpose() * Cm.col(j)).sum();
         out.push(
             quadratic_value(cost.cc()[t], cost.cv(t), Cm, marginal.mu(t), &mut tmp) + 0.5 * tr,
         );
