@@ -7,8 +7,8 @@
 //! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ` and the explicit inverse `L_k⁻¹` (`D³/3` flops,
 //!   once per iteration); then, per block of `LOG_OBS_BLOCK` (256) points (so the block's copies stay
 //!   in L2 across the clusters), `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` as one product with an upper-triangular
-//!   right factor (`lingauss::gemm::matmul_upper_rhs`, which skips the zero half; the equivalent
-//!   triangular solve with `Npts` right-hand sides ran far slower); `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² +
+//!   right factor (faer's triangular matmul runs at GEMM speed; the equivalent triangular solve
+//!   with `Npts` right-hand sides did not); `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² +
 //!   log π_k`; `ll = Σ_n logsumexp_k log p_nk`.
 //! * M-step: `r_nk = exp(log p_nk − lse_n)`; `w_nk = r_nk / Σ_n r_nk` (in log space);
 //!   `log π_k = log Σ_n r_nk` normalised; clusters with `π_k < 1e-4/K` get `w_nk = 1/Npts`;
@@ -33,7 +33,6 @@ use faer::linalg::triangular_inverse::invert_lower_triangular;
 use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::traits::pulp::{Arch, Simd, WithSimd};
 use faer::{Accum, Mat, MatMut, MatRef, Par, RowRef};
-use lingauss::gemm;
 use lingauss::linalg::{mat_from_rows, mat_to_rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -134,8 +133,7 @@ pub struct Gmm {
 pub(crate) struct Factors {
     /// `D × D` scratch for one Cholesky factorisation.
     L: Mat<f64>,
-    /// `D² × K`: column `k` is `L_k⁻¹` in column-major order (lower triangular, zeros above the
-    /// diagonal).
+    /// `D² × K`: column `k` is `L_k⁻¹` in column-major order (lower triangle only).
     Linv: Mat<f64>,
     half_logdet: Vec<f64>,
     buf: MemBuffer,
@@ -480,13 +478,8 @@ impl Gmm {
                 None,
             )?;
             f.half_logdet[c] = (0..d).map(|j| L[(j, j)].ln()).sum();
-            let mut Linv = sigma_view_mut(&mut f.Linv, c, d);
-            invert_lower_triangular(Linv.rb_mut(), L.rb(), Par::Seq);
+            invert_lower_triangular(sigma_view_mut(&mut f.Linv, c, d), L.rb(), Par::Seq);
             clear_upper_simd_state();
-            // Zeros above the diagonal, which the E-step's triangular kernel reads.
-            for j in 1..d {
-                Linv.rb_mut().col_mut(j).subrows_mut(0, j).fill(0.0);
-            }
         }
         Ok(())
     }
@@ -495,8 +488,8 @@ impl Gmm {
     /// `Zc`, `Z` (`B × D`) and `sq` (`≥ B`) are scratch, `B` (their row count, usually
     /// `min(Npts, LOG_OBS_BLOCK)`) being the block size. Per block of `B` points and per cluster,
     /// the whitening `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` is one product with an upper-triangular right factor
-    /// ([`gemm::matmul_upper_rhs`]; faster than the equivalent triangular solve with `B`
-    /// right-hand sides).
+    /// (faer's triangular matmul, GEMM-speed blocks; faster than the equivalent triangular solve
+    /// with `B` right-hand sides).
     pub(crate) fn log_obs(
         &self,
         f: &Factors,
@@ -521,15 +514,19 @@ impl Gmm {
                     mu: self.mu.row(c),
                     zc: Zc,
                 });
-                // L⁻¹'s strict upper triangle is zero (`Factors::Linv`), as the kernel needs.
                 let Linv = MatRef::from_column_major_slice(f.Linv.col_as_slice(c), d, d);
-                gemm::matmul_upper_rhs(
+                triangular::matmul(
                     Z.as_mut().subrows_mut(0, m),
+                    BlockStructure::Rectangular,
                     Accum::Replace,
                     Zc.as_ref().subrows(0, m),
+                    BlockStructure::Rectangular,
                     Linv.transpose(),
+                    BlockStructure::TriangularUpper,
                     1.0,
+                    Par::Seq,
                 );
+                clear_upper_simd_state();
                 arch.dispatch(SquaredNorms { z: Z, m, sq });
                 let base = c0 - f.half_logdet[c] + self.logmass[c];
                 let mut col = logobs.rb_mut().col_mut(c);

@@ -66,8 +66,8 @@ pub fn estimate_cost(marginal: &TrajDistribution, cost: &QuadraticCost) -> Resul
     let mut out = Vec::with_capacity(t_len);
     for t in 0..t_len {
         let (sig, Cm) = (marginal.sigma(t), cost.cm(t));
-        // tr(Σ Cm) = Σ_ij Σ_ij Cm_ij (Σ symmetric), as column dot products (vectorised).
-        let tr: f64 = (0..n).map(|j| sig.col(j).transpose() * Cm.col(j)).sum();
+        // tr(Σ Cm) = Σ_ij Σ_ij Cm_ij (Σ symmetric).
+        let tr = crate::linalg::frobenius_dot(sig, Cm);
         out.push(
             quadratic_value(cost.cc()[t], cost.cv(t), Cm, marginal.mu(t), &mut tmp) + 0.5 * tr,
         );

@@ -20,10 +20,10 @@ use faer::{Accum, MatMut, MatRef, Par};
 
 use crate::linalg::clear_upper_simd_state;
 
-/// Largest `lhs` (`m·k` entries, 256 KiB) the kernel takes: each block column of `C` reads all of
+/// Largest `lhs` (`m·k` entries, 64 KiB) the kernel takes: each block column of `C` reads all of
 /// `lhs` again, which pays only while `lhs` stays in cache; larger products go to faer's blocked
 /// GEMM.
-pub const KERNEL_MAX_LHS: usize = 32_768;
+pub const KERNEL_MAX_LHS: usize = 8192;
 
 /// Which entries of `C` a product must produce.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,43 +42,12 @@ pub enum Part {
 /// is [`Part::Lower`] and `dst` is not square: shapes are fixed by the caller's workspace, not by
 /// input data.
 pub fn matmul(
-    dst: MatMut<'_, f64>,
-    accum: Accum,
-    lhs: MatRef<'_, f64>,
-    rhs: MatRef<'_, f64>,
-    alpha: f64,
-    part: Part,
-) {
-    product(dst, accum, lhs, rhs, alpha, part, false);
-}
-
-/// [`matmul`] (all of `dst`) with an upper-triangular `rhs` (square): the kernel skips the
-/// inner indices below the diagonal block by block, half the work. The strictly lower triangle
-/// of `rhs` is read inside the diagonal blocks and must hold zeros; faer's path ignores it.
-pub fn matmul_upper_rhs(
-    dst: MatMut<'_, f64>,
-    accum: Accum,
-    lhs: MatRef<'_, f64>,
-    rhs: MatRef<'_, f64>,
-    alpha: f64,
-) {
-    assert!(
-        rhs.nrows() == rhs.ncols(),
-        "gemm::matmul_upper_rhs: rhs must be square, got {}×{}",
-        rhs.nrows(),
-        rhs.ncols()
-    );
-    product(dst, accum, lhs, rhs, alpha, Part::Full, true);
-}
-
-fn product(
     mut dst: MatMut<'_, f64>,
     accum: Accum,
     lhs: MatRef<'_, f64>,
     rhs: MatRef<'_, f64>,
     alpha: f64,
     part: Part,
-    rhs_upper: bool,
 ) {
     let (m, n, k) = (dst.nrows(), dst.ncols(), lhs.ncols());
     assert!(
@@ -115,7 +84,6 @@ fn product(
             alpha,
             add: matches!(accum, Accum::Add),
             lower: part == Part::Lower,
-            rhs_upper,
         };
         // SAFETY: AVX-512F is available (checked above). The pointers and strides come from faer
         // views of the stated shapes, so every `a + i + p·lda` (i < m, p < k), `b + p·rsb +
@@ -125,26 +93,20 @@ fn product(
         unsafe { avx512::gemm(&op) };
         return;
     }
-    let dst_structure = match part {
-        Part::Full => BlockStructure::Rectangular,
-        Part::Lower => BlockStructure::TriangularLower,
-    };
-    let rhs_structure = if rhs_upper {
-        BlockStructure::TriangularUpper
-    } else {
-        BlockStructure::Rectangular
-    };
-    triangular::matmul(
-        dst.as_mut(),
-        dst_structure,
-        accum,
-        lhs,
-        BlockStructure::Rectangular,
-        rhs,
-        rhs_structure,
-        alpha,
-        Par::Seq,
-    );
+    match part {
+        Part::Full => faer::linalg::matmul::matmul(dst, accum, lhs, rhs, alpha, Par::Seq),
+        Part::Lower => triangular::matmul(
+            dst.as_mut(),
+            BlockStructure::TriangularLower,
+            accum,
+            lhs,
+            BlockStructure::Rectangular,
+            rhs,
+            BlockStructure::Rectangular,
+            alpha,
+            Par::Seq,
+        ),
+    }
     clear_upper_simd_state();
 }
 
@@ -164,8 +126,7 @@ mod avx512 {
 
     /// `C (m×n, column stride ldc, unit row stride) ← [C +] α A B` with `A` `m×k` (column stride
     /// `lda`, unit row stride) and `B` `k×n` (strides `rsb`, `csb`); with `lower`, only the
-    /// blocks that meet the lower triangle are computed; with `rhs_upper` (`B` upper triangular,
-    /// zeros below the diagonal), a block of columns `j0 … j0+c` sums over `p < j0 + c` only.
+    /// blocks that meet the lower triangle are computed.
     pub(super) struct Operands {
         pub(super) m: usize,
         pub(super) n: usize,
@@ -180,7 +141,6 @@ mod avx512 {
         pub(super) alpha: f64,
         pub(super) add: bool,
         pub(super) lower: bool,
-        pub(super) rhs_upper: bool,
     }
 
     /// Runs the product in blocks: columns in chunks of 8, 4, 2, 1; rows in chunks of 24 from
@@ -203,11 +163,6 @@ mod avx512 {
             } else {
                 1
             };
-            let k_end = if op.rhs_upper {
-                op.k.min(j0 + nr)
-            } else {
-                op.k
-            };
             let mut i0 = if op.lower { j0 } else { 0 };
             while i0 < op.m {
                 let mr = (op.m - i0).min(MR);
@@ -218,18 +173,18 @@ mod avx512 {
                 // `A` and its columns inside `B`; the caller guarantees the rest.
                 unsafe {
                     match (vectors, nr) {
-                        (3, 8) => block::<3, 8>(op, i0, j0, k_end, mask),
-                        (3, 4) => block::<3, 4>(op, i0, j0, k_end, mask),
-                        (3, 2) => block::<3, 2>(op, i0, j0, k_end, mask),
-                        (3, _) => block::<3, 1>(op, i0, j0, k_end, mask),
-                        (2, 8) => block::<2, 8>(op, i0, j0, k_end, mask),
-                        (2, 4) => block::<2, 4>(op, i0, j0, k_end, mask),
-                        (2, 2) => block::<2, 2>(op, i0, j0, k_end, mask),
-                        (2, _) => block::<2, 1>(op, i0, j0, k_end, mask),
-                        (_, 8) => block::<1, 8>(op, i0, j0, k_end, mask),
-                        (_, 4) => block::<1, 4>(op, i0, j0, k_end, mask),
-                        (_, 2) => block::<1, 2>(op, i0, j0, k_end, mask),
-                        (_, _) => block::<1, 1>(op, i0, j0, k_end, mask),
+                        (3, 8) => block::<3, 8>(op, i0, j0, mask),
+                        (3, 4) => block::<3, 4>(op, i0, j0, mask),
+                        (3, 2) => block::<3, 2>(op, i0, j0, mask),
+                        (3, _) => block::<3, 1>(op, i0, j0, mask),
+                        (2, 8) => block::<2, 8>(op, i0, j0, mask),
+                        (2, 4) => block::<2, 4>(op, i0, j0, mask),
+                        (2, 2) => block::<2, 2>(op, i0, j0, mask),
+                        (2, _) => block::<2, 1>(op, i0, j0, mask),
+                        (_, 8) => block::<1, 8>(op, i0, j0, mask),
+                        (_, 4) => block::<1, 4>(op, i0, j0, mask),
+                        (_, 2) => block::<1, 2>(op, i0, j0, mask),
+                        (_, _) => block::<1, 1>(op, i0, j0, mask),
                     }
                 }
                 i0 += mr;
@@ -238,8 +193,8 @@ mod avx512 {
         }
     }
 
-    /// One block of `C`: rows `i0 … i0 + 8·(V−1) + popcount(mask)`, columns `j0 … j0+C`, summed
-    /// over the inner indices `p < k_end`. The last of the `V` row vectors is masked.
+    /// One block of `C`: rows `i0 … i0 + 8·(V−1) + popcount(mask)`, columns `j0 … j0+C`.
+    /// The last of the `V` row vectors is masked.
     ///
     /// # Safety
     /// As [`gemm`], with the block inside `C`.
@@ -249,7 +204,6 @@ mod avx512 {
         op: &Operands,
         i0: usize,
         j0: usize,
-        k_end: usize,
         mask: __mmask8,
     ) {
         let mut acc = [[_mm512_setzero_pd(); C]; V];
@@ -259,7 +213,7 @@ mod avx512 {
         unsafe {
             let a0 = op.a.add(i0);
             let b0 = op.b.offset(j0 as isize * op.csb);
-            for p in 0..k_end as isize {
+            for p in 0..op.k as isize {
                 let ap = a0.offset(p * op.lda);
                 let mut a = [_mm512_setzero_pd(); V];
                 for (v, a) in a.iter_mut().enumerate() {

@@ -144,7 +144,7 @@ fn check_kl_inputs(
 }
 
 fn dot(a: ColRef<'_, f64>, b: ColRef<'_, f64>) -> f64 {
-    a.transpose() * b
+    (0..a.nrows()).map(|i| a[i] * b[i]).sum()
 }
 
 /// Adds `sign · M(K, P)` to `dm` and `sign · v(K, k, P)` to `dv`; returns `sign · c(k, P)`.
@@ -245,10 +245,8 @@ pub fn traj_distr_kl_step(
     );
     let quad = dot(mu, ws.z.as_ref());
     let lin = dot(mu, ws.dv.as_ref());
-    // tr(Σ M) = Σ_ij Σ_ij M_ij (Σ symmetric), as column dot products (vectorised).
-    let tr: f64 = (0..sigma.ncols())
-        .map(|j| dot(sigma.col(j), ws.dm.col(j)))
-        .sum();
+    // tr(Σ M) = Σ_ij Σ_ij M_ij (Σ symmetric).
+    let tr = crate::linalg::frobenius_dot(sigma, ws.dm.as_ref());
     let kl = -0.5 * quad - lin - dc - 0.5 * tr - 0.5 * logdet_new + 0.5 * logdet_prev;
     kl.max(0.0)
 }

@@ -117,6 +117,28 @@ pub fn mirror_lower(mut a: MatMut<'_, f64>) {
     }
 }
 
+/// `Σ_ij a_ij b_ij` (= `tr(aᵀ b)`, or `tr(a b)` when `a` is symmetric) over two matrices of the
+/// same shape, with eight independent partial sums (a single running sum is latency-bound).
+pub fn frobenius_dot(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+    debug_assert_eq!((a.nrows(), a.ncols()), (b.nrows(), b.ncols()));
+    let mut acc = [0.0; 8];
+    for j in 0..a.ncols() {
+        let (ca, cb) = (a.col(j), b.col(j));
+        let n = ca.nrows();
+        let mut i = 0;
+        while i + 8 <= n {
+            for (l, s) in acc.iter_mut().enumerate() {
+                *s += ca[i + l] * cb[i + l];
+            }
+            i += 8;
+        }
+        for (l, s) in acc.iter_mut().enumerate().take(n - i) {
+            *s += ca[i + l] * cb[i + l];
+        }
+    }
+    acc.iter().sum()
+}
+
 /// Replaces `a` by `(a + aᵀ) / 2`, as the reference does after every covariance update.
 pub fn symmetrize_in_place(mut a: MatMut<'_, f64>) {
     let n = a.nrows();

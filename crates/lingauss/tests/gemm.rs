@@ -1,10 +1,10 @@
 //! `lingauss::gemm::matmul` against a naive triple loop, on random shapes that cover every block
 //! size of the AVX-512 kernel (row tails 1 … 24, column chunks 8/4/2/1), strided views inside
 //! larger matrices (whose surroundings must stay untouched), transposed operands (faer's path),
-//! both accumulation modes, both parts, and upper-triangular right factors.
+//! both accumulation modes and both parts.
 
 use faer::{Accum, Mat};
-use lingauss::gemm::{matmul, matmul_upper_rhs, Part};
+use lingauss::gemm::{matmul, Part};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 
@@ -38,8 +38,6 @@ struct Case {
     rhs_transposed: bool,
     add: bool,
     lower: bool,
-    /// `rhs` square upper triangular, through `matmul_upper_rhs` (then `lower` is false).
-    rhs_upper: bool,
     alpha: f64,
     seed: u64,
 }
@@ -50,31 +48,21 @@ fn case() -> impl Strategy<Value = Case> {
         0usize..45,
         0usize..50,
         (0usize..3, 0usize..3),
-        any::<(bool, bool, bool, bool, bool)>(),
+        any::<(bool, bool, bool, bool)>(),
         prop_oneof![Just(1.0), Just(-1.0), -3.0..3.0f64],
         any::<u64>(),
     )
-        .prop_map(|(m, n, k, off, (lt, rt, add, lower, upper), alpha, seed)| {
-            let lower = lower && !upper;
-            Case {
-                m,
-                n: if lower {
-                    m
-                } else if upper {
-                    k
-                } else {
-                    n
-                },
-                k,
-                off,
-                lhs_transposed: lt,
-                rhs_transposed: rt,
-                add,
-                lower,
-                rhs_upper: upper,
-                alpha,
-                seed,
-            }
+        .prop_map(|(m, n, k, off, (lt, rt, add, lower), alpha, seed)| Case {
+            m,
+            n: if lower { m } else { n },
+            k,
+            off,
+            lhs_transposed: lt,
+            rhs_transposed: rt,
+            add,
+            lower,
+            alpha,
+            seed,
         })
 }
 
@@ -91,20 +79,11 @@ proptest! {
         } else {
             filled(m + r0 + 1, k + c0 + 1, c.seed)
         };
-        let mut rhs_parent = if c.rhs_transposed {
+        let rhs_parent = if c.rhs_transposed {
             filled(n + r0 + 1, k + c0 + 1, c.seed ^ 1)
         } else {
             filled(k + r0 + 1, n + c0 + 1, c.seed ^ 1)
         };
-        if c.rhs_upper {
-            // Zeros below the diagonal of the rhs view.
-            for j in 0..n {
-                for i in j + 1..k {
-                    let at = if c.rhs_transposed { (r0 + j, c0 + i) } else { (r0 + i, c0 + j) };
-                    rhs_parent[at] = 0.0;
-                }
-            }
-        }
         let lhs = if c.lhs_transposed {
             lhs_parent.submatrix(r0, c0, k, m).transpose()
         } else {
@@ -117,14 +96,14 @@ proptest! {
         };
         let before = filled(m + r0 + 1, n + c0 + 1, c.seed ^ 2);
         let mut dst_parent = before.clone();
-        let accum = if c.add { Accum::Add } else { Accum::Replace };
-        let dst = dst_parent.submatrix_mut(r0, c0, m, n);
-        if c.rhs_upper {
-            matmul_upper_rhs(dst, accum, lhs, rhs, c.alpha);
-        } else {
-            let part = if c.lower { Part::Lower } else { Part::Full };
-            matmul(dst, accum, lhs, rhs, c.alpha, part);
-        }
+        matmul(
+            dst_parent.submatrix_mut(r0, c0, m, n),
+            if c.add { Accum::Add } else { Accum::Replace },
+            lhs,
+            rhs,
+            c.alpha,
+            if c.lower { Part::Lower } else { Part::Full },
+        );
         for j in 0..n + c0 + 1 {
             for i in 0..m + r0 + 1 {
                 let got = dst_parent[(i, j)];
