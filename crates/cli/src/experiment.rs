@@ -448,23 +448,20 @@ impl Run {
     pub fn train(&mut self, progress: &mut Progress) -> Result<()> {
         // Wall time continues from the checkpoint's (an `Instant` cannot reach before boot).
         let start = (Instant::now(), self.log.last().map_or(0.0, |r| r.wall_time));
-        let engine = OdeEngine::default();
         while self.iterations_done < self.config.iterations {
             let it = self.iterations_done;
             let policies: Vec<LinGaussPolicy> =
                 self.optimizers.iter().map(|o| o.policy().clone()).collect();
             let t0 = Instant::now();
             let seed = iteration_seed(self.config.seed, it);
-            let batches = self.pool.install(|| {
-                tasks::sample_some(
-                    &engine,
-                    &self.task,
-                    &self.conditions,
-                    &policies,
-                    self.config.samples,
-                    seed,
-                )
-            })?;
+            let batches = rollouts(
+                &self.pool,
+                &self.task,
+                &self.conditions,
+                &policies,
+                self.config.samples,
+                seed,
+            )?;
             self.timing.simulation += t0.elapsed().as_secs_f64();
             for (i, &c) in self.conditions.iter().enumerate() {
                 let t1 = Instant::now();
@@ -531,21 +528,18 @@ impl Run {
     /// Evaluates the final controllers (`eval_samples` rollouts each, noise as in training) and
     /// writes `policy.json` and `summary.json`.
     pub fn finish(&mut self) -> Result<Summary> {
-        let engine = OdeEngine::default();
         let policies = self.policies();
         let seed = iteration_seed(self.config.seed, usize::MAX);
         let t0 = Instant::now();
         let n_eval = self.config.eval_samples.max(1);
-        let batches = self.pool.install(|| {
-            tasks::sample_some(
-                &engine,
-                &self.task,
-                &self.conditions,
-                &policies.policies,
-                n_eval,
-                seed,
-            )
-        })?;
+        let batches = rollouts(
+            &self.pool,
+            &self.task,
+            &self.conditions,
+            &policies.policies,
+            n_eval,
+            seed,
+        )?;
         self.timing.simulation += t0.elapsed().as_secs_f64();
         let mut conditions = Vec::new();
         for (i, &c) in self.conditions.iter().enumerate() {
@@ -609,6 +603,20 @@ fn log_row(
         residual_ratio: r.residual_ratio,
         wall_time: offset + start.elapsed().as_secs_f64(),
     }
+}
+
+/// `samples` rollouts per condition of `conditions` under `policies` on ODE, in parallel on `pool`
+/// (the numbers do not depend on the pool's size), one [`TrajectorySamples`] per condition.
+pub fn rollouts(
+    pool: &rayon::ThreadPool,
+    task: &Task,
+    conditions: &[usize],
+    policies: &[LinGaussPolicy],
+    samples: usize,
+    seed: u64,
+) -> Result<Vec<TrajectorySamples>> {
+    let engine = OdeEngine::default();
+    Ok(pool.install(|| tasks::sample_some(&engine, task, conditions, policies, samples, seed))?)
 }
 
 /// A rayon pool of `threads` threads (0 = one per core).

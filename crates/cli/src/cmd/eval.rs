@@ -9,10 +9,9 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use physics_ode::OdeEngine;
 
 use crate::config::{AlgoName, BackendName, RunConfig, TaskName};
-use crate::experiment::{iteration_seed, mean_std, pool, PolicySet};
+use crate::experiment::{iteration_seed, mean_std, pool, rollouts, PolicySet};
 
 /// Evaluate a policy.
 #[derive(clap::Args, Debug)]
@@ -75,16 +74,14 @@ pub fn run(args: Args) -> Result<()> {
         .map(|&c| set.pick(c).cloned())
         .collect::<Result<Vec<_>>>()?;
     let seed = iteration_seed(args.seed, usize::MAX - 1);
-    let batches = pool(args.threads)?.install(|| {
-        tasks::sample_some(
-            &OdeEngine::default(),
-            &task,
-            &conditions,
-            &policies,
-            args.episodes,
-            seed,
-        )
-    })?;
+    let batches = rollouts(
+        &pool(args.threads)?,
+        &task,
+        &conditions,
+        &policies,
+        args.episodes,
+        seed,
+    )?;
     let mut rows = Vec::new();
     for (i, &c) in conditions.iter().enumerate() {
         let metrics = final_metrics(&task, std::slice::from_ref(&batches[i]))?;
@@ -174,16 +171,7 @@ fn test_set(args: &Args, config: &RunConfig, train: &tasks::Task, set: &PolicySe
     }
     let conditions: Vec<usize> = (0..args.episodes).collect();
     let seed = iteration_seed(args.seed, usize::MAX - 2);
-    let batches = pool(args.threads)?.install(|| {
-        tasks::sample_some(
-            &OdeEngine::default(),
-            &test,
-            &conditions,
-            &policies,
-            1,
-            seed,
-        )
-    })?;
+    let batches = rollouts(&pool(args.threads)?, &test, &conditions, &policies, 1, seed)?;
     let row = distribution_row(
         "test set".to_owned(),
         &test,
