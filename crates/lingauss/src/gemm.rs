@@ -1,9 +1,9 @@
 //! Small dense products `C ← β C + α A B` for the per-time-step loops: the `dX`-sized sandwiches
-//! of the LQR backward pass (`V Fm`, `Fmᵀ (V Fm)`, `Q_xu K`).
+//! of the LQR backward pass (`Fmᵀ V`, `(Fmᵀ V) Fm`, `Q_xu K`) and of the forward pass.
 //!
-//! At these sizes (`m, n, k ≈ 4 … 80`) faer's general `matmul` spends more time in dispatch and
-//! packing than in arithmetic (`benches/README.md`: ≈ 2.8 µs for a 36×36 · 36×40 product whose
-//! fused multiply-adds take about 1 µs). On CPUs with AVX-512F, [`matmul`] therefore runs a
+//! At these sizes (`m, n, k ≈ 4 … 80`) faer's general `matmul` spends much of its time in
+//! dispatch and packing (`benches/README.md`: 3.25 µs for a 36×36 · 36×40 product whose fused
+//! multiply-adds take ≈ 1.4 µs at this machine's peak). On CPUs with AVX-512F, [`matmul`] therefore runs a
 //! register-blocked kernel of its own: no packing; `C` in blocks of 24 × 8 held in 24 zmm
 //! registers; `A` read as contiguous columns, the row tail through masked loads (which never touch
 //! memory outside the masked lanes); `B` broadcast entry by entry, so `B` may have any strides.
