@@ -68,7 +68,9 @@ pub use gmm::{
     MSTEP_SIGMA_REG, REBOOT_MASS,
 };
 pub use niw::{NiwPrior, NiwPriorJson};
-pub use params::{EmParams, EmStop, FitParams, GmmPriorParams, Regularization, Window, X0Prior};
+pub use params::{
+    EmParams, EmStop, FitParams, GmmPriorParams, RegressionForm, Regularization, Window, X0Prior,
+};
 pub use prior::{fit_with_prior, DynamicsPriorGmm, PriorStateJson};
 pub use regress::{fit_lr, fit_posterior, initial_state};
 pub use util::{PSD_TOL, SINGULAR_RATIO};

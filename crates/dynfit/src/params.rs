@@ -18,6 +18,21 @@ pub enum Regularization {
     Diagonal,
 }
 
+/// Which algebraic form plain regression ([`crate::fit_lr`]) evaluates. Both give the same fit
+/// up to round-off; with a prior the covariance form is always used.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RegressionForm {
+    /// The sample (Gram) form whenever it applies — [`Regularization::Diagonal`] with
+    /// `regularization > 0` and `N ≤ dX+dU` samples — and the covariance form otherwise. With
+    /// fewer samples than regressors the sample form works on `N × N` instead of
+    /// `(dX+dU) × (dX+dU)` matrices (`regress` module doc).
+    #[default]
+    Auto,
+    /// Always the joint-covariance form of the reference (`DynamicsLR.fit`), in its order of
+    /// operations.
+    Covariance,
+}
+
 /// How the initial-state prior enters `x0sigma` (REFERENCE.md §2.2 "Initial state", §13 row 10).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum X0Prior {
@@ -40,6 +55,8 @@ pub struct FitParams {
     pub regularization: f64,
     /// Rank-one (reference, default) or diagonal regulariser.
     pub regularization_kind: Regularization,
+    /// Form of plain regression. Default [`RegressionForm::Auto`].
+    pub form: RegressionForm,
     /// Floor on the per-dimension variance of `x0`. Default `1e-6` (`algorithm/config.py`).
     pub initial_state_var: f64,
     /// How the initial-state prior enters `x0sigma`. Default [`X0Prior::Reference`].
@@ -51,6 +68,7 @@ impl Default for FitParams {
         Self {
             regularization: 1e-6,
             regularization_kind: Regularization::RankOne,
+            form: RegressionForm::Auto,
             initial_state_var: 1e-6,
             x0_prior: X0Prior::Reference,
         }

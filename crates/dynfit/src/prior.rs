@@ -292,11 +292,11 @@ pub fn fit_with_prior(
     let mut Fm: Vec<Mat<f64>> = (0..t_len).map(|_| Mat::zeros(dx, dx + du)).collect();
     let mut fv: Vec<Col<f64>> = (0..t_len).map(|_| Col::zeros(dx)).collect();
     let mut S: Vec<Mat<f64>> = (0..t_len).map(|_| Mat::zeros(dx, dx)).collect();
-    let mut ws = StepWorkspace::new(n, dx, du);
+    let mut ws = StepWorkspace::new(n, dx, du, false);
     prior.for_each_step_prior(samples, |t, p| {
         p.check_count(n)?;
-        ws.load(samples, t);
         ws.fit(
+            samples,
             Some(p),
             params,
             t,

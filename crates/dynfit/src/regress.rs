@@ -10,6 +10,15 @@
 //! 3. `Σ_yy += reg·11ᵀ` (reference) or `reg·I` ([`Regularization::Diagonal`]);
 //! 4. `Σ_yy = L Lᵀ`, `V = L⁻¹ Σ_yx'`, `Fm = (L⁻ᵀ V)ᵀ = (Σ_yy⁻¹ Σ_yx')ᵀ`, `fv = μ̂_x' − Fm μ̂_y`,
 //!    `dyn_covar = Σ_x'x' − Vᵀ V` (= `Σ_x'x' − Fm Σ_yy Fmᵀ`), exactly symmetric.
+//!
+//! **Sample form** (plain regression with `reg·I`, `reg = λ > 0`, and `N ≤ dX+dU`,
+//! [`RegressionForm::Auto`]): with the centred rows `X_c` (`N × (dX+dU)`) and `Y_c` (`N × dX`),
+//! `Σ_yy = X_cᵀX_c/N + λI` and the push-through identity
+//! `(X_cᵀX_c + NλI)⁻¹ X_cᵀ = X_cᵀ (X_cX_cᵀ + NλI)⁻¹` turn steps 1–4 into `N × N` algebra:
+//! `G = X_cX_cᵀ + NλI = L Lᵀ`, `Z = L⁻¹X_c`, `W = L⁻¹Y_c`, then `Fm = Y_cᵀ G⁻¹ X_c = WᵀZ` and
+//! `dyn_covar = Σ_x'x' − Σ_x'y Σ_yy⁻¹ Σ_yx' = λ Y_cᵀ G⁻¹ Y_c = λ WᵀW`, a Gram matrix (positive
+//! semi-definite by construction, so no definiteness check follows). At the pusher size
+//! (`N = 20`, `dX+dU = 40`) that is ≈ 77 k multiply-adds per step instead of ≈ 160 k.
 
 use faer::dyn_stack::MemBuffer;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
@@ -17,15 +26,16 @@ use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::reborrow::{Reborrow, ReborrowMut};
-use faer::{Accum, Col, Mat, MatMut, Par};
+use faer::{Accum, Col, Mat, MatMut, MatRef, Par};
 use lingauss::{LinGaussDynamics, TrajectorySamples};
 
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
-use crate::params::{FitParams, Regularization, X0Prior};
+use crate::params::{FitParams, RegressionForm, Regularization, X0Prior};
+use lingauss::gemm::{self, Part};
 use lingauss::linalg::{clear_upper_simd_state, mirror_lower};
 
-use crate::util::{check_psd_scaled, chol_buffer, chol_in_place};
+use crate::util::{check_pivots, check_psd_scaled, chol_buffer, chol_in_place};
 
 /// Preallocated scratch of the per-step kernel for `N` samples, state `dX`, action `dU`.
 /// Made once per fit; the per-step loop does not allocate.
@@ -44,10 +54,32 @@ pub(crate) struct StepWorkspace {
     buf: MemBuffer,
     Sc: Mat<f64>,
     buf_x: MemBuffer,
+    /// Scratch of the sample form, present when the fit uses it.
+    gram: Option<GramWorkspace>,
+}
+
+/// Scratch of the sample form for `N` samples: the points as columns of `Pᵀ` (packed column-major
+/// `D × N`, centred in place, then overwritten by `Mᵀ = (L⁻¹ [X_c Y_c])ᵀ = [Zᵀ; Wᵀ]`), `X_c`
+/// (`N × (dX+dU)`), the Gram matrix `G` (then its factor `L`, packed column-major `N × N`) and
+/// its diagonal.
+struct GramWorkspace {
+    Mt: Vec<f64>,
+    Xc: Mat<f64>,
+    G: Vec<f64>,
+    diag: Vec<f64>,
+}
+
+/// Whether plain regression of `n` samples with `dxu` regressors takes the sample form.
+fn sample_form_applies(params: &FitParams, n: usize, dxu: usize) -> bool {
+    params.form == RegressionForm::Auto
+        && params.regularization_kind == Regularization::Diagonal
+        && params.regularization > 0.0
+        && n <= dxu
 }
 
 impl StepWorkspace {
-    pub(crate) fn new(n: usize, dx: usize, du: usize) -> Self {
+    /// Workspace for `N = n` samples; `sample_form` adds the scratch of the sample form.
+    pub(crate) fn new(n: usize, dx: usize, du: usize, sample_form: bool) -> Self {
         let dxu = dx + du;
         let d = dxu + dx;
         Self {
@@ -64,11 +96,18 @@ impl StepWorkspace {
             buf: chol_buffer(dxu),
             Sc: Mat::zeros(dx, dx),
             buf_x: chol_buffer(dx),
+            gram: sample_form.then(|| GramWorkspace {
+                Mt: vec![0.0; d * n],
+                Xc: Mat::zeros(n, dxu),
+                G: vec![0.0; n * n],
+                diag: vec![0.0; n],
+            }),
         }
     }
 
-    /// Loads the `N` points `[x_t, u_t, x_{t+1}]` of step `t` (requires `t + 1 < T`).
-    pub(crate) fn load(&mut self, samples: &TrajectorySamples, t: usize) {
+    /// Loads the `N` points `[x_t, u_t, x_{t+1}]` of step `t` as the rows of `Y`.
+    #[inline(always)]
+    fn load(&mut self, samples: &TrajectorySamples, t: usize) {
         let (dx, du) = (self.dx, self.du);
         for i in 0..self.n {
             let (x, u) = (samples.x(i), samples.u(i));
@@ -82,10 +121,49 @@ impl StepWorkspace {
         }
     }
 
-    /// Fits step `t` from the loaded points; writes `Fm` (`dX × (dX+dU)`), `fv` (`dX`) and
-    /// `dyn_covar` (`dX × dX`). `prior`, if any, must be validated for dimension `D`.
+    /// Fits step `t` (requires `t + 1 < T`) from the `N` points `[x_t; u_t; x_{t+1}]` of
+    /// `samples`; writes `Fm` (`dX × (dX+dU)`), `fv` (`dX`) and `dyn_covar` (`dX × dX`). `prior`,
+    /// if any, must be validated for dimension `D`. Without a prior, a workspace made with
+    /// `sample_form` takes the sample form.
     pub(crate) fn fit(
         &mut self,
+        samples: &TrajectorySamples,
+        prior: Option<&NiwPrior>,
+        params: &FitParams,
+        t: usize,
+        Fm: MatMut<'_, f64>,
+        fv: &mut Col<f64>,
+        S: MatMut<'_, f64>,
+    ) -> Result<()> {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: `fit_avx512` requires only AVX-512F, which the CPU was just checked to have.
+            return unsafe { self.fit_avx512(samples, prior, params, t, Fm, fv, S) };
+        }
+        self.fit_body(samples, prior, params, t, Fm, fv, S)
+    }
+
+    /// [`Self::fit`] compiled for AVX-512F: its loops (centring, the sample form's solve and
+    /// transposition, the offset) vectorise 8 lanes wide instead of SSE2's 2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn fit_avx512(
+        &mut self,
+        samples: &TrajectorySamples,
+        prior: Option<&NiwPrior>,
+        params: &FitParams,
+        t: usize,
+        Fm: MatMut<'_, f64>,
+        fv: &mut Col<f64>,
+        S: MatMut<'_, f64>,
+    ) -> Result<()> {
+        self.fit_body(samples, prior, params, t, Fm, fv, S)
+    }
+
+    #[inline(always)]
+    fn fit_body(
+        &mut self,
+        samples: &TrajectorySamples,
         prior: Option<&NiwPrior>,
         params: &FitParams,
         t: usize,
@@ -97,6 +175,13 @@ impl StepWorkspace {
         let dxu = dx + du;
         let d = dxu + dx;
         let nf = n as f64;
+        if let (None, Some(g)) = (prior, self.gram.as_mut()) {
+            g.load_centred(samples, t, dx, du, &mut self.mean);
+            g.fit(dx, params.regularization, t, Fm.rb_mut(), S)?;
+            self.offset(Fm.rb(), fv);
+            return Ok(());
+        }
+        self.load(samples, t);
         // 1. mean and centred points.
         for j in 0..d {
             let col = self.Y.col_as_slice_mut(j);
@@ -191,16 +276,172 @@ impl StepWorkspace {
         solve_upper_triangular_in_place(self.Lyy.transpose(), self.Z.as_mut(), Par::Seq);
         clear_upper_simd_state();
         Fm.copy_from(self.Z.transpose());
-        for i in 0..dx {
-            let mut acc = self.mean[dxu + i];
-            for j in 0..dxu {
-                acc -= Fm[(i, j)] * self.mean[j];
-            }
-            fv[i] = acc;
-        }
+        self.offset(Fm.rb(), fv);
         Ok(())
     }
+
+    /// `fv = μ̂_x' − Fm μ̂_y`.
+    #[inline(always)]
+    fn offset(&self, Fm: MatRef<'_, f64>, fv: &mut Col<f64>) {
+        let (dx, dxu) = (self.dx, self.dx + self.du);
+        for i in 0..dx {
+            fv[i] = self.mean[dxu + i];
+        }
+        // Column by column (contiguous reads); per entry the same ordered sum over `j`.
+        for j in 0..dxu {
+            let (m, col) = (self.mean[j], Fm.col(j));
+            for i in 0..dx {
+                fv[i] -= col[i] * m;
+            }
+        }
+    }
 }
+
+impl GramWorkspace {
+    /// Loads the points of step `t` as the columns of `Pᵀ`, writes their mean to `mean` (the
+    /// ordered sum over samples divided by `N`, as in the covariance form), centres them, and
+    /// copies the centred `[x_t; u_t]` parts as the rows of `X_c`.
+    #[inline(always)]
+    fn load_centred(
+        &mut self,
+        samples: &TrajectorySamples,
+        t: usize,
+        dx: usize,
+        du: usize,
+        mean: &mut [f64],
+    ) {
+        let (n, dxu) = (samples.len(), dx + du);
+        let d = dxu + dx;
+        for (i, p) in self.Mt.chunks_exact_mut(d).enumerate() {
+            let (x, u) = (samples.x(i), samples.u(i));
+            for j in 0..dx {
+                p[j] = x[(t, j)];
+                p[dxu + j] = x[(t + 1, j)];
+            }
+            for j in 0..du {
+                p[dx + j] = u[(t, j)];
+            }
+        }
+        mean.fill(0.0);
+        for p in self.Mt.chunks_exact(d) {
+            for (m, &v) in mean.iter_mut().zip(p) {
+                *m += v;
+            }
+        }
+        let nf = n as f64;
+        mean.iter_mut().for_each(|m| *m /= nf);
+        for p in self.Mt.chunks_exact_mut(d) {
+            for (v, &m) in p.iter_mut().zip(mean.iter()) {
+                *v -= m;
+            }
+        }
+        for c in 0..dxu {
+            for (x, p) in self
+                .Xc
+                .col_as_slice_mut(c)
+                .iter_mut()
+                .zip(self.Mt.chunks_exact(d))
+            {
+                *x = p[c];
+            }
+        }
+    }
+
+    /// The sample form (module doc) on the loaded, centred points with `λ = reg > 0`: writes `Fm`
+    /// and `dyn_covar`.
+    ///
+    /// Errors: [`DynFitError::NotPositiveDefinite`] / [`DynFitError::Singular`] naming step `t`
+    /// when `G` has a pivot that is not positive or, relative to its diagonal entry, below
+    /// [`crate::SINGULAR_RATIO`] (non-finite data, or `λ` negligible against the data's scale).
+    #[inline(always)]
+    fn fit(
+        &mut self,
+        dx: usize,
+        reg: f64,
+        t: usize,
+        Fm: MatMut<'_, f64>,
+        mut S: MatMut<'_, f64>,
+    ) -> Result<()> {
+        let (n, dxu) = (self.Xc.nrows(), self.Xc.ncols());
+        let d = dxu + dx;
+        let what = || format!("Gram matrix X_c X_cᵀ + Nλ I of [x_t, u_t] (sample form) at t = {t}");
+        gemm::matmul(
+            MatMut::from_column_major_slice_mut(&mut self.G, n, n),
+            Accum::Replace,
+            self.Xc.as_ref(),
+            self.Xc.transpose(),
+            1.0,
+            Part::Lower,
+        );
+        let shift = n as f64 * reg;
+        for j in 0..n {
+            self.G[j + j * n] += shift;
+            self.diag[j] = self.G[j + j * n];
+        }
+        lingauss::small::chol_lower_packed(&mut self.G, n).map_err(|pivot| {
+            DynFitError::NotPositiveDefinite {
+                what: what(),
+                pivot,
+            }
+        })?;
+        check_pivots(what, &self.G, n, &self.diag)?;
+        self.forward_solve(d);
+        let Mt = MatRef::from_column_major_slice(&self.Mt, d, n);
+        let (Zt, Wt) = (Mt.subrows(0, dxu), Mt.subrows(dxu, dx));
+        gemm::matmul(Fm, Accum::Replace, Wt, Zt.transpose(), 1.0, Part::Full);
+        gemm::matmul(
+            S.rb_mut(),
+            Accum::Replace,
+            Wt,
+            Wt.transpose(),
+            reg,
+            Part::Lower,
+        );
+        mirror_lower(S);
+        Ok(())
+    }
+
+    /// `Mᵀ = (L⁻¹ [X_c Y_c])ᵀ` in place of the centred `Pᵀ` (`d` rows), for the factor `L` in
+    /// `G`: row `k` of `M` is `(P_c[k,:] − Σ_{j<k} l_kj M[j,:]) / l_kk`, the contiguous column
+    /// `k` of `Mᵀ`. Rows go in blocks of [`SOLVE_BLOCK`]: the sum over earlier blocks is one
+    /// product on the kernel, the rest axpys within the block.
+    #[inline(always)]
+    fn forward_solve(&mut self, d: usize) {
+        let n = self.Xc.nrows();
+        let L = MatRef::from_column_major_slice(&self.G, n, n);
+        let mut k0 = 0;
+        while k0 < n {
+            let b = SOLVE_BLOCK.min(n - k0);
+            let (done, rest) = self.Mt.split_at_mut(k0 * d);
+            if k0 > 0 {
+                gemm::matmul(
+                    MatMut::from_column_major_slice_mut(&mut rest[..b * d], d, b),
+                    Accum::Add,
+                    MatRef::from_column_major_slice(done, d, k0),
+                    L.submatrix(k0, 0, b, k0).transpose(),
+                    -1.0,
+                    Part::Full,
+                );
+            }
+            for k in 0..b {
+                let (block_done, row) = rest.split_at_mut(k * d);
+                let row = &mut row[..d];
+                for j in 0..k {
+                    let lkj = L[(k0 + k, k0 + j)];
+                    for (x, &m) in row.iter_mut().zip(&block_done[j * d..(j + 1) * d]) {
+                        *x -= lkj * m;
+                    }
+                }
+                let lkk = L[(k0 + k, k0 + k)];
+                row.iter_mut().for_each(|x| *x /= lkk);
+            }
+            k0 += b;
+        }
+    }
+}
+
+/// Rows per block of the sample form's forward solve.
+const SOLVE_BLOCK: usize = 4;
 
 fn check_samples(samples: &TrajectorySamples) -> Result<()> {
     if samples.len() < 2 {
@@ -238,10 +479,17 @@ pub fn fit_lr(samples: &TrajectorySamples, params: &FitParams) -> Result<LinGaus
     check_samples(samples)?;
     let (n, t_len, dx, du) = (samples.len(), samples.horizon(), samples.dx(), samples.du());
     let (mut Fm, mut fv, mut S) = zero_outputs(t_len, dx, du);
-    let mut ws = StepWorkspace::new(n, dx, du);
+    let mut ws = StepWorkspace::new(n, dx, du, sample_form_applies(params, n, dx + du));
     for t in 0..t_len.saturating_sub(1) {
-        ws.load(samples, t);
-        ws.fit(None, params, t, Fm[t].as_mut(), &mut fv[t], S[t].as_mut())?;
+        ws.fit(
+            samples,
+            None,
+            params,
+            t,
+            Fm[t].as_mut(),
+            &mut fv[t],
+            S[t].as_mut(),
+        )?;
     }
     let (x0mu, x0sigma) = initial_state(samples, None, params)?;
     Ok(LinGaussDynamics::new_psd_unchecked(
@@ -278,10 +526,10 @@ pub fn fit_posterior(
         p.check_count(n)?;
     }
     let (mut Fm, mut fv, mut S) = zero_outputs(t_len, dx, du);
-    let mut ws = StepWorkspace::new(n, dx, du);
+    let mut ws = StepWorkspace::new(n, dx, du, false);
     for t in 0..steps {
-        ws.load(samples, t);
         ws.fit(
+            samples,
             Some(&priors[t]),
             params,
             t,

@@ -65,17 +65,38 @@ pub(crate) fn chol_in_place(
             });
         }
     }
-    if let Some(d) = diag {
-        for j in 0..n {
-            let l = a[(j, j)];
-            let ratio = l * l / d[j];
-            if ratio.is_nan() || ratio < SINGULAR_RATIO {
-                return Err(DynFitError::Singular {
-                    what: what(),
-                    pivot: j,
-                    ratio,
-                });
-            }
+    match diag {
+        Some(d) => check_pivot_ratios(what, (0..n).map(|j| a[(j, j)]), d),
+        None => Ok(()),
+    }
+}
+
+/// The [`SINGULAR_RATIO`] test on a packed `n × n` lower Cholesky factor `l` of a matrix with
+/// diagonal `diag`.
+pub(crate) fn check_pivots(
+    what: impl FnOnce() -> String,
+    l: &[f64],
+    n: usize,
+    diag: &[f64],
+) -> Result<()> {
+    check_pivot_ratios(what, (0..n).map(|j| l[j + j * n]), diag)
+}
+
+/// Fails with [`DynFitError::Singular`] at the first pivot `L_jj` with `L_jj²/diag_j` below
+/// [`SINGULAR_RATIO`] (or NaN).
+fn check_pivot_ratios(
+    what: impl FnOnce() -> String,
+    pivots: impl Iterator<Item = f64>,
+    diag: &[f64],
+) -> Result<()> {
+    for (j, (l, d)) in pivots.zip(diag).enumerate() {
+        let ratio = l * l / d;
+        if ratio.is_nan() || ratio < SINGULAR_RATIO {
+            return Err(DynFitError::Singular {
+                what: what(),
+                pivot: j,
+                ratio,
+            });
         }
     }
     Ok(())

@@ -5,7 +5,7 @@ mod common;
 use common::*;
 use dynfit::{
     fit_lr, fit_posterior, fit_with_prior, ClusterInit, DynamicsPriorGmm, EmParams, EmStop,
-    FitParams, Gmm, GmmPriorParams, NiwPrior, Regularization,
+    FitParams, Gmm, GmmPriorParams, NiwPrior, RegressionForm, Regularization,
 };
 use faer::{Col, Mat};
 use proptest::prelude::*;
@@ -62,6 +62,23 @@ proptest! {
                 }
             }
         }
+    }
+
+    /// The sample (Gram) form of ridge regression, taken when N ≤ dX+dU, gives the fit of the
+    /// covariance form (the reference's arithmetic) to the round-off that the conditioning of
+    /// Σ_yy (up to ~1/reg) allows.
+    #[test]
+    fn sample_form_equals_covariance_form(seed in any::<u64>(), dx in 1usize..8, du in 1usize..4, pick in 0usize..64, reg_exp in -6i32..-1, noise in prop::sample::select(vec![0.0, 0.05])) {
+        let n = 2 + pick % (dx + du - 1);
+        let mut r = rng(seed);
+        let sys = System::random(&mut r, 3, dx, du);
+        let s = sys.rollout(&mut r, n, noise);
+        let auto = FitParams { regularization: 10f64.powi(reg_exp), regularization_kind: Regularization::Diagonal, ..FitParams::default() };
+        let cov = FitParams { form: RegressionForm::Covariance, ..auto.clone() };
+        let a = fit_lr(&s, &auto).unwrap();
+        let b = fit_lr(&s, &cov).unwrap();
+        let diff = max_rel_diff(&a, &b);
+        prop_assert!(diff < 1e-8, "n = {n}, reg = 1e{reg_exp}: {diff}");
     }
 
     /// Results do not depend on the order of the samples (plain regression and posterior).
@@ -295,4 +312,23 @@ fn prior_helps_with_few_samples_and_round_trips() {
         (ib.iterations, ib.stop, false)
     );
     assert_eq!(ia.log_likelihoods, ib.log_likelihoods);
+}
+
+/// The sample form at the pusher size (N = 20 < dX+dU = 40), where the benchmark runs it, agrees
+/// with the covariance form.
+#[test]
+fn sample_form_at_pusher_size() {
+    let mut r = rng(2017);
+    let sys = System::random(&mut r, 4, 36, 4);
+    let s = sys.rollout(&mut r, 20, 0.05);
+    let auto = FitParams {
+        regularization_kind: Regularization::Diagonal,
+        ..FitParams::default()
+    };
+    let cov = FitParams {
+        form: RegressionForm::Covariance,
+        ..auto.clone()
+    };
+    let diff = max_rel_diff(&fit_lr(&s, &auto).unwrap(), &fit_lr(&s, &cov).unwrap());
+    assert!(diff < 1e-8, "{diff}");
 }

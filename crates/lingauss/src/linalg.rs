@@ -38,6 +38,21 @@ pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
 
 /// Checks that every entry of `a` is finite.
 pub fn check_finite(what: &str, a: MatRef<'_, f64>) -> Result<()> {
+    // Fast path: a branch-free (vectorised) scan of each contiguous column; the entry is located
+    // only when a column fails. An entry is non-finite iff its exponent bits are all set.
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    let all_finite = (0..a.ncols()).all(|j| match a.col(j).try_as_col_major() {
+        Some(col) => {
+            col.as_slice()
+                .iter()
+                .fold(0_u64, |acc, v| acc | u64::from(v.to_bits() & EXP == EXP))
+                == 0
+        }
+        None => false,
+    });
+    if all_finite {
+        return Ok(());
+    }
     for j in 0..a.ncols() {
         for i in 0..a.nrows() {
             let value = a[(i, j)];
@@ -68,13 +83,14 @@ pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
     for j in 0..a.ncols() {
         for i in 0..j {
             let diff = (a[(i, j)] - a[(j, i)]).abs();
+            if diff == 0.0 {
+                continue;
+            }
             let scale = a[(i, j)]
                 .abs()
                 .max(a[(j, i)].abs())
                 .max((a[(i, i)] * a[(j, j)]).abs().sqrt());
-            let ratio = if diff == 0.0 {
-                0.0
-            } else if diff.is_nan() {
+            let ratio = if diff.is_nan() {
                 f64::INFINITY // a NaN entry counts as asymmetric
             } else {
                 diff / scale

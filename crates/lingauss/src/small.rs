@@ -1,5 +1,6 @@
-//! Unblocked kernels for the tiny `dU × dU` symmetric positive-definite systems of per-step
-//! policy updates (an LQR backward pass factors `M_t = Q_uu …` at every step).
+//! Unblocked kernels for the small symmetric positive-definite systems of per-step updates: the
+//! `dU × dU` systems of policy updates (an LQR backward pass factors `M_t = Q_uu …` at every
+//! step) and the `N × N` Gram matrices of the sample form of ridge regression (`dynfit`).
 //!
 //! At `dU = 2 … 7` a blocked library factorisation spends most of its time in dispatch (a few
 //! hundred nanoseconds per call, `benches/README.md`), and indexing a matrix view entry by
@@ -11,30 +12,33 @@
 /// Overwrites the packed `n × n` symmetric matrix `a` (only its lower triangle is read) with
 /// its lower Cholesky factor `L` (`a = L Lᵀ`; the strictly upper part is set to 0).
 ///
+/// Column by column, each column updated by axpys with the columns before it (contiguous, so
+/// they vectorise); per entry this is the ordered sum `l_ij = (a_ij − Σ_{k<j} l_ik l_jk)/l_jj`.
+///
 /// Fails with the index of the first pivot that is not positive (or not finite); `a` is then
 /// partially overwritten.
 pub fn chol_lower_packed(a: &mut [f64], n: usize) -> Result<(), usize> {
     debug_assert_eq!(a.len(), n * n);
     for j in 0..n {
-        let mut d = a[j + j * n];
+        let (done, rest) = a.split_at_mut(j * n);
+        let col = &mut rest[j..n];
         for k in 0..j {
-            d -= a[j + k * n] * a[j + k * n];
+            let lk = &done[k * n + j..(k + 1) * n];
+            let ljk = lk[0];
+            for (x, &l) in col.iter_mut().zip(lk) {
+                *x -= l * ljk;
+            }
         }
+        let d = col[0];
         if !(d > 0.0 && d.is_finite()) {
             return Err(j);
         }
         let r = d.sqrt();
-        a[j + j * n] = r;
-        for i in j + 1..n {
-            let mut s = a[i + j * n];
-            for k in 0..j {
-                s -= a[i + k * n] * a[j + k * n];
-            }
-            a[i + j * n] = s / r;
+        col[0] = r;
+        for x in &mut col[1..] {
+            *x /= r;
         }
-        for i in 0..j {
-            a[i + j * n] = 0.0;
-        }
+        rest[..j].fill(0.0);
     }
     Ok(())
 }
@@ -183,6 +187,25 @@ mod tests {
                     let want = if i == j { 1.0 } else { 0.0 };
                     assert!((e - want).abs() < 1e-12, "n={n} [{i},{j}]");
                     assert_eq!(inv[i + j * n], inv[j + i * n]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn larger_factors_reproduce_the_matrix() {
+        for n in [9, 16, 20, 33] {
+            let a = spd(n, 5 + n as u64);
+            let mut l = a.clone();
+            chol_lower_packed(&mut l, n).unwrap(); // ok: unit test
+            let tol = 64.0 * n as f64 * f64::EPSILON;
+            for j in 0..n {
+                for i in j..n {
+                    let r: f64 = (0..n).map(|k| l[i + k * n] * l[j + k * n]).sum();
+                    assert!(
+                        (r - a[i + j * n]).abs() <= tol * a[j + j * n],
+                        "n={n} [{i},{j}]"
+                    );
                 }
             }
         }
