@@ -3,14 +3,14 @@
 
 use faer::{Col, Mat, MatRef};
 use lingauss::linalg::{mat_from_rows, mat_to_rows};
-use lingauss::{LinGaussDynamics, TrajectorySamples};
+use lingauss::{DynamicsBuilder, LinGaussDynamics, TrajectorySamples};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DynFitError, Result};
 use crate::gmm::{ClusterInit, EmInfo, Factors, Gmm, MomentScratch, LOG_OBS_BLOCK};
 use crate::niw::NiwPrior;
 use crate::params::{FitParams, GmmPriorParams};
-use crate::regress::{initial_state, StepWorkspace};
+use crate::regress::{check_samples, finish, initial_state, StepWorkspace};
 
 /// The GMM prior: a window of past trajectories, the GMM fitted on their transitions, and the
 /// hyperparameters.
@@ -281,35 +281,16 @@ pub fn fit_with_prior(
     params: &FitParams,
 ) -> Result<LinGaussDynamics> {
     params.validate()?;
+    check_samples(samples)?;
     let (n, t_len, dx, du) = (samples.len(), samples.horizon(), samples.dx(), samples.du());
-    if n < 2 {
-        return Err(DynFitError::TooFewSamples {
-            what: "dynamics fit: samples".to_owned(),
-            found: n,
-            min: 2,
-        });
-    }
-    let mut Fm: Vec<Mat<f64>> = (0..t_len).map(|_| Mat::zeros(dx, dx + du)).collect();
-    let mut fv: Vec<Col<f64>> = (0..t_len).map(|_| Col::zeros(dx)).collect();
-    let mut S: Vec<Mat<f64>> = (0..t_len).map(|_| Mat::zeros(dx, dx)).collect();
+    let mut out = DynamicsBuilder::new(dx, du, t_len);
     let mut ws = StepWorkspace::new(n, dx, du, false);
     prior.for_each_step_prior(samples, |t, p| {
         p.check_count(n)?;
-        ws.fit(
-            samples,
-            Some(p),
-            params,
-            t,
-            Fm[t].as_mut(),
-            &mut fv[t],
-            S[t].as_mut(),
-        )
+        ws.fit_into(samples, Some(p), params, t, &mut out)
     })?;
     let x0p = prior.initial_state()?;
-    let (x0mu, x0sigma) = initial_state(samples, Some(&x0p), params)?;
-    Ok(LinGaussDynamics::new_psd_unchecked(
-        Fm, fv, S, x0mu, x0sigma,
-    )?)
+    finish(out, dx, du, initial_state(samples, Some(&x0p), params)?)
 }
 
 /// JSON form of [`DynamicsPriorGmm`] (the state carried across program calls).

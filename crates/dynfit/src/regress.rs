@@ -27,7 +27,7 @@ use faer::linalg::triangular_solve::{
 };
 use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, Col, Mat, MatMut, MatRef, Par};
-use lingauss::{LinGaussDynamics, TrajectorySamples};
+use lingauss::{DynamicsBuilder, LinGaussDynamics, TrajectorySamples};
 
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
@@ -125,43 +125,8 @@ impl StepWorkspace {
     /// `samples`; writes `Fm` (`dX × (dX+dU)`), `fv` (`dX`) and `dyn_covar` (`dX × dX`). `prior`,
     /// if any, must be validated for dimension `D`. Without a prior, a workspace made with
     /// `sample_form` takes the sample form.
-    pub(crate) fn fit(
-        &mut self,
-        samples: &TrajectorySamples,
-        prior: Option<&NiwPrior>,
-        params: &FitParams,
-        t: usize,
-        Fm: MatMut<'_, f64>,
-        fv: &mut Col<f64>,
-        S: MatMut<'_, f64>,
-    ) -> Result<()> {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: `fit_avx512` requires only AVX-512F, which the CPU was just checked to have.
-            return unsafe { self.fit_avx512(samples, prior, params, t, Fm, fv, S) };
-        }
-        self.fit_body(samples, prior, params, t, Fm, fv, S)
-    }
-
-    /// [`Self::fit`] compiled for AVX-512F: its loops (centring, the sample form's solve and
-    /// transposition, the offset) vectorise 8 lanes wide instead of SSE2's 2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn fit_avx512(
-        &mut self,
-        samples: &TrajectorySamples,
-        prior: Option<&NiwPrior>,
-        params: &FitParams,
-        t: usize,
-        Fm: MatMut<'_, f64>,
-        fv: &mut Col<f64>,
-        S: MatMut<'_, f64>,
-    ) -> Result<()> {
-        self.fit_body(samples, prior, params, t, Fm, fv, S)
-    }
-
     #[inline(always)]
-    fn fit_body(
+    fn fit(
         &mut self,
         samples: &TrajectorySamples,
         prior: Option<&NiwPrior>,
@@ -314,13 +279,11 @@ impl GramWorkspace {
         let d = dxu + dx;
         for (i, p) in self.Mt.chunks_exact_mut(d).enumerate() {
             let (x, u) = (samples.x(i), samples.u(i));
-            for j in 0..dx {
-                p[j] = x[(t, j)];
-                p[dxu + j] = x[(t + 1, j)];
-            }
-            for j in 0..du {
-                p[dx + j] = u[(t, j)];
-            }
+            let (xu, next) = p.split_at_mut(dxu);
+            let (xt, ut) = xu.split_at_mut(dx);
+            gather_row(xt, x, t);
+            gather_row(ut, u, t);
+            gather_row(next, x, t + 1);
         }
         mean.fill(0.0);
         for p in self.Mt.chunks_exact(d) {
@@ -402,7 +365,7 @@ impl GramWorkspace {
     }
 
     /// `Mᵀ = (L⁻¹ [X_c Y_c])ᵀ` in place of the centred `Pᵀ` (`d` rows), for the factor `L` in
-    /// `G`: row `k` of `M` is `(P_c[k,:] − Σ_{j<k} l_kj M[j,:]) / l_kk`, the contiguous column
+    /// `G`: row `k` of `M` is `(P_c[k,:] − Σ_{j<k} l_kj M[j,:]) · (1/l_kk)`, the contiguous column
     /// `k` of `Mᵀ`. Rows go in blocks of [`SOLVE_BLOCK`]: the sum over earlier blocks is one
     /// product on the kernel, the rest axpys within the block.
     #[inline(always)]
@@ -432,18 +395,27 @@ impl GramWorkspace {
                         *x -= lkj * m;
                     }
                 }
-                let lkk = L[(k0 + k, k0 + k)];
-                row.iter_mut().for_each(|x| *x /= lkk);
+                let inv = 1.0 / L[(k0 + k, k0 + k)];
+                row.iter_mut().for_each(|x| *x *= inv);
             }
             k0 += b;
         }
     }
 }
 
+/// Copies row `t` of `m` into `dst` (`m.ncols()` long).
+#[inline(always)]
+fn gather_row(dst: &mut [f64], m: MatRef<'_, f64>, t: usize) {
+    for (j, v) in dst.iter_mut().enumerate() {
+        *v = m[(t, j)];
+    }
+}
+
 /// Rows per block of the sample form's forward solve.
 const SOLVE_BLOCK: usize = 4;
 
-fn check_samples(samples: &TrajectorySamples) -> Result<()> {
+/// Fails with [`DynFitError::TooFewSamples`] unless there are at least two samples.
+pub(crate) fn check_samples(samples: &TrajectorySamples) -> Result<()> {
     if samples.len() < 2 {
         return Err(DynFitError::TooFewSamples {
             what: "dynamics fit: samples".to_owned(),
@@ -454,15 +426,68 @@ fn check_samples(samples: &TrajectorySamples) -> Result<()> {
     Ok(())
 }
 
-/// Zero-filled output arrays `Fm[T]`, `fv[T]`, `dyn_covar[T]`.
-type Outputs = (Vec<Mat<f64>>, Vec<Col<f64>>, Vec<Mat<f64>>);
+impl StepWorkspace {
+    /// Fits step `t` as [`Self::fit`] does into freshly allocated matrices and appends them to
+    /// `out`, which validates them while they are in cache.
+    pub(crate) fn fit_into(
+        &mut self,
+        samples: &TrajectorySamples,
+        prior: Option<&NiwPrior>,
+        params: &FitParams,
+        t: usize,
+        out: &mut DynamicsBuilder,
+    ) -> Result<()> {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: `fit_into_avx512` requires only AVX-512F, which the CPU was just checked to
+            // have.
+            return unsafe { self.fit_into_avx512(samples, prior, params, t, out) };
+        }
+        self.fit_into_body(samples, prior, params, t, out)
+    }
 
-fn zero_outputs(t_len: usize, dx: usize, du: usize) -> Outputs {
-    (
-        (0..t_len).map(|_| Mat::zeros(dx, dx + du)).collect(),
-        (0..t_len).map(|_| Col::zeros(dx)).collect(),
-        (0..t_len).map(|_| Mat::zeros(dx, dx)).collect(),
-    )
+    /// [`Self::fit_into`] compiled for AVX-512F: the loops inlined into it (loading and centring,
+    /// the sample form's solve, the offset, the small Cholesky) vectorise 8 lanes wide instead of
+    /// SSE2's 2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn fit_into_avx512(
+        &mut self,
+        samples: &TrajectorySamples,
+        prior: Option<&NiwPrior>,
+        params: &FitParams,
+        t: usize,
+        out: &mut DynamicsBuilder,
+    ) -> Result<()> {
+        self.fit_into_body(samples, prior, params, t, out)
+    }
+
+    #[inline(always)]
+    fn fit_into_body(
+        &mut self,
+        samples: &TrajectorySamples,
+        prior: Option<&NiwPrior>,
+        params: &FitParams,
+        t: usize,
+        out: &mut DynamicsBuilder,
+    ) -> Result<()> {
+        let (dx, dxu) = (self.dx, self.dx + self.du);
+        let (mut Fm, mut fv, mut S) = (Mat::zeros(dx, dxu), Col::zeros(dx), Mat::zeros(dx, dx));
+        self.fit(samples, prior, params, t, Fm.as_mut(), &mut fv, S.as_mut())?;
+        Ok(out.push(Fm, fv, S)?)
+    }
+}
+
+/// Completes fitted steps `0 … T−2` with the zero slice `t = T−1` (the reference's convention)
+/// and the initial state.
+pub(crate) fn finish(
+    mut out: DynamicsBuilder,
+    dx: usize,
+    du: usize,
+    (x0mu, x0sigma): (Col<f64>, Mat<f64>),
+) -> Result<LinGaussDynamics> {
+    out.push(Mat::zeros(dx, dx + du), Col::zeros(dx), Mat::zeros(dx, dx))?;
+    Ok(out.finish_psd_unchecked(x0mu, x0sigma)?)
 }
 
 /// Plain per-step regression (REFERENCE.md §2.1) plus the initial state without prior.
@@ -478,23 +503,12 @@ pub fn fit_lr(samples: &TrajectorySamples, params: &FitParams) -> Result<LinGaus
     params.validate()?;
     check_samples(samples)?;
     let (n, t_len, dx, du) = (samples.len(), samples.horizon(), samples.dx(), samples.du());
-    let (mut Fm, mut fv, mut S) = zero_outputs(t_len, dx, du);
+    let mut out = DynamicsBuilder::new(dx, du, t_len);
     let mut ws = StepWorkspace::new(n, dx, du, sample_form_applies(params, n, dx + du));
     for t in 0..t_len.saturating_sub(1) {
-        ws.fit(
-            samples,
-            None,
-            params,
-            t,
-            Fm[t].as_mut(),
-            &mut fv[t],
-            S[t].as_mut(),
-        )?;
+        ws.fit_into(samples, None, params, t, &mut out)?;
     }
-    let (x0mu, x0sigma) = initial_state(samples, None, params)?;
-    Ok(LinGaussDynamics::new_psd_unchecked(
-        Fm, fv, S, x0mu, x0sigma,
-    )?)
+    finish(out, dx, du, initial_state(samples, None, params)?)
 }
 
 /// The NIW posterior fit given one prior per step (REFERENCE.md §2.2 "Posterior"), usable on its
@@ -525,23 +539,12 @@ pub fn fit_posterior(
         p.validate(&format!("priors[{t}]"), d)?;
         p.check_count(n)?;
     }
-    let (mut Fm, mut fv, mut S) = zero_outputs(t_len, dx, du);
+    let mut out = DynamicsBuilder::new(dx, du, t_len);
     let mut ws = StepWorkspace::new(n, dx, du, false);
-    for t in 0..steps {
-        ws.fit(
-            samples,
-            Some(&priors[t]),
-            params,
-            t,
-            Fm[t].as_mut(),
-            &mut fv[t],
-            S[t].as_mut(),
-        )?;
+    for (t, prior) in priors.iter().enumerate() {
+        ws.fit_into(samples, Some(prior), params, t, &mut out)?;
     }
-    let (x0mu, x0sigma) = initial_state(samples, x0_prior, params)?;
-    Ok(LinGaussDynamics::new_psd_unchecked(
-        Fm, fv, S, x0mu, x0sigma,
-    )?)
+    finish(out, dx, du, initial_state(samples, x0_prior, params)?)
 }
 
 /// Initial-state distribution (REFERENCE.md §2.2 "Initial state"): `x0mu = mean_n X[n,0]`,

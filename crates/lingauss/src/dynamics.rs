@@ -56,15 +56,14 @@ impl LinGaussDynamics {
         x0mu: Col<f64>,
         x0sigma: Mat<f64>,
     ) -> Result<Self> {
-        if Fm.is_empty() {
+        let Some(first) = Fm.first() else {
             return Err(LinGaussError::Invalid {
                 what: "dynamics.Fm".to_owned(),
                 reason: "dynamics need at least one time step".to_owned(),
             });
-        }
+        };
         let t_len = Fm.len();
-        let dx = Fm[0].nrows();
-        let dxu = Fm[0].ncols();
+        let (dx, dxu) = (first.nrows(), first.ncols());
         if dxu < dx {
             return Err(LinGaussError::Shape {
                 what: "dynamics.Fm[0]".to_owned(),
@@ -74,30 +73,11 @@ impl LinGaussDynamics {
         }
         check_len("dynamics.fv", fv.len(), t_len)?;
         check_len("dynamics.dyn_covar", dyn_covar.len(), t_len)?;
-        for t in 0..t_len {
-            let w = format!("dynamics.Fm[{t}]");
-            check_shape(&w, Fm[t].as_ref(), dx, dxu)?;
-            check_finite(&w, Fm[t].as_ref())?;
-            let w = format!("dynamics.fv[{t}]");
-            check_len(&w, fv[t].nrows(), dx)?;
-            check_finite_col(&w, fv[t].as_ref())?;
-            let w = format!("dynamics.dyn_covar[{t}]");
-            check_shape(&w, dyn_covar[t].as_ref(), dx, dx)?;
-            check_finite(&w, dyn_covar[t].as_ref())?;
-            check_symmetric(&w, dyn_covar[t].as_ref())?;
+        let mut steps = DynamicsBuilder::new(dx, dxu - dx, t_len);
+        for ((Fm, fv), dyn_covar) in Fm.into_iter().zip(fv).zip(dyn_covar) {
+            steps.push(Fm, fv, dyn_covar)?;
         }
-        check_len("dynamics.x0mu", x0mu.nrows(), dx)?;
-        check_finite_col("dynamics.x0mu", x0mu.as_ref())?;
-        check_shape("dynamics.x0sigma", x0sigma.as_ref(), dx, dx)?;
-        check_finite("dynamics.x0sigma", x0sigma.as_ref())?;
-        check_symmetric("dynamics.x0sigma", x0sigma.as_ref())?;
-        Ok(Self {
-            Fm,
-            fv,
-            dyn_covar,
-            x0mu,
-            x0sigma,
-        })
+        steps.finish_psd_unchecked(x0mu, x0sigma)
     }
 
     /// Number of time steps `T`.
@@ -131,6 +111,106 @@ impl LinGaussDynamics {
     /// Initial-state covariance (`dX × dX`).
     pub fn x0sigma(&self) -> MatRef<'_, f64> {
         self.x0sigma.as_ref()
+    }
+}
+
+/// Builds [`LinGaussDynamics`] one time step at a time. Each step is validated when it is pushed
+/// (shapes, finiteness, a symmetric `dyn_covar`), so a fitter checks its output while the step's
+/// matrices are still in cache instead of in a second pass over all `T` steps.
+#[derive(Clone, Debug)]
+pub struct DynamicsBuilder {
+    dx: usize,
+    du: usize,
+    Fm: Vec<Mat<f64>>,
+    fv: Vec<Col<f64>>,
+    dyn_covar: Vec<Mat<f64>>,
+}
+
+impl DynamicsBuilder {
+    /// An empty builder for state dimension `dx` and action dimension `du`, with room for
+    /// `capacity` steps.
+    pub fn new(dx: usize, du: usize, capacity: usize) -> Self {
+        Self {
+            dx,
+            du,
+            Fm: Vec::with_capacity(capacity),
+            fv: Vec::with_capacity(capacity),
+            dyn_covar: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Number of steps pushed so far.
+    pub fn len(&self) -> usize {
+        self.Fm.len()
+    }
+
+    /// Whether no step has been pushed yet.
+    pub fn is_empty(&self) -> bool {
+        self.Fm.is_empty()
+    }
+
+    /// Appends step `t = len()`: `Fm` (`dX × (dX+dU)`), `fv` (`dX`) and `dyn_covar` (`dX × dX`,
+    /// finite and symmetric; definiteness is not checked, see
+    /// [`LinGaussDynamics::new_psd_unchecked`]). A rejected step is not appended.
+    pub fn push(&mut self, Fm: Mat<f64>, fv: Col<f64>, dyn_covar: Mat<f64>) -> Result<()> {
+        // The names are formatted only when a check fails.
+        if self.check_step(None, &Fm, &fv, &dyn_covar).is_err() {
+            self.check_step(Some(self.len()), &Fm, &fv, &dyn_covar)?;
+        }
+        self.Fm.push(Fm);
+        self.fv.push(fv);
+        self.dyn_covar.push(dyn_covar);
+        Ok(())
+    }
+
+    fn check_step(
+        &self,
+        t: Option<usize>,
+        Fm: &Mat<f64>,
+        fv: &Col<f64>,
+        dyn_covar: &Mat<f64>,
+    ) -> Result<()> {
+        let name = |field: &str| t.map_or_else(String::new, |t| format!("dynamics.{field}[{t}]"));
+        let dx = self.dx;
+        let w = name("Fm");
+        check_shape(&w, Fm.as_ref(), dx, dx + self.du)?;
+        check_finite(&w, Fm.as_ref())?;
+        let w = name("fv");
+        check_len(&w, fv.nrows(), dx)?;
+        check_finite_col(&w, fv.as_ref())?;
+        let w = name("dyn_covar");
+        check_shape(&w, dyn_covar.as_ref(), dx, dx)?;
+        check_finite(&w, dyn_covar.as_ref())?;
+        check_symmetric(&w, dyn_covar.as_ref())
+    }
+
+    /// The dynamics of the pushed steps (at least one) with the initial state `x0mu` (`dX`) and
+    /// `x0sigma` (`dX × dX`, finite and symmetric), covariances not checked for definiteness as
+    /// in [`LinGaussDynamics::new_psd_unchecked`].
+    pub fn finish_psd_unchecked(
+        self,
+        x0mu: Col<f64>,
+        x0sigma: Mat<f64>,
+    ) -> Result<LinGaussDynamics> {
+        if self.is_empty() {
+            return Err(LinGaussError::Invalid {
+                what: "dynamics.Fm".to_owned(),
+                reason: "dynamics need at least one time step".to_owned(),
+            });
+        }
+        let dx = self.dx;
+        check_len("dynamics.x0mu", x0mu.nrows(), dx)?;
+        check_finite_col("dynamics.x0mu", x0mu.as_ref())?;
+        check_shape("dynamics.x0sigma", x0sigma.as_ref(), dx, dx)?;
+        check_finite("dynamics.x0sigma", x0sigma.as_ref())?;
+        check_symmetric("dynamics.x0sigma", x0sigma.as_ref())?;
+        Ok(LinGaussDynamics {
+            Fm: self.Fm,
+            fv: self.fv,
+            dyn_covar: self.dyn_covar,
+            x0mu,
+            x0sigma,
+        })
     }
 }
 

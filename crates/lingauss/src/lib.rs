@@ -74,7 +74,7 @@ mod samples;
 pub use cost_estimate::{
     approximated_cost, estimate_cost, estimate_cost_of, ApproximatedCost, CHatStart,
 };
-pub use dynamics::{DynamicsJson, LinGaussDynamics};
+pub use dynamics::{DynamicsBuilder, DynamicsJson, LinGaussDynamics};
 pub use error::{LinGaussError, Result};
 pub use expansion::{expand_cost, CostExpansion, StackedCostDerivativesJson};
 pub use forward::{forward, forward_in_place, ForwardWorkspace, TrajDistribution};

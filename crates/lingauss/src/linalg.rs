@@ -37,16 +37,19 @@ pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
 }
 
 /// Checks that every entry of `a` is finite.
+#[inline]
 pub fn check_finite(what: &str, a: MatRef<'_, f64>) -> Result<()> {
     // Fast path: a branch-free (vectorised) scan of each contiguous column; the entry is located
-    // only when a column fails. An entry is non-finite iff its exponent bits are all set.
+    // only when a column fails. `v·0` is ±0 for finite `v` and NaN otherwise, so the OR of
+    // their bits has exponent bits set iff some entry is not finite.
     const EXP: u64 = 0x7ff0_0000_0000_0000;
     let all_finite = (0..a.ncols()).all(|j| match a.col(j).try_as_col_major() {
         Some(col) => {
-            col.as_slice()
+            let bits = col
+                .as_slice()
                 .iter()
-                .fold(0_u64, |acc, v| acc | u64::from(v.to_bits() & EXP == EXP))
-                == 0
+                .fold(0_u64, |acc, v| acc | (v * 0.0).to_bits());
+            bits & EXP == 0
         }
         None => false,
     });
@@ -79,6 +82,17 @@ pub fn check_finite_col(what: &str, a: ColRef<'_, f64>) -> Result<()> {
 /// asymmetric off-diagonal pair).
 pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
     check_shape(what, a, a.nrows(), a.nrows())?;
+    // Fast path: exact symmetry (what symmetric products and mirrored triangles give), compared
+    // through column slices; NaN compares unequal and goes to the measured test below.
+    if let Some(c) = a.try_as_col_major() {
+        let exact = (1..a.ncols()).all(|j| {
+            let cj = c.col(j).as_slice();
+            (0..j).all(|i| cj[i] == c.col(i).as_slice()[j])
+        });
+        if exact {
+            return Ok(());
+        }
+    }
     let (mut worst, mut wi, mut wj, mut wd) = (0.0_f64, 0, 0, 0.0);
     for j in 0..a.ncols() {
         for i in 0..j {
@@ -124,6 +138,7 @@ pub fn max_abs(a: MatRef<'_, f64>) -> f64 {
 
 /// Copies the strict lower triangle of the square `a` onto its upper one, making a matrix
 /// computed on its lower triangle exactly symmetric.
+#[inline]
 pub fn mirror_lower(mut a: MatMut<'_, f64>) {
     let n = a.ncols();
     for j in 0..n {

@@ -17,6 +17,7 @@
 ///
 /// Fails with the index of the first pivot that is not positive (or not finite); `a` is then
 /// partially overwritten.
+#[inline(always)]
 pub fn chol_lower_packed(a: &mut [f64], n: usize) -> Result<(), usize> {
     debug_assert_eq!(a.len(), n * n);
     for j in 0..n {

@@ -6,8 +6,9 @@ use faer::{Col, Mat};
 use lingauss::strategies;
 use lingauss::{
     approximated_cost, estimate_cost, expand_cost, forward, replay_controls, traj_distr_kl,
-    traj_distr_kl_alt, ActuatedIndices, CHatStart, InitLqrParams, InitPdParams, LinGaussError,
-    LinGaussPolicy, QuadraticCost, StackedCostDerivativesJson, TrajDistribution, TrajectorySamples,
+    traj_distr_kl_alt, ActuatedIndices, CHatStart, DynamicsBuilder, InitLqrParams, InitPdParams,
+    LinGaussError, LinGaussPolicy, QuadraticCost, StackedCostDerivativesJson, TrajDistribution,
+    TrajectorySamples,
 };
 use proptest::strategy::{Strategy, ValueTree};
 use proptest::test_runner::TestRunner;
@@ -291,4 +292,46 @@ fn regression_asymmetry_hidden_by_a_huge_diagonal_is_rejected() {
         serde_json::to_string(&again).unwrap(),
         serde_json::to_string(&p).unwrap()
     );
+}
+
+/// The step-wise builder names the rejected step, does not append it, and keeps the steps
+/// already pushed; finishing without a step is an error.
+#[test]
+fn dynamics_builder_rejects_a_bad_step_and_keeps_the_rest() {
+    let (dx, du) = (3, 2);
+    let good = || {
+        (
+            Mat::<f64>::identity(dx, dx + du),
+            Col::<f64>::zeros(dx),
+            Mat::<f64>::identity(dx, dx),
+        )
+    };
+    let mut b = DynamicsBuilder::new(dx, du, 3);
+    let (fm, fv, s) = good();
+    b.push(fm, fv, s).unwrap();
+    let (fm, fv, mut s) = good();
+    s[(2, 1)] = f64::NAN;
+    let e = b.push(fm, fv, s).unwrap_err();
+    assert!(
+        matches!(&e, LinGaussError::NonFinite { what, row: 2, col: 1, .. } if what == "dynamics.dyn_covar[1]"),
+        "{e}"
+    );
+    let (fm, fv, mut s) = good();
+    s[(0, 2)] = 0.5;
+    let e = b.push(fm, fv, s).unwrap_err();
+    assert!(what_of(&e).contains("dynamics.dyn_covar[1]"), "{e}");
+    let (_, fv, s) = good();
+    let e = b.push(Mat::zeros(dx, dx), fv, s).unwrap_err();
+    assert!(what_of(&e).contains("dynamics.Fm[1]"), "{e}");
+    assert_eq!(b.len(), 1);
+    let (fm, fv, s) = good();
+    b.push(fm, fv, s).unwrap();
+    let d = b
+        .finish_psd_unchecked(Col::zeros(dx), Mat::identity(dx, dx))
+        .unwrap();
+    assert_eq!(d.horizon(), 2);
+    let e = DynamicsBuilder::new(dx, du, 0)
+        .finish_psd_unchecked(Col::zeros(dx), Mat::identity(dx, dx))
+        .unwrap_err();
+    assert!(what_of(&e).contains("at least one time step"), "{e}");
 }
