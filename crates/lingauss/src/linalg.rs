@@ -36,21 +36,33 @@ pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
     Ok(())
 }
 
+/// Whether every entry of `v` is finite: a branch-free scan (vectorised; 8 lanes wide on CPUs
+/// with AVX-512F). `x·0` is ±0 for finite `x` and NaN otherwise, so the OR of these products'
+/// bits has its exponent bits set iff some entry is not finite.
+pub fn all_finite(v: &[f64]) -> bool {
+    #[inline(always)]
+    fn scan(v: &[f64]) -> bool {
+        const EXP: u64 = 0x7ff0_0000_0000_0000;
+        v.iter().fold(0_u64, |acc, x| acc | (x * 0.0).to_bits()) & EXP == 0
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn scan_avx512(v: &[f64]) -> bool {
+        scan(v)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: `scan_avx512` requires only AVX-512F, which the CPU was just checked to have.
+        return unsafe { scan_avx512(v) };
+    }
+    scan(v)
+}
+
 /// Checks that every entry of `a` is finite.
-#[inline]
 pub fn check_finite(what: &str, a: MatRef<'_, f64>) -> Result<()> {
-    // Fast path: a branch-free (vectorised) scan of each contiguous column; the entry is located
-    // only when a column fails. `v·0` is ±0 for finite `v` and NaN otherwise, so the OR of
-    // their bits has exponent bits set iff some entry is not finite.
-    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    // Fast path: a scan of each contiguous column; the entry is located only when one fails.
     let all_finite = (0..a.ncols()).all(|j| match a.col(j).try_as_col_major() {
-        Some(col) => {
-            let bits = col
-                .as_slice()
-                .iter()
-                .fold(0_u64, |acc, v| acc | (v * 0.0).to_bits());
-            bits & EXP == 0
-        }
+        Some(col) => all_finite(col.as_slice()),
         None => false,
     });
     if all_finite {
@@ -86,8 +98,8 @@ pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
     // through column slices; NaN compares unequal and goes to the measured test below.
     if let Some(c) = a.try_as_col_major() {
         let exact = (1..a.ncols()).all(|j| {
-            let cj = c.col(j).as_slice();
-            (0..j).all(|i| cj[i] == c.col(i).as_slice()[j])
+            let upper = &c.col(j).as_slice()[..j];
+            upper.iter().zip(a.row(j).iter()).all(|(u, l)| u == l)
         });
         if exact {
             return Ok(());
