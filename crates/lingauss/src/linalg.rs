@@ -371,3 +371,34 @@ pub fn matmul(
     let (dst, lhs, rhs) = (dst.as_mat_mut(), lhs.as_mat_ref(), rhs.as_mat_ref());
     crate::gemm::matmul(dst, beta, lhs, rhs, alpha, crate::gemm::Part::Full);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every length (the 8-lane body and its tail), every position, every non-finite kind,
+    /// and finite extremes (subnormals, ±MAX, −0).
+    #[test]
+    fn all_finite_finds_any_non_finite_entry() {
+        let finite = [
+            0.0,
+            -0.0,
+            1.5,
+            -f64::MAX,
+            f64::MAX,
+            f64::MIN_POSITIVE / 4.0,
+            -3e-310,
+        ];
+        for n in 0..40 {
+            let v: Vec<f64> = (0..n).map(|i| finite[i % finite.len()]).collect();
+            assert!(all_finite(&v), "n = {n}");
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -f64::NAN] {
+                for at in 0..n {
+                    let mut w = v.clone();
+                    w[at] = bad;
+                    assert!(!all_finite(&w), "n = {n}, {bad} at {at}");
+                }
+            }
+        }
+    }
+}
