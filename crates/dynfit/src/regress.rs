@@ -9,7 +9,8 @@
 //! 2. with a prior: `Σ = (N Ŝ + Φ + (N m/(N+m)) (μ̂−μ0)(μ̂−μ0)ᵀ)/(N+n0)`, symmetrised; else `Σ = Ŝ`;
 //! 3. `Σ_yy += reg·11ᵀ` (reference) or `reg·I` ([`Regularization::Diagonal`]);
 //! 4. `Σ_yy = L Lᵀ`, `V = L⁻¹ Σ_yx'`, `Fm = (L⁻ᵀ V)ᵀ = (Σ_yy⁻¹ Σ_yx')ᵀ`, `fv = μ̂_x' − Fm μ̂_y`,
-//!    `dyn_covar = Σ_x'x' − Vᵀ V` (= `Σ_x'x' − Fm Σ_yy Fmᵀ`), exactly symmetric.
+//!    `dyn_covar = Σ_x'x' − Vᵀ V` (= `Σ_x'x' − Fm Σ_yy Fmᵀ`) on its lower triangle, mirrored
+//!    by [`DynamicsBuilder::push_lower`] (exactly symmetric).
 //!
 //! **Sample form** (plain regression with `reg·I`, `reg = λ > 0`, and `N ≤ dX+dU`,
 //! [`RegressionForm::Auto`]): with the centred rows `X_c` (`N × (dX+dU)`) and `Y_c` (`N × dX`),
@@ -122,9 +123,9 @@ impl StepWorkspace {
     }
 
     /// Fits step `t` (requires `t + 1 < T`) from the `N` points `[x_t; u_t; x_{t+1}]` of
-    /// `samples`; writes `Fm` (`dX × (dX+dU)`), `fv` (`dX`) and `dyn_covar` (`dX × dX`). `prior`,
-    /// if any, must be validated for dimension `D`. Without a prior, a workspace made with
-    /// `sample_form` takes the sample form.
+    /// `samples`; writes `Fm` (`dX × (dX+dU)`), `fv` (`dX`) and the lower triangle of
+    /// `dyn_covar` (`dX × dX`). `prior`, if any, must be validated for dimension `D`. Without a
+    /// prior, a workspace made with `sample_form` takes the sample form.
     #[inline(always)]
     fn fit(
         &mut self,
@@ -228,7 +229,6 @@ impl StepWorkspace {
             Par::Seq,
         );
         clear_upper_simd_state();
-        mirror_lower(S.rb_mut());
         let scale = (dxu..d).fold(0.0_f64, |m, i| m.max(self.Sigma[(i, i)]));
         check_psd_scaled(
             || format!("dyn_covar at t = {t}"),
@@ -311,7 +311,7 @@ impl GramWorkspace {
     }
 
     /// The sample form (module doc) on the loaded, centred points with `λ = reg > 0`: writes `Fm`
-    /// and `dyn_covar`.
+    /// and the lower triangle of `dyn_covar`.
     ///
     /// Errors: [`DynFitError::NotPositiveDefinite`] / [`DynFitError::Singular`] naming step `t`
     /// when `G` has a pivot that is not positive or, relative to its diagonal entry, below
@@ -360,7 +360,6 @@ impl GramWorkspace {
             reg,
             Part::Lower,
         );
-        mirror_lower(S);
         Ok(())
     }
 
@@ -428,7 +427,7 @@ pub(crate) fn check_samples(samples: &TrajectorySamples) -> Result<()> {
 
 impl StepWorkspace {
     /// Fits step `t` as [`Self::fit`] does into freshly allocated matrices and appends them to
-    /// `out`, which validates them while they are in cache.
+    /// `out`, which mirrors `dyn_covar` and validates the step while it is in cache.
     pub(crate) fn fit_into(
         &mut self,
         samples: &TrajectorySamples,
@@ -474,7 +473,7 @@ impl StepWorkspace {
         let (dx, dxu) = (self.dx, self.dx + self.du);
         let (mut Fm, mut fv, mut S) = (Mat::zeros(dx, dxu), Col::zeros(dx), Mat::zeros(dx, dx));
         self.fit(samples, prior, params, t, Fm.as_mut(), &mut fv, S.as_mut())?;
-        Ok(out.push(Fm, fv, S)?)
+        Ok(out.push_lower(Fm, fv, S)?)
     }
 }
 

@@ -217,21 +217,6 @@ fn view_mut(buf: &mut [f64], rows: usize, cols: usize) -> MatMut<'_, f64> {
     MatMut::from_column_major_slice_mut(buf, rows, cols)
 }
 
-/// Whether every entry is finite, branch-free over eight lanes (vectorisable): `0·x` is 0 for
-/// finite `x` and NaN for ±∞ and NaN, so the sum of `0·x` is NaN exactly when one entry is not
-/// finite (and never overflows, unlike a plain sum).
-fn all_finite_slice(x: &[f64]) -> bool {
-    let mut acc = [0.0; 8];
-    let chunks = x.chunks_exact(8);
-    let tail: f64 = chunks.remainder().iter().map(|v| 0.0 * v).sum();
-    for c in chunks {
-        for (a, v) in acc.iter_mut().zip(c) {
-            *a += 0.0 * v;
-        }
-    }
-    (acc.iter().sum::<f64>() + tail) == 0.0
-}
-
 impl KlLqrWorkspace {
     /// Allocates every buffer for horizon `t_len`, state dimension `dx`, action dimension `du`.
     pub fn new(t_len: usize, dx: usize, du: usize) -> Self {
@@ -464,6 +449,26 @@ impl<'a> KlLqrSolver<'a> {
     /// step leaves them untouched). The outer `Result` is a hard error, the inner one a
     /// non-PD step to retry.
     pub(crate) fn pass_from(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: `pass_from_avx512` requires only AVX-512F, which the CPU was just checked
+            // to have.
+            return unsafe { self.pass_from_avx512(from_t, dual) };
+        }
+        self.pass_from_body(from_t, dual)
+    }
+
+    /// [`Self::pass_from`] compiled for AVX-512F: the per-step loops inlined into it (setting up
+    /// `Q`, the `dU × dU` factorisations, the policy writes, the value update and its checks)
+    /// vectorise 8 lanes wide instead of SSE2's 2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn pass_from_avx512(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
+        self.pass_from_body(from_t, dual)
+    }
+
+    #[inline(always)]
+    fn pass_from_body(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
         let t_len = self.problem.horizon();
         if matches!(dual, Dual::Trajectory { .. }) {
             self.ensure_pkl();
@@ -482,12 +487,13 @@ impl<'a> KlLqrSolver<'a> {
 
     /// After [`q_function`](Self::q_function) at `t`: the policy step and the value update
     /// (`V_t`, `v_t`), checking the value for overflow.
+    #[inline(always)]
     pub(crate) fn finish_step(&mut self, t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
         if self.policy_step(t, dual).is_err() {
             return Ok(Err(NotPd { t }));
         }
         self.value_update(t, dual);
-        if !(all_finite_slice(&self.ws.V) && all_finite_slice(&self.ws.v)) {
+        if !(lingauss::linalg::all_finite(&self.ws.V) && lingauss::linalg::all_finite(&self.ws.v)) {
             return Err(KlLqrError::NonFinite {
                 what: "value function V, v",
                 t,
@@ -508,6 +514,7 @@ impl<'a> KlLqrSolver<'a> {
 
     /// `Q_t`, `q_t` into `self.ws.Q` (lower triangle only), `self.ws.q` from the value buffers
     /// (`V_{t+1}`, `v_{t+1}`).
+    #[inline(always)]
     pub(crate) fn q_function(&mut self, t: usize, dual: Dual<'_>) {
         let (t_len, dx) = (self.problem.horizon(), self.problem.dx());
         let n = self.ws.q.len();
@@ -593,6 +600,7 @@ impl<'a> KlLqrSolver<'a> {
 
     /// The policy at step `t` from `self.ws.Q`, `self.ws.q` (module docs); writes step `t` of
     /// `self.policy`. Fails when `M_t` or `Σ_t` has no Cholesky factor.
+    #[inline(always)]
     pub(crate) fn policy_step(&mut self, t: usize, dual: Dual<'_>) -> core::result::Result<(), ()> {
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let (n, m) = (dx + du, dx + 1);
@@ -650,7 +658,7 @@ impl<'a> KlLqrSolver<'a> {
         precision.copy_from(view(&self.ws.m_buf, du, du));
         chol_lower_packed(&mut self.ws.m_buf, du).map_err(|_| ())?;
         solve_chol_lower_rows(&self.ws.m_buf, du, &mut self.ws.rhs_buf, m);
-        if !all_finite_slice(&self.ws.rhs_buf) {
+        if !lingauss::linalg::all_finite(&self.ws.rhs_buf) {
             return Err(());
         }
         let sol = MatRef::from_row_major_slice(&self.ws.rhs_buf, du, m);
@@ -665,6 +673,7 @@ impl<'a> KlLqrSolver<'a> {
 
     /// `V_t`, `v_t` into the value buffers from `self.ws.Q`, `self.ws.q` and step `t` of the policy;
     /// `V_t` is built on its lower triangle and mirrored (exactly symmetric).
+    #[inline(always)]
     fn value_update(&mut self, t: usize, dual: Dual<'_>) {
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let n = dx + du;

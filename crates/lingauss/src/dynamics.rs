@@ -8,6 +8,7 @@ use crate::error::{LinGaussError, Result};
 use crate::linalg::{
     check_finite, check_finite_col, check_len, check_psd, check_shape, check_symmetric,
     col_from_slice, col_to_vec, cols_from_nested, mat_from_rows, mat_to_rows, mats_from_nested,
+    mirror_lower,
 };
 
 /// Fitted (or true) linear-Gaussian dynamics over `T` steps, time-major:
@@ -153,9 +154,42 @@ impl DynamicsBuilder {
     /// finite and symmetric; definiteness is not checked, see
     /// [`LinGaussDynamics::new_psd_unchecked`]). A rejected step is not appended.
     pub fn push(&mut self, Fm: Mat<f64>, fv: Col<f64>, dyn_covar: Mat<f64>) -> Result<()> {
+        self.push_checked(Fm, fv, dyn_covar, true)
+    }
+
+    /// As [`push`](Self::push), with `dyn_covar` given by its lower triangle: its strict upper
+    /// triangle is overwritten by the mirror image, so the stored covariance is exactly
+    /// symmetric by construction and needs no symmetry test (for fitters that compute
+    /// covariances on their lower triangle). A rejected step is not appended.
+    pub fn push_lower(
+        &mut self,
+        Fm: Mat<f64>,
+        fv: Col<f64>,
+        mut dyn_covar: Mat<f64>,
+    ) -> Result<()> {
+        let dx = self.dx;
+        if (dyn_covar.nrows(), dyn_covar.ncols()) != (dx, dx) {
+            let what = format!("dynamics.dyn_covar[{}]", self.len());
+            return check_shape(&what, dyn_covar.as_ref(), dx, dx);
+        }
+        mirror_lower(dyn_covar.as_mut());
+        self.push_checked(Fm, fv, dyn_covar, false)
+    }
+
+    /// Validates the step (the symmetry test only with `test_symmetry`) and appends it.
+    fn push_checked(
+        &mut self,
+        Fm: Mat<f64>,
+        fv: Col<f64>,
+        dyn_covar: Mat<f64>,
+        test_symmetry: bool,
+    ) -> Result<()> {
         // The names are formatted only when a check fails.
-        if self.check_step(None, &Fm, &fv, &dyn_covar).is_err() {
-            self.check_step(Some(self.len()), &Fm, &fv, &dyn_covar)?;
+        if self
+            .check_step(None, &Fm, &fv, &dyn_covar, test_symmetry)
+            .is_err()
+        {
+            self.check_step(Some(self.len()), &Fm, &fv, &dyn_covar, test_symmetry)?;
         }
         self.Fm.push(Fm);
         self.fv.push(fv);
@@ -169,6 +203,7 @@ impl DynamicsBuilder {
         Fm: &Mat<f64>,
         fv: &Col<f64>,
         dyn_covar: &Mat<f64>,
+        test_symmetry: bool,
     ) -> Result<()> {
         let name = |field: &str| t.map_or_else(String::new, |t| format!("dynamics.{field}[{t}]"));
         let dx = self.dx;
@@ -181,7 +216,10 @@ impl DynamicsBuilder {
         let w = name("dyn_covar");
         check_shape(&w, dyn_covar.as_ref(), dx, dx)?;
         check_finite(&w, dyn_covar.as_ref())?;
-        check_symmetric(&w, dyn_covar.as_ref())
+        if test_symmetry {
+            check_symmetric(&w, dyn_covar.as_ref())?;
+        }
+        Ok(())
     }
 
     /// The dynamics of the pushed steps (at least one) with the initial state `x0mu` (`dX`) and

@@ -37,34 +37,40 @@ pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
 }
 
 /// Whether every entry of `v` is finite: a branch-free scan (vectorised; 8 lanes wide on CPUs
-/// with AVX-512F). `x·0` is ±0 for finite `x` and NaN otherwise, so the OR of these products'
-/// bits has its exponent bits set iff some entry is not finite.
+/// with AVX-512F).
 pub fn all_finite(v: &[f64]) -> bool {
+    all_finite_columns(std::iter::once(v))
+}
+
+/// Whether every entry of every slice is finite, choosing the instruction set once for all.
+/// `x·0` is ±0 for finite `x` and NaN otherwise, so the OR of these products' bits has its
+/// exponent bits set iff some entry is not finite.
+fn all_finite_columns<'a>(columns: impl Iterator<Item = &'a [f64]>) -> bool {
     #[inline(always)]
-    fn scan(v: &[f64]) -> bool {
+    fn scan<'a>(mut columns: impl Iterator<Item = &'a [f64]>) -> bool {
         const EXP: u64 = 0x7ff0_0000_0000_0000;
-        v.iter().fold(0_u64, |acc, x| acc | (x * 0.0).to_bits()) & EXP == 0
+        columns.all(|v| v.iter().fold(0_u64, |acc, x| acc | (x * 0.0).to_bits()) & EXP == 0)
     }
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    fn scan_avx512(v: &[f64]) -> bool {
-        scan(v)
+    fn scan_avx512<'a>(columns: impl Iterator<Item = &'a [f64]>) -> bool {
+        scan(columns)
     }
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx512f") {
         // SAFETY: `scan_avx512` requires only AVX-512F, which the CPU was just checked to have.
-        return unsafe { scan_avx512(v) };
+        return unsafe { scan_avx512(columns) };
     }
-    scan(v)
+    scan(columns)
 }
 
 /// Checks that every entry of `a` is finite.
 pub fn check_finite(what: &str, a: MatRef<'_, f64>) -> Result<()> {
-    // Fast path: a scan of each contiguous column; the entry is located only when one fails.
-    let all_finite = (0..a.ncols()).all(|j| match a.col(j).try_as_col_major() {
-        Some(col) => all_finite(col.as_slice()),
+    // Fast path: a scan of the contiguous columns; the entry is located only when one fails.
+    let all_finite = match a.try_as_col_major() {
+        Some(c) => all_finite_columns((0..a.ncols()).map(|j| c.col(j).as_slice())),
         None => false,
-    });
+    };
     if all_finite {
         return Ok(());
     }
@@ -94,12 +100,17 @@ pub fn check_finite_col(what: &str, a: ColRef<'_, f64>) -> Result<()> {
 /// asymmetric off-diagonal pair).
 pub fn check_symmetric(what: &str, a: MatRef<'_, f64>) -> Result<()> {
     check_shape(what, a, a.nrows(), a.nrows())?;
-    // Fast path: exact symmetry (what symmetric products and mirrored triangles give), compared
-    // through column slices; NaN compares unequal and goes to the measured test below.
+    // Fast path: bit-identical mirror entries (what symmetric products and mirrored triangles
+    // give), compared branch-free column against row; anything else (NaN, −0 against 0, genuine
+    // round-off) goes to the measured test below.
     if let Some(c) = a.try_as_col_major() {
         let exact = (1..a.ncols()).all(|j| {
             let upper = &c.col(j).as_slice()[..j];
-            upper.iter().zip(a.row(j).iter()).all(|(u, l)| u == l)
+            let diff = upper
+                .iter()
+                .zip(a.row(j).iter())
+                .fold(0_u64, |acc, (u, l)| acc | (u.to_bits() ^ l.to_bits()));
+            diff == 0
         });
         if exact {
             return Ok(());

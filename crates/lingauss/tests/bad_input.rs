@@ -335,3 +335,50 @@ fn dynamics_builder_rejects_a_bad_step_and_keeps_the_rest() {
         .unwrap_err();
     assert!(what_of(&e).contains("at least one time step"), "{e}");
 }
+
+/// `push_lower` takes the lower triangle only: garbage above the diagonal is replaced by the
+/// mirror image; a non-finite entry in the lower triangle is still rejected with its step named.
+#[test]
+fn dynamics_builder_push_lower_mirrors_the_lower_triangle() {
+    let (dx, du) = (3, 1);
+    let lower = |bad_lower: bool| {
+        let mut s = Mat::<f64>::from_fn(dx, dx, |i, j| {
+            if i >= j {
+                1.0 + (i * dx + j) as f64
+            } else {
+                f64::NAN
+            }
+        });
+        if bad_lower {
+            s[(2, 0)] = f64::INFINITY;
+        }
+        s
+    };
+    let mut b = DynamicsBuilder::new(dx, du, 2);
+    b.push_lower(Mat::zeros(dx, dx + du), Col::zeros(dx), lower(false))
+        .unwrap();
+    let e = b
+        .push_lower(Mat::zeros(dx, dx + du), Col::zeros(dx), lower(true))
+        .unwrap_err();
+    assert!(what_of(&e).contains("dynamics.dyn_covar[1]"), "{e}");
+    let e = b
+        .push_lower(
+            Mat::zeros(dx, dx + du),
+            Col::zeros(dx),
+            Mat::zeros(dx, dx + 1),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(&e, LinGaussError::Shape { what, .. } if what == "dynamics.dyn_covar[1]"),
+        "{e}"
+    );
+    let d = b
+        .finish_psd_unchecked(Col::zeros(dx), Mat::identity(dx, dx))
+        .unwrap();
+    let s = d.dyn_covar(0);
+    for i in 0..dx {
+        for j in 0..dx {
+            assert_eq!(s[(i, j)], 1.0 + (i.max(j) * dx + i.min(j)) as f64);
+        }
+    }
+}
