@@ -436,44 +436,18 @@ impl StepWorkspace {
         t: usize,
         out: &mut DynamicsBuilder,
     ) -> Result<()> {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: `fit_into_avx512` requires only AVX-512F, which the CPU was just checked to
-            // have.
-            return unsafe { self.fit_into_avx512(samples, prior, params, t, out) };
-        }
-        self.fit_into_body(samples, prior, params, t, out)
-    }
-
-    /// [`Self::fit_into`] compiled for AVX-512F: the loops inlined into it (loading and centring,
-    /// the sample form's solve, the offset, the small Cholesky) vectorise 8 lanes wide instead of
-    /// SSE2's 2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn fit_into_avx512(
-        &mut self,
-        samples: &TrajectorySamples,
-        prior: Option<&NiwPrior>,
-        params: &FitParams,
-        t: usize,
-        out: &mut DynamicsBuilder,
-    ) -> Result<()> {
-        self.fit_into_body(samples, prior, params, t, out)
-    }
-
-    #[inline(always)]
-    fn fit_into_body(
-        &mut self,
-        samples: &TrajectorySamples,
-        prior: Option<&NiwPrior>,
-        params: &FitParams,
-        t: usize,
-        out: &mut DynamicsBuilder,
-    ) -> Result<()> {
-        let (dx, dxu) = (self.dx, self.dx + self.du);
-        let (mut Fm, mut fv, mut S) = (Mat::zeros(dx, dxu), Col::zeros(dx), Mat::zeros(dx, dx));
-        self.fit(samples, prior, params, t, Fm.as_mut(), &mut fv, S.as_mut())?;
-        Ok(out.push_lower(Fm, fv, S)?)
+        // The loops inlined here (loading and centring, the sample form's solve, the offset,
+        // the small Cholesky) run 8 lanes wide where the CPU allows.
+        lingauss::linalg::with_avx512(
+            #[inline(always)]
+            || {
+                let (dx, dxu) = (self.dx, self.dx + self.du);
+                let (mut Fm, mut fv, mut S) =
+                    (Mat::zeros(dx, dxu), Col::zeros(dx), Mat::zeros(dx, dx));
+                self.fit(samples, prior, params, t, Fm.as_mut(), &mut fv, S.as_mut())?;
+                Ok(out.push_lower(Fm, fv, S)?)
+            },
+        )
     }
 }
 

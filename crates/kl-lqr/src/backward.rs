@@ -449,22 +449,13 @@ impl<'a> KlLqrSolver<'a> {
     /// step leaves them untouched). The outer `Result` is a hard error, the inner one a
     /// non-PD step to retry.
     pub(crate) fn pass_from(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: `pass_from_avx512` requires only AVX-512F, which the CPU was just checked
-            // to have.
-            return unsafe { self.pass_from_avx512(from_t, dual) };
-        }
-        self.pass_from_body(from_t, dual)
-    }
-
-    /// [`Self::pass_from`] compiled for AVX-512F: the per-step loops inlined into it (setting up
-    /// `Q`, the `dU × dU` factorisations, the policy writes, the value update and its checks)
-    /// vectorise 8 lanes wide instead of SSE2's 2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn pass_from_avx512(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
-        self.pass_from_body(from_t, dual)
+        // The per-step loops inlined into the body (setting up `Q`, the `dU × dU`
+        // factorisations, the policy writes, the value update and its checks) run 8 lanes wide
+        // where the CPU allows.
+        lingauss::linalg::with_avx512(
+            #[inline(always)]
+            || self.pass_from_body(from_t, dual),
+        )
     }
 
     #[inline(always)]

@@ -36,6 +36,27 @@ pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
     Ok(())
 }
 
+/// Runs `f` inside a function compiled with AVX-512F enabled when the CPU has it (checked at
+/// run time), so that the loops inlined into `f` vectorise 8 lanes wide instead of the baseline
+/// SSE2's 2; elsewhere runs `f` as it is. For per-step bodies of small loops over `dX`-sized
+/// slices. Mark the closure `#[inline(always)]`, and the functions it calls likewise, so that
+/// they are compiled into the wide version rather than called from it.
+#[inline(always)]
+pub fn with_avx512<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        fn wide<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: `wide` requires only AVX-512F, which the CPU was just checked to have.
+            return unsafe { wide(f) };
+        }
+    }
+    f()
+}
+
 /// Whether every entry of `v` is finite: a branch-free scan (vectorised; 8 lanes wide on CPUs
 /// with AVX-512F).
 pub fn all_finite(v: &[f64]) -> bool {
@@ -45,23 +66,12 @@ pub fn all_finite(v: &[f64]) -> bool {
 /// Whether every entry of every slice is finite, choosing the instruction set once for all.
 /// `x·0` is ±0 for finite `x` and NaN otherwise, so the OR of these products' bits has its
 /// exponent bits set iff some entry is not finite.
-fn all_finite_columns<'a>(columns: impl Iterator<Item = &'a [f64]>) -> bool {
-    #[inline(always)]
-    fn scan<'a>(mut columns: impl Iterator<Item = &'a [f64]>) -> bool {
-        const EXP: u64 = 0x7ff0_0000_0000_0000;
-        columns.all(|v| v.iter().fold(0_u64, |acc, x| acc | (x * 0.0).to_bits()) & EXP == 0)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn scan_avx512<'a>(columns: impl Iterator<Item = &'a [f64]>) -> bool {
-        scan(columns)
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx512f") {
-        // SAFETY: `scan_avx512` requires only AVX-512F, which the CPU was just checked to have.
-        return unsafe { scan_avx512(columns) };
-    }
-    scan(columns)
+fn all_finite_columns<'a>(mut columns: impl Iterator<Item = &'a [f64]>) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    with_avx512(
+        #[inline(always)]
+        || columns.all(|v| v.iter().fold(0_u64, |acc, x| acc | (x * 0.0).to_bits()) & EXP == 0),
+    )
 }
 
 /// Checks that every entry of `a` is finite.
