@@ -24,7 +24,10 @@
 //!   [`Regularization::RankOne`]) or `reg·I` ([`Regularization::Diagonal`]);
 //!   `Fm = (Σ_yy⁻¹ Σ_yx')ᵀ`, `fv = μ̂_x' − Fm μ̂_y`, `dyn_covar = Σ_x'x' − Fm Σ_yy Fmᵀ`.
 //!   `N = 1` is an error; with `N ≤ dX+dU` the rank-one regulariser leaves `Σ_yy` singular,
-//!   reported as [`DynFitError::Singular`].
+//!   reported as [`DynFitError::Singular`]. With `reg·I` (`reg = λ > 0`) and `N ≤ dX+dU` the
+//!   same fit is computed in its **sample form** ([`RegressionForm::Auto`]): with the centred
+//!   data rows `X_c`, `Y_c` and `G = X_cX_cᵀ + NλI = L Lᵀ` (`N × N`), `Z = L⁻¹X_c`,
+//!   `W = L⁻¹Y_c`, `Fm = WᵀZ` and `dyn_covar = λ WᵀW` (push-through identity; `regress` module).
 //! * **NIW posterior** (§2.2 "Posterior", [`fit_posterior`]): as above with
 //!   `Σ = (N Ŝ + Φ + (N m/(N+m)) (μ̂−μ0)(μ̂−μ0)ᵀ)/(N + n0)`; the mean stays `μ̂`.
 //! * **Initial state** (§2.2, [`initial_state`]): `x0mu = mean X[:,0]`,
@@ -47,9 +50,13 @@
 //!   [`eval_samples`](DynamicsPriorGmm::eval_samples) / [`initial_state`](DynamicsPriorGmm::initial_state).
 //! * Parameters: [`FitParams`], [`GmmPriorParams`], [`EmParams`] (reference defaults).
 //!
-//! All kernels are sequential faer (`Par::Seq`) with workspaces made once per call; the GMM's
-//! E-step whitens with explicit inverse Cholesky factors (triangular products, see `gmm`), and
-//! the upper vector-register state is cleared after faer kernels before our own scalar loops.
+//! All kernels are sequential with workspaces made once per call: faer (`Par::Seq`) for the
+//! covariance form and the GMM, whose E-step whitens with explicit inverse Cholesky factors
+//! (triangular products, see `gmm`), with the upper vector-register state cleared after faer
+//! kernels before our own scalar loops; the sample form runs on `lingauss::gemm` and
+//! `lingauss::small`, its per-step body compiled for AVX-512F where the CPU has it
+//! (`lingauss::linalg::with_avx512`). Each step's output is validated as it is produced
+//! ([`lingauss::DynamicsBuilder`]).
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 
