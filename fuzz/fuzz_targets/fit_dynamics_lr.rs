@@ -1,8 +1,12 @@
-//! Arbitrary small problems → plain regression and the NIW posterior (`dynfit::fit_lr`,
-//! `fit_posterior`, `initial_state`): typed errors are fine, a panic or a non-finite fit is a bug.
+//! Arbitrary small problems → plain regression in both forms and the NIW posterior
+//! (`dynfit::fit_lr`, `fit_posterior`, `initial_state`): typed errors are fine, a panic or a
+//! non-finite fit is a bug.
 #![no_main]
 
-use dynfit::{fit_lr, fit_posterior, initial_state, FitParams, NiwPrior, Regularization, X0Prior};
+use dynfit::{
+    fit_lr, fit_posterior, initial_state, FitParams, NiwPrior, RegressionForm, Regularization,
+    X0Prior,
+};
 use libfuzzer_sys::fuzz_target;
 use pilqr_fuzz::{check_dynamics, ByteReader};
 
@@ -15,6 +19,13 @@ fuzz_target!(|data: &[u8]| {
             Regularization::RankOne
         } else {
             Regularization::Diagonal
+        },
+        // The sample form whenever it applies (diagonal regulariser, N ≤ dX+dU), or always the
+        // covariance form.
+        form: if flags & 4 == 0 {
+            RegressionForm::Auto
+        } else {
+            RegressionForm::Covariance
         },
         initial_state_var: 1e-6,
         x0_prior: if flags & 2 == 0 {
