@@ -317,3 +317,39 @@ fn regression_gmm_state_with_an_empty_cluster_stays_finite() {
     let back: Gmm = serde_json::from_str(&text).unwrap();
     assert_eq!(serde_json::to_string(&back).unwrap(), text);
 }
+
+/// Data so large that the Gram matrix of the sample form overflows gives a typed error naming
+/// the step, in both forms, never a non-finite fit.
+#[test]
+fn overflowing_data_in_the_sample_form_is_a_typed_error() {
+    let (sys, _) = small();
+    let s = sys.rollout(&mut rng(5), 4, 0.05); // N = 4 ≤ dX + dU = 5: the sample form
+    let huge = lingauss::TrajectorySamples::new(
+        (0..s.len())
+            .map(|i| s.x(i).to_owned() * faer::Scale(1e160))
+            .collect(),
+        (0..s.len())
+            .map(|i| s.u(i).to_owned() * faer::Scale(1e160))
+            .collect(),
+        None,
+        None,
+    )
+    .unwrap();
+    for form in [
+        dynfit::RegressionForm::Auto,
+        dynfit::RegressionForm::Covariance,
+    ] {
+        let params = FitParams {
+            regularization_kind: Regularization::Diagonal,
+            form,
+            ..FitParams::default()
+        };
+        let e = fit_lr(&huge, &params).unwrap_err();
+        match &e {
+            DynFitError::NotPositiveDefinite { what, .. } | DynFitError::Singular { what, .. } => {
+                assert!(what.contains("t = 0"), "{form:?}: {e}")
+            }
+            other => panic!("{form:?}: unexpected {other}"),
+        }
+    }
+}
