@@ -2,7 +2,10 @@
 //! symmetry, positive-definiteness), the upper Cholesky factor the reference uses,
 //! symmetrisation, and conversion between faer matrices and the nested-list JSON form.
 //!
-//! These allocate and are meant for constructors and I/O, not for per-time-step hot loops.
+//! The conversions, `chol_upper` and the definiteness checks allocate and are meant for
+//! constructors and I/O. The rest does not allocate and also serves the per-time-step loops:
+//! [`matmul`], [`mirror_lower`], [`frobenius_dot`], [`all_finite`] and [`with_avx512`], which
+//! compiles a per-step body for AVX-512F where the CPU has it.
 
 use faer::linalg::solvers::DenseSolveCore;
 use faer::{Col, ColRef, Mat, MatMut, MatRef, Side};
