@@ -39,7 +39,7 @@ use lingauss::linalg::{clear_upper_simd_state, mirror_lower};
 use crate::util::{check_pivots, check_psd_scaled, chol_buffer, chol_in_place};
 
 /// Preallocated scratch of the per-step kernel for `N` samples, state `dX`, action `dU`.
-/// Made once per fit; the per-step loop does not allocate.
+/// Made once per fit; per step only the step's output matrices are allocated.
 pub(crate) struct StepWorkspace {
     n: usize,
     dx: usize,
@@ -260,6 +260,30 @@ impl StepWorkspace {
             }
         }
     }
+
+    /// Fits step `t` as [`Self::fit`] does into freshly allocated matrices and appends them to
+    /// `out`, which mirrors `dyn_covar` and validates the step while it is in cache.
+    pub(crate) fn fit_into(
+        &mut self,
+        samples: &TrajectorySamples,
+        prior: Option<&NiwPrior>,
+        params: &FitParams,
+        t: usize,
+        out: &mut DynamicsBuilder,
+    ) -> Result<()> {
+        // The loops inlined here (loading and centring, the sample form's solve, the offset,
+        // the small Cholesky) run 8 lanes wide where the CPU allows.
+        lingauss::linalg::with_avx512(
+            #[inline(always)]
+            || {
+                let (dx, dxu) = (self.dx, self.dx + self.du);
+                let (mut Fm, mut fv, mut S) =
+                    (Mat::zeros(dx, dxu), Col::zeros(dx), Mat::zeros(dx, dx));
+                self.fit(samples, prior, params, t, Fm.as_mut(), &mut fv, S.as_mut())?;
+                Ok(out.push_lower(Fm, fv, S)?)
+            },
+        )
+    }
 }
 
 impl GramWorkspace {
@@ -423,32 +447,6 @@ pub(crate) fn check_samples(samples: &TrajectorySamples) -> Result<()> {
         });
     }
     Ok(())
-}
-
-impl StepWorkspace {
-    /// Fits step `t` as [`Self::fit`] does into freshly allocated matrices and appends them to
-    /// `out`, which mirrors `dyn_covar` and validates the step while it is in cache.
-    pub(crate) fn fit_into(
-        &mut self,
-        samples: &TrajectorySamples,
-        prior: Option<&NiwPrior>,
-        params: &FitParams,
-        t: usize,
-        out: &mut DynamicsBuilder,
-    ) -> Result<()> {
-        // The loops inlined here (loading and centring, the sample form's solve, the offset,
-        // the small Cholesky) run 8 lanes wide where the CPU allows.
-        lingauss::linalg::with_avx512(
-            #[inline(always)]
-            || {
-                let (dx, dxu) = (self.dx, self.dx + self.du);
-                let (mut Fm, mut fv, mut S) =
-                    (Mat::zeros(dx, dxu), Col::zeros(dx), Mat::zeros(dx, dx));
-                self.fit(samples, prior, params, t, Fm.as_mut(), &mut fv, S.as_mut())?;
-                Ok(out.push_lower(Fm, fv, S)?)
-            },
-        )
-    }
 }
 
 /// Completes fitted steps `0 … T−2` with the zero slice `t = T−1` (the reference's convention)

@@ -744,15 +744,11 @@ impl<'a> KlLqrSolver<'a> {
 
 /// Smallest eigenvalue of a small symmetric matrix (NaN if it has non-finite entries).
 fn smallest_eigenvalue(m: MatRef<'_, f64>) -> f64 {
-    if !all_finite(m) {
+    if !lingauss::linalg::all_finite_mat(m) {
         return f64::NAN;
     }
     m.self_adjoint_eigenvalues(faer::Side::Lower)
         .ok()
         .and_then(|e| e.first().copied())
         .unwrap_or(f64::NAN)
-}
-
-pub(crate) fn all_finite(m: MatRef<'_, f64>) -> bool {
-    m.col_iter().all(|c| c.iter().all(|x| x.is_finite()))
 }

@@ -58,10 +58,7 @@ impl LinGaussDynamics {
         x0sigma: Mat<f64>,
     ) -> Result<Self> {
         let Some(first) = Fm.first() else {
-            return Err(LinGaussError::Invalid {
-                what: "dynamics.Fm".to_owned(),
-                reason: "dynamics need at least one time step".to_owned(),
-            });
+            return Err(no_steps());
         };
         let t_len = Fm.len();
         let (dx, dxu) = (first.nrows(), first.ncols());
@@ -231,10 +228,7 @@ impl DynamicsBuilder {
         x0sigma: Mat<f64>,
     ) -> Result<LinGaussDynamics> {
         if self.is_empty() {
-            return Err(LinGaussError::Invalid {
-                what: "dynamics.Fm".to_owned(),
-                reason: "dynamics need at least one time step".to_owned(),
-            });
+            return Err(no_steps());
         }
         let dx = self.dx;
         check_len("dynamics.x0mu", x0mu.nrows(), dx)?;
@@ -249,6 +243,14 @@ impl DynamicsBuilder {
             x0mu,
             x0sigma,
         })
+    }
+}
+
+/// The error for dynamics without a time step.
+fn no_steps() -> LinGaussError {
+    LinGaussError::Invalid {
+        what: "dynamics.Fm".to_owned(),
+        reason: "dynamics need at least one time step".to_owned(),
     }
 }
 

@@ -4,7 +4,8 @@
 //!
 //! The conversions, `chol_upper` and the definiteness checks allocate and are meant for
 //! constructors and I/O. The rest does not allocate and also serves the per-time-step loops:
-//! [`matmul`], [`mirror_lower`], [`frobenius_dot`], [`all_finite`] and [`with_avx512`], which
+//! [`matmul`], [`mirror_lower`], [`frobenius_dot`], [`all_finite`], [`all_finite_mat`] and
+//! [`with_avx512`], which
 //! compiles a per-step body for AVX-512F where the CPU has it.
 
 use faer::linalg::solvers::DenseSolveCore;
@@ -77,14 +78,19 @@ fn all_finite_columns<'a>(mut columns: impl Iterator<Item = &'a [f64]>) -> bool 
     )
 }
 
+/// Whether every entry of the matrix `a` is finite: the scan of [`all_finite`] over its columns
+/// when they are contiguous, an entry-wise test otherwise.
+pub fn all_finite_mat(a: MatRef<'_, f64>) -> bool {
+    match a.try_as_col_major() {
+        Some(c) => all_finite_columns((0..a.ncols()).map(|j| c.col(j).as_slice())),
+        None => a.col_iter().all(|c| c.iter().all(|v| v.is_finite())),
+    }
+}
+
 /// Checks that every entry of `a` is finite.
 pub fn check_finite(what: &str, a: MatRef<'_, f64>) -> Result<()> {
-    // Fast path: a scan of the contiguous columns; the entry is located only when one fails.
-    let all_finite = match a.try_as_col_major() {
-        Some(c) => all_finite_columns((0..a.ncols()).map(|j| c.col(j).as_slice())),
-        None => false,
-    };
-    if all_finite {
+    // Fast path: one scan; the entry is located only when it fails.
+    if all_finite_mat(a) {
         return Ok(());
     }
     for j in 0..a.ncols() {
@@ -240,7 +246,7 @@ pub fn chol_upper(what: &str, a: MatRef<'_, f64>) -> Result<Mat<f64>> {
 /// A derived matrix (factor, inverse) that overflowed or underflowed into a non-finite value:
 /// the input is numerically singular even though its Cholesky pivots were positive.
 fn check_finite_result(what: &str, derived: &str, a: MatRef<'_, f64>) -> Result<()> {
-    if a.col_iter().all(|c| c.iter().all(|v| v.is_finite())) {
+    if all_finite_mat(a) {
         return Ok(());
     }
     Err(LinGaussError::Invalid {

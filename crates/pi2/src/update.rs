@@ -297,7 +297,7 @@ fn refit_step(
                     }
                 }
             }
-            if !(K.col_iter().all(|c| c.iter().all(|v| v.is_finite()))) {
+            if !lingauss::linalg::all_finite_mat(K.as_ref()) {
                 return Err(Pi2Error::SingularRefit { t });
             }
             Ok((K, k, c))
