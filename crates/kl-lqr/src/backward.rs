@@ -18,8 +18,9 @@
 //!   `V = Q_xx + KᵀQ_uuK + Q_xuK + KᵀQ_ux`, `v = q_x + Kᵀq_u + KᵀQ_uu k + Q_xu k`.
 //!
 //! In both, the new policy is `N(Kx + k, M⁻¹)`: `inv_pol_covar = M`, `pol_covar = M⁻¹` and its
-//! upper Cholesky factor, as the reference stores them. `Q` and `V` are kept exactly symmetric
-//! (built on their lower triangles), where the reference symmetrises them after each step.
+//! upper Cholesky factor, as the reference stores them. `Q` and `V` are exactly symmetric: each is
+//! built and read on its lower triangle only (`Fmᵀ V` reads `V` as a symmetric operand,
+//! [`gemm::matmul_symmetric_rhs`]), where the reference symmetrises them after each step.
 //!
 //! A step whose `M` is not positive definite makes the pass fail at that step; the searches
 //! react by raising η there ([`PdRetryParams`]).
@@ -185,7 +186,9 @@ pub struct KlLqrWorkspace {
     /// `Fm_tᵀ V Fm_t`, whose kernel reads its left factor by contiguous columns).
     fm_t: Vec<f64>,
     // Pass scratch.
-    /// `V_{t+1}` then `V_t` (`dX × dX`, exactly symmetric).
+    /// `V_{t+1}` then `V_t` (`dX × dX`, symmetric, kept on its lower triangle). The entries
+    /// above the diagonal stay 0 (every write is to the lower triangle), so a scan of the whole
+    /// buffer checks the value for overflow.
     V: Vec<f64>,
     /// `v_{t+1}` then `v_t` (`dX`).
     v: Vec<f64>,
@@ -561,10 +564,11 @@ impl<'a> KlLqrSolver<'a> {
             let fv = self.problem.dynamics.fv(t);
             let FmT = view(&self.ws.fm_t[t * n * dx..(t + 1) * n * dx], n, dx);
             let V = view(&self.ws.V, dx, dx);
-            // Fmᵀ V (n × dX), then the lower triangle of (Fmᵀ V) Fm: both products have
+            // Fmᵀ V (n × dX, V read by its lower triangle), then the lower triangle of
+            // (Fmᵀ V) Fm: both products have
             // n = dX+dU rows, the kernel's fast dimension, and read Fm only through its stored
             // transpose (one copy of the dynamics streamed per pass).
-            gemm::matmul(
+            gemm::matmul_symmetric_rhs(
                 self.ws.FmtV.as_mut(),
                 Accum::Replace,
                 FmT,
@@ -663,7 +667,7 @@ impl<'a> KlLqrSolver<'a> {
     }
 
     /// `V_t`, `v_t` into the value buffers from `self.ws.Q`, `self.ws.q` and step `t` of the policy;
-    /// `V_t` is built on its lower triangle and mirrored (exactly symmetric).
+    /// `V_t` is built on its lower triangle, which is all that the next step reads.
     #[inline(always)]
     fn value_update(&mut self, t: usize, dual: Dual<'_>) {
         let (dx, du) = (self.problem.dx(), self.problem.du());
@@ -709,7 +713,6 @@ impl<'a> KlLqrSolver<'a> {
         // Trajectory level: V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
         gemm::matmul(V, Accum::Add, Qxu, K, 1.0, Part::Lower);
         gemm::matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, Part::Full);
-        lingauss::linalg::mirror_lower(view_mut(&mut self.ws.V, dx, dx));
     }
 
     /// The error for a step whose `M_t` stays indefinite at the η of `dual`.

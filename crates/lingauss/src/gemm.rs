@@ -30,24 +30,62 @@ pub const KERNEL_MAX_LHS: usize = 8192;
 pub enum Part {
     /// Every entry.
     Full,
-    /// The lower triangle `i ≥ j` (square `C`). Entries above the diagonal are left unspecified:
-    /// callers of a symmetric result mirror the lower triangle afterwards.
+    /// The lower triangle `i ≥ j` (square `C`); entries above the diagonal are neither read nor
+    /// written.
     Lower,
 }
 
 /// `dst ← dst + α·lhs·rhs` ([`Accum::Add`]) or `dst ← α·lhs·rhs` ([`Accum::Replace`]), on the
-/// entries `part` names (the others may be overwritten, see [`Part::Lower`]).
+/// entries `part` names (the others are left untouched).
 ///
 /// Panics if the shapes do not chain (`dst` is `m × n`, `lhs` `m × k`, `rhs` `k × n`) or `part`
 /// is [`Part::Lower`] and `dst` is not square: shapes are fixed by the caller's workspace, not by
 /// input data.
 pub fn matmul(
+    dst: MatMut<'_, f64>,
+    accum: Accum,
+    lhs: MatRef<'_, f64>,
+    rhs: MatRef<'_, f64>,
+    alpha: f64,
+    part: Part,
+) {
+    product(dst, accum, lhs, rhs, alpha, part, false);
+}
+
+/// [`matmul`] with a symmetric `rhs` given by its lower triangle: `rhs_lower`'s entries above
+/// the diagonal are never read, so a matrix built on its lower triangle needs no mirroring
+/// first. The kernel reads entry `(p, j)` as `(max(p, j), min(p, j))`, keeping every sum in the
+/// same order, so its result is bit for bit that of [`matmul`] on the mirrored matrix; faer's
+/// path adds two triangular products and agrees to round-off.
+///
+/// Panics as [`matmul`] does, and if `rhs_lower` is not square.
+pub fn matmul_symmetric_rhs(
+    dst: MatMut<'_, f64>,
+    accum: Accum,
+    lhs: MatRef<'_, f64>,
+    rhs_lower: MatRef<'_, f64>,
+    alpha: f64,
+    part: Part,
+) {
+    assert!(
+        rhs_lower.nrows() == rhs_lower.ncols(),
+        "gemm::matmul_symmetric_rhs: rhs {}×{} is not square",
+        rhs_lower.nrows(),
+        rhs_lower.ncols()
+    );
+    product(dst, accum, lhs, rhs_lower, alpha, part, true);
+}
+
+/// The product behind [`matmul`] and [`matmul_symmetric_rhs`] (`rhs_symmetric`: read `rhs` by
+/// its lower triangle).
+fn product(
     mut dst: MatMut<'_, f64>,
     accum: Accum,
     lhs: MatRef<'_, f64>,
     rhs: MatRef<'_, f64>,
     alpha: f64,
     part: Part,
+    rhs_symmetric: bool,
 ) {
     let (m, n, k) = (dst.nrows(), dst.ncols(), lhs.ncols());
     assert!(
@@ -79,6 +117,7 @@ pub fn matmul(
             b: rhs.as_ptr(),
             rsb: rhs.row_stride(),
             csb: rhs.col_stride(),
+            b_symmetric: rhs_symmetric,
             c: dst.as_ptr_mut(),
             ldc: dst.col_stride(),
             alpha,
@@ -87,25 +126,57 @@ pub fn matmul(
         };
         // SAFETY: AVX-512F is available (checked above). The pointers and strides come from faer
         // views of the stated shapes, so every `a + i + p·lda` (i < m, p < k), `b + p·rsb +
-        // j·csb` (p < k, j < n) and `c + i + j·ldc` (i < m, j < n) is in bounds, with unit row
+        // j·csb` (p < k, j < n; with `b_symmetric` also the swapped `(j, p)`, in bounds since
+        // `rhs` is square) and `c + i + j·ldc` (i < m, j < n) is in bounds, with unit row
         // strides for `a` and `c` as checked; `dst` is a unique mutable view, so `c` aliases
         // neither `a` nor `b`.
         unsafe { avx512::gemm(&op) };
         return;
     }
-    match part {
-        Part::Full => faer::linalg::matmul::matmul(dst, accum, lhs, rhs, alpha, Par::Seq),
-        Part::Lower => triangular::matmul(
+    let dst_structure = match part {
+        Part::Full => BlockStructure::Rectangular,
+        Part::Lower => BlockStructure::TriangularLower,
+    };
+    let rect = BlockStructure::Rectangular;
+    if rhs_symmetric {
+        // lhs·tril(rhs) + lhs·(strict tril(rhs))ᵀ, each reading only the lower triangle.
+        let lower = BlockStructure::TriangularLower;
+        triangular::matmul(
             dst.as_mut(),
-            BlockStructure::TriangularLower,
+            dst_structure,
             accum,
             lhs,
-            BlockStructure::Rectangular,
+            rect,
             rhs,
-            BlockStructure::Rectangular,
+            lower,
             alpha,
             Par::Seq,
-        ),
+        );
+        let strict_upper = BlockStructure::StrictTriangularUpper;
+        let add = Accum::Add;
+        triangular::matmul(
+            dst,
+            dst_structure,
+            add,
+            lhs,
+            rect,
+            rhs.transpose(),
+            strict_upper,
+            alpha,
+            Par::Seq,
+        );
+    } else {
+        triangular::matmul(
+            dst,
+            dst_structure,
+            accum,
+            lhs,
+            rect,
+            rhs,
+            rect,
+            alpha,
+            Par::Seq,
+        );
     }
     clear_upper_simd_state();
 }
@@ -126,7 +197,9 @@ mod avx512 {
 
     /// `C (m×n, column stride ldc, unit row stride) ← [C +] α A B` with `A` `m×k` (column stride
     /// `lda`, unit row stride) and `B` `k×n` (strides `rsb`, `csb`); with `lower`, only the
-    /// blocks that meet the lower triangle are computed.
+    /// blocks that meet the lower triangle are computed and only its entries stored; with
+    /// `b_symmetric`, `B`'s entry
+    /// `(p, j)` is read at `(max(p, j), min(p, j))`.
     pub(super) struct Operands {
         pub(super) m: usize,
         pub(super) n: usize,
@@ -136,6 +209,8 @@ mod avx512 {
         pub(super) b: *const f64,
         pub(super) rsb: isize,
         pub(super) csb: isize,
+        /// `B` is symmetric and read by its lower triangle only (`k = n`).
+        pub(super) b_symmetric: bool,
         pub(super) c: *mut f64,
         pub(super) ldc: isize,
         pub(super) alpha: f64,
@@ -151,6 +226,23 @@ mod avx512 {
     /// (`C` against `A`, `B`) memory as [`Operands`] says.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn gemm(op: &Operands) {
+        // SAFETY: as this function's.
+        unsafe {
+            if op.b_symmetric {
+                sweep::<true>(op)
+            } else {
+                sweep::<false>(op)
+            }
+        }
+    }
+
+    /// [`gemm`] for `op.b_symmetric == SYM` (a separate body, so that the general product's
+    /// loops carry nothing of the symmetric reads).
+    ///
+    /// # Safety
+    /// As [`gemm`].
+    #[target_feature(enable = "avx512f")]
+    unsafe fn sweep<const SYM: bool>(op: &Operands) {
         let mut j0 = 0;
         while j0 < op.n {
             let rest = op.n - j0;
@@ -173,18 +265,18 @@ mod avx512 {
                 // `A` and its columns inside `B`; the caller guarantees the rest.
                 unsafe {
                     match (vectors, nr) {
-                        (3, 8) => block::<3, 8>(op, i0, j0, mask),
-                        (3, 4) => block::<3, 4>(op, i0, j0, mask),
-                        (3, 2) => block::<3, 2>(op, i0, j0, mask),
-                        (3, _) => block::<3, 1>(op, i0, j0, mask),
-                        (2, 8) => block::<2, 8>(op, i0, j0, mask),
-                        (2, 4) => block::<2, 4>(op, i0, j0, mask),
-                        (2, 2) => block::<2, 2>(op, i0, j0, mask),
-                        (2, _) => block::<2, 1>(op, i0, j0, mask),
-                        (_, 8) => block::<1, 8>(op, i0, j0, mask),
-                        (_, 4) => block::<1, 4>(op, i0, j0, mask),
-                        (_, 2) => block::<1, 2>(op, i0, j0, mask),
-                        (_, _) => block::<1, 1>(op, i0, j0, mask),
+                        (3, 8) => block::<3, 8, SYM>(op, i0, j0, mask),
+                        (3, 4) => block::<3, 4, SYM>(op, i0, j0, mask),
+                        (3, 2) => block::<3, 2, SYM>(op, i0, j0, mask),
+                        (3, _) => block::<3, 1, SYM>(op, i0, j0, mask),
+                        (2, 8) => block::<2, 8, SYM>(op, i0, j0, mask),
+                        (2, 4) => block::<2, 4, SYM>(op, i0, j0, mask),
+                        (2, 2) => block::<2, 2, SYM>(op, i0, j0, mask),
+                        (2, _) => block::<2, 1, SYM>(op, i0, j0, mask),
+                        (_, 8) => block::<1, 8, SYM>(op, i0, j0, mask),
+                        (_, 4) => block::<1, 4, SYM>(op, i0, j0, mask),
+                        (_, 2) => block::<1, 2, SYM>(op, i0, j0, mask),
+                        (_, _) => block::<1, 1, SYM>(op, i0, j0, mask),
                     }
                 }
                 i0 += mr;
@@ -200,21 +292,18 @@ mod avx512 {
     /// As [`gemm`], with the block inside `C`.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn block<const V: usize, const C: usize>(
+    unsafe fn block<const V: usize, const C: usize, const SYM: bool>(
         op: &Operands,
         i0: usize,
         j0: usize,
         mask: __mmask8,
     ) {
         let mut acc = [[_mm512_setzero_pd(); C]; V];
-        // SAFETY: all pointer arithmetic, loads and stores below stay in bounds: rows
-        // `i0 + 8v + lane` of unmasked lanes are `< m`, columns `j0 + j < n`, inner indices
-        // `p < k`; masked-out lanes are neither read nor written by the masked loads and stores.
-        unsafe {
-            let a0 = op.a.add(i0);
-            let b0 = op.b.offset(j0 as isize * op.csb);
-            for p in 0..op.k as isize {
-                let ap = a0.offset(p * op.lda);
+        // One inner index `p`: `A`'s column segment times the row of `B` whose `C` entries are
+        // `B_j` (`j < C`), accumulated into the block.
+        macro_rules! rank_one {
+            ($p:expr, $j:ident => $b:expr) => {{
+                let ap = op.a.add(i0).offset($p as isize * op.lda);
                 let mut a = [_mm512_setzero_pd(); V];
                 for (v, a) in a.iter_mut().enumerate() {
                     *a = if v + 1 == V {
@@ -223,20 +312,61 @@ mod avx512 {
                         _mm512_loadu_pd(ap.add(v * LANES))
                     };
                 }
-                let bp = b0.offset(p * op.rsb);
-                for j in 0..C {
-                    let b = _mm512_set1_pd(*bp.offset(j as isize * op.csb));
+                for $j in 0..C {
+                    let b = _mm512_set1_pd($b);
                     for v in 0..V {
-                        acc[v][j] = _mm512_fmadd_pd(a[v], b, acc[v][j]);
+                        acc[v][$j] = _mm512_fmadd_pd(a[v], b, acc[v][$j]);
                     }
                 }
+            }};
+        }
+        // SAFETY: all pointer arithmetic, loads and stores below stay in bounds: rows
+        // `i0 + 8v + lane` of unmasked lanes are `< m`, columns `j0 + j < n`, inner indices
+        // `p < k` (and, for a symmetric `B`, `k = n`, so `(j0 + j, p)` is inside `B` too);
+        // masked-out lanes are neither read nor written by the masked loads and stores.
+        unsafe {
+            let (rs, cs) = (op.rsb, op.csb);
+            let (j0s, k) = (j0 as isize, op.k as isize);
+            let mut p0 = 0;
+            if SYM {
+                // Rows `p < j0` of the block's columns lie above the diagonal: read them from
+                // column `p` (contiguous in `j` for a column-major `B`).
+                for p in 0..j0s {
+                    let bp = op.b.offset(p * cs + j0s * rs);
+                    rank_one!(p, j => *bp.offset(j as isize * rs));
+                }
+                // The `C × C` square on the diagonal (whole, as `k = n`): row `j0 + q` holds
+                // entries `j < q` below the diagonal and the rest on or above it.
+                for q in 0..C {
+                    let p = j0s + q as isize;
+                    let below = op.b.offset(p * rs + j0s * cs);
+                    let above = op.b.offset(p * cs + j0s * rs);
+                    rank_one!(p, j => if j < q {
+                        *below.offset(j as isize * cs)
+                    } else {
+                        *above.offset(j as isize * rs)
+                    });
+                }
+                p0 = j0s + C as isize;
+            }
+            for p in p0..k {
+                let bp = op.b.offset(p * rs + j0s * cs);
+                rank_one!(p, j => *bp.offset(j as isize * cs));
             }
             let alpha = _mm512_set1_pd(op.alpha);
             let c0 = op.c.add(i0).offset(j0 as isize * op.ldc);
+            // With `lower`, a block starting on the diagonal (`i0 = j0`, at most 8 columns) has
+            // entries above it in its first row vector only: lanes `< j` of column `j`.
+            let on_diagonal = op.lower && i0 == j0;
             for j in 0..C {
                 let cj = c0.offset(j as isize * op.ldc);
                 for (v, acc) in acc.iter().enumerate() {
                     let m = if v + 1 == V { mask } else { 0xff };
+                    let m = if on_diagonal && v == 0 {
+                        m & (0xff << j)
+                    } else {
+                        m
+                    };
                     let ptr = cj.add(v * LANES);
                     let r: __m512d = if op.add {
                         _mm512_fmadd_pd(acc[j], alpha, _mm512_maskz_loadu_pd(m, ptr))

@@ -1,10 +1,11 @@
 //! `lingauss::gemm::matmul` against a naive triple loop, on random shapes that cover every block
 //! size of the AVX-512 kernel (row tails 1 … 24, column chunks 8/4/2/1), strided views inside
-//! larger matrices (whose surroundings must stay untouched), transposed operands (faer's path),
-//! both accumulation modes and both parts.
+//! larger matrices (whose surroundings, and with `Part::Lower` the upper triangle, must stay
+//! untouched), transposed operands (faer's path), both accumulation modes, both parts, and
+//! `matmul_symmetric_rhs` with NaN above the symmetric operand's diagonal (never to be read).
 
 use faer::{Accum, Mat};
-use lingauss::gemm::{matmul, Part};
+use lingauss::gemm::{matmul, matmul_symmetric_rhs, Part};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 
@@ -38,6 +39,8 @@ struct Case {
     rhs_transposed: bool,
     add: bool,
     lower: bool,
+    /// `rhs` is symmetric (`k = n`) and given by its lower triangle.
+    symmetric: bool,
     alpha: f64,
     seed: u64,
 }
@@ -48,22 +51,30 @@ fn case() -> impl Strategy<Value = Case> {
         0usize..45,
         0usize..50,
         (0usize..3, 0usize..3),
-        any::<(bool, bool, bool, bool)>(),
+        any::<(bool, bool, bool, bool, bool)>(),
         prop_oneof![Just(1.0), Just(-1.0), -3.0..3.0f64],
         any::<u64>(),
     )
-        .prop_map(|(m, n, k, off, (lt, rt, add, lower), alpha, seed)| Case {
-            m,
-            n: if lower { m } else { n },
-            k,
-            off,
-            lhs_transposed: lt,
-            rhs_transposed: rt,
-            add,
-            lower,
-            alpha,
-            seed,
-        })
+        .prop_map(
+            |(m, n, k, off, (lt, rt, add, lower, symmetric), alpha, seed)| {
+                // A symmetric rhs is square (`k = n`); a lower-triangle dst is square (`n = m`).
+                let n = if lower { m } else { n };
+                let k = if symmetric { n } else { k };
+                Case {
+                    m,
+                    n,
+                    k,
+                    off,
+                    lhs_transposed: lt,
+                    rhs_transposed: rt,
+                    add,
+                    lower,
+                    symmetric,
+                    alpha,
+                    seed,
+                }
+            },
+        )
 }
 
 proptest! {
@@ -79,11 +90,20 @@ proptest! {
         } else {
             filled(m + r0 + 1, k + c0 + 1, c.seed)
         };
-        let rhs_parent = if c.rhs_transposed {
+        let mut rhs_parent = if c.rhs_transposed {
             filled(n + r0 + 1, k + c0 + 1, c.seed ^ 1)
         } else {
             filled(k + r0 + 1, n + c0 + 1, c.seed ^ 1)
         };
+        if c.symmetric {
+            // NaN above the view's diagonal: any read of it poisons the result.
+            for p in 0..k {
+                for j in p + 1..n {
+                    let (i, jj) = if c.rhs_transposed { (j, p) } else { (p, j) };
+                    rhs_parent[(i + r0, jj + c0)] = f64::NAN;
+                }
+            }
+        }
         let lhs = if c.lhs_transposed {
             lhs_parent.submatrix(r0, c0, k, m).transpose()
         } else {
@@ -96,7 +116,8 @@ proptest! {
         };
         let before = filled(m + r0 + 1, n + c0 + 1, c.seed ^ 2);
         let mut dst_parent = before.clone();
-        matmul(
+        let product = if c.symmetric { matmul_symmetric_rhs } else { matmul };
+        product(
             dst_parent.submatrix_mut(r0, c0, m, n),
             if c.add { Accum::Add } else { Accum::Replace },
             lhs,
@@ -104,23 +125,29 @@ proptest! {
             c.alpha,
             if c.lower { Part::Lower } else { Part::Full },
         );
+        let rhs_at = |p: usize, j: usize| {
+            if c.symmetric {
+                rhs[(p.max(j), p.min(j))]
+            } else {
+                rhs[(p, j)]
+            }
+        };
         for j in 0..n + c0 + 1 {
             for i in 0..m + r0 + 1 {
                 let got = dst_parent[(i, j)];
                 let inside = (r0..r0 + m).contains(&i) && (c0..c0 + n).contains(&j);
-                if !inside {
+                // A lower-triangle product leaves the entries above the diagonal untouched.
+                let above = c.lower && inside && i - r0 < j - c0;
+                if !inside || above {
                     prop_assert_eq!(got.to_bits(), before[(i, j)].to_bits(), "outside ({}, {})", i, j);
                     continue;
                 }
                 let (vi, vj) = (i - r0, j - c0);
-                if c.lower && vi < vj {
-                    continue;
-                }
                 let mut want = 0.0;
                 let mut scale = 0.0;
                 for p in 0..k {
-                    want += lhs[(vi, p)] * rhs[(p, vj)];
-                    scale += (lhs[(vi, p)] * rhs[(p, vj)]).abs();
+                    want += lhs[(vi, p)] * rhs_at(p, vj);
+                    scale += (lhs[(vi, p)] * rhs_at(p, vj)).abs();
                 }
                 let base = if c.add { before[(i, j)] } else { 0.0 };
                 let want = base + c.alpha * want;
@@ -149,6 +176,52 @@ fn replace_ignores_nan_in_the_destination() {
         for j in 0..n {
             for i in 0..m {
                 assert!((c[(i, j)] - want[(i, j)]).abs() < 1e-13, "({i}, {j})");
+            }
+        }
+    }
+}
+
+/// On the kernel's path (contiguous columns), the symmetric-operand product is bit for bit the
+/// product with the mirrored operand: the same sums in the same order.
+#[test]
+fn symmetric_rhs_is_bit_identical_to_the_mirrored_product() {
+    for (m, n, part) in [
+        (40, 36, Part::Full),
+        (42, 38, Part::Full),
+        (7, 9, Part::Full),
+        (36, 36, Part::Lower),
+        (17, 17, Part::Lower),
+        (1, 1, Part::Full),
+    ] {
+        let a = filled(m, n, 5);
+        let full = filled(n, n, 6);
+        let sym = Mat::<f64>::from_fn(n, n, |i, j| full[(i.max(j), i.min(j))]);
+        let lower = Mat::<f64>::from_fn(n, n, |i, j| if i >= j { sym[(i, j)] } else { f64::NAN });
+        let mut want = Mat::<f64>::zeros(m, n);
+        let mut got = Mat::<f64>::zeros(m, n);
+        matmul(
+            want.as_mut(),
+            Accum::Replace,
+            a.as_ref(),
+            sym.as_ref(),
+            0.5,
+            part,
+        );
+        matmul_symmetric_rhs(
+            got.as_mut(),
+            Accum::Replace,
+            a.as_ref(),
+            lower.as_ref(),
+            0.5,
+            part,
+        );
+        for j in 0..n {
+            for i in 0..m {
+                if part == Part::Lower && i < j {
+                    continue;
+                }
+                let (g, w) = (got[(i, j)], want[(i, j)]);
+                assert_eq!(g.to_bits(), w.to_bits(), "{m}×{n} ({i}, {j}): {g} vs {w}");
             }
         }
     }
