@@ -121,13 +121,14 @@ struct PrevTerms {
     pk: Vec<f64>,
     /// `P̄_t k̄_t` (`dU` per step).
     pkv: Vec<f64>,
-    /// `K̄_tᵀ` (`dX × dU` per step), the left factor of `PKLm_t`'s state block `K̄ᵀ(P̄K̄)`, which
-    /// every trajectory-level pass recomputes (a rank-`dU` product is cheaper than streaming a
-    /// stored `(dX+dU)²` matrix per step); built on the first trajectory-level pass.
-    gain_t: Vec<f64>,
+    /// `E_t = [(P̄K̄)ᵀ; −P̄]` (`(dX+dU) × dU` per step, column-major), the left factor of
+    /// `PKLm_t = E_t L_t` with `L_t = [K̄_t  −I]`, whose transpose sits beside `Fm_tᵀ` in the
+    /// workspace's `fm_t`; built on the first trajectory-level pass.
+    pkl_left: Vec<f64>,
     /// `PKLv_t` (`dX+dU` per step).
     pkl_v: Vec<f64>,
-    /// Whether `gain_t`, `pkl_v` hold the bound problem's terms.
+    /// Whether `pkl_left`, `pkl_v` and the `L_tᵀ` columns of `fm_t` hold the bound problem's
+    /// terms.
     pkl_ready: bool,
 }
 
@@ -182,21 +183,22 @@ pub struct KlLqrWorkspace {
     cost_lower: Vec<f64>,
     /// `cv_t`, `dX+dU` per step.
     cost_v: Vec<f64>,
-    /// `Fm_tᵀ`, `(dX+dU) × dX` per step, column-major (the left factor of both products of
-    /// `Fm_tᵀ V Fm_t`, whose kernel reads its left factor by contiguous columns).
+    /// `[Fm_tᵀ  L_tᵀ]`, `(dX+dU) × (dX+dU)` per step, column-major: `Fm_tᵀ` is the left factor
+    /// of both products of `Fm_tᵀ V Fm_t` (the kernel reads its left factor by contiguous
+    /// columns), and the whole, transposed, the right factor of `Q`'s product (below).
+    /// `L_tᵀ = [K̄_tᵀ; −I]` is written with `pkl_left`.
     fm_t: Vec<f64>,
     // Pass scratch.
-    /// `V_{t+1}` then `V_t` (`dX × dX`, symmetric, kept on its lower triangle). The entries
-    /// above the diagonal stay 0 (every write is to the lower triangle), so a scan of the whole
-    /// buffer checks the value for overflow.
-    V: Vec<f64>,
-    /// `v_{t+1}` then `v_t` (`dX`).
-    v: Vec<f64>,
-    /// `Fm_tᵀ V_{t+1}` (`(dX+dU) × dX`).
-    FmtV: Mat<f64>,
-    /// `Q_t` (`(dX+dU)²`); only its lower triangle is kept up to date.
+    /// `[Fm_tᵀ V_{t+1}  b·E_t]` (`(dX+dU) × (dX+dU)`): the left factor of one product that
+    /// adds both `Fm_tᵀ V_{t+1} Fm_t` and `b·PKLm_t = b·E_t L_t` to `Q_t`.
+    FmtV: Vec<f64>,
+    /// Two slots of `(dX+dU)²`, step `t` using slot `t mod 2` ([`slots`]): `Q_t`'s lower
+    /// triangle and, copied from `Q_ux`, its block `Q_xu`; then the value update turns the
+    /// block `Q_xx` into `V_t` in place, which step `t−1` reads from the other slot. Nothing
+    /// writes above the diagonal of the `Q_xx` block, which stays 0 from allocation, so a scan
+    /// of the slot's first `dX` columns checks `V_t` for overflow.
     Q: Vec<f64>,
-    /// `q_t` (`dX+dU`).
+    /// Two slots of `dX+dU`, as `Q`: `q_t`, whose first `dX` entries become `v_t`.
     q: Vec<f64>,
     /// `dU × dU`: `M_t`, then its lower Cholesky factor.
     m_buf: Vec<f64>,
@@ -215,6 +217,22 @@ fn view(buf: &[f64], rows: usize, cols: usize) -> MatRef<'_, f64> {
     MatRef::from_column_major_slice(buf, rows, cols)
 }
 
+/// Step `t`'s slot (mutable) and step `t+1`'s (shared) of a buffer of two `len`-long slots
+/// ([`KlLqrWorkspace`]'s `Q`, `q`).
+fn slots(buf: &mut [f64], len: usize, t: usize) -> (&mut [f64], &[f64]) {
+    let (even, odd) = buf.split_at_mut(len);
+    if t.is_multiple_of(2) {
+        (even, odd)
+    } else {
+        (odd, even)
+    }
+}
+
+/// Step `t`'s slot of a buffer of two `len`-long slots.
+fn slot(buf: &[f64], len: usize, t: usize) -> &[f64] {
+    &buf[(t % 2) * len..(t % 2 + 1) * len]
+}
+
 /// The mutable view of [`view`].
 fn view_mut(buf: &mut [f64], rows: usize, cols: usize) -> MatMut<'_, f64> {
     MatMut::from_column_major_slice_mut(buf, rows, cols)
@@ -231,7 +249,7 @@ impl KlLqrWorkspace {
             prev_terms: PrevTerms {
                 pk: vec![0.0; t_len * du * dx],
                 pkv: vec![0.0; t_len * du],
-                gain_t: vec![0.0; t_len * dx * du],
+                pkl_left: vec![0.0; t_len * n * du],
                 pkl_v: vec![0.0; t_len * n],
                 pkl_ready: false,
             },
@@ -245,12 +263,10 @@ impl KlLqrWorkspace {
             kl_per_t: vec![0.0; t_len],
             cost_lower: vec![0.0; t_len * n * (n + 1) / 2],
             cost_v: vec![0.0; t_len * n],
-            fm_t: vec![0.0; t_len * n * dx],
-            V: vec![0.0; dx * dx],
-            v: vec![0.0; dx],
-            FmtV: Mat::zeros(n, dx),
-            Q: vec![0.0; n * n],
-            q: vec![0.0; n],
+            fm_t: vec![0.0; t_len * n * n],
+            FmtV: vec![0.0; n * n],
+            Q: vec![0.0; 2 * n * n],
+            q: vec![0.0; 2 * n],
             m_buf: vec![0.0; du * du],
             rhs_buf: vec![0.0; du * (dx + 1)],
             s_buf: vec![0.0; du * du],
@@ -339,7 +355,7 @@ impl KlLqrWorkspace {
             for i in 0..n {
                 self.cost_v[t * n + i] = cv[i];
             }
-            view_mut(&mut self.fm_t[t * n * dx..(t + 1) * n * dx], n, dx)
+            view_mut(&mut self.fm_t[t * n * n..t * n * n + n * dx], n, dx)
                 .copy_from(problem.dynamics.fm(t).transpose());
         }
         self.prev_terms.pkl_ready = false;
@@ -418,7 +434,7 @@ impl<'a> KlLqrSolver<'a> {
         Ok(())
     }
 
-    /// Builds `K̄ᵀ` and `PKLv` once per bound problem (trajectory-level passes only).
+    /// Builds `E_t`, `L_tᵀ` and `PKLv_t` once per bound problem (trajectory-level passes only).
     fn ensure_pkl(&mut self) {
         if self.ws.prev_terms.pkl_ready {
             return;
@@ -428,9 +444,27 @@ impl<'a> KlLqrSolver<'a> {
         let n = dx + du;
         let terms = &mut self.ws.prev_terms;
         for t in 0..t_len {
+            let pk = view(&terms.pk[t * du * dx..(t + 1) * du * dx], du, dx);
             let pkv = &terms.pkv[t * du..(t + 1) * du];
-            view_mut(&mut terms.gain_t[t * dx * du..(t + 1) * dx * du], dx, du)
+            let P = prev.precision(t);
+            let mut e = view_mut(&mut terms.pkl_left[t * n * du..(t + 1) * n * du], n, du);
+            e.as_mut()
+                .submatrix_mut(0, 0, dx, du)
+                .copy_from(pk.transpose());
+            zip!(e.submatrix_mut(dx, 0, du, du), P).for_each(|unzip!(e, p)| *e = -*p);
+            let mut lt = view_mut(
+                &mut self.ws.fm_t[t * n * n + n * dx..(t + 1) * n * n],
+                n,
+                du,
+            );
+            lt.as_mut()
+                .submatrix_mut(0, 0, dx, du)
                 .copy_from(prev.gain(t).transpose());
+            let mut minus_identity = lt.submatrix_mut(dx, 0, du, du);
+            minus_identity.fill(0.0);
+            for i in 0..du {
+                minus_identity[(i, i)] = -1.0;
+            }
             let v = &mut terms.pkl_v[t * n..(t + 1) * n];
             matmul(
                 view_mut(&mut v[..dx], dx, 1),
@@ -463,12 +497,8 @@ impl<'a> KlLqrSolver<'a> {
 
     #[inline(always)]
     fn pass_from_body(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
-        let t_len = self.problem.horizon();
         if matches!(dual, Dual::Trajectory { .. }) {
             self.ensure_pkl();
-        }
-        if from_t == t_len - 1 {
-            self.reset_value();
         }
         for t in (0..=from_t).rev() {
             self.q_function(t, dual);
@@ -487,7 +517,9 @@ impl<'a> KlLqrSolver<'a> {
             return Ok(Err(NotPd { t }));
         }
         self.value_update(t, dual);
-        if !(lingauss::linalg::all_finite(&self.ws.V) && lingauss::linalg::all_finite(&self.ws.v)) {
+        let (dx, n) = (self.problem.dx(), self.problem.dx() + self.problem.du());
+        let (V, v) = (slot(&self.ws.Q, n * n, t), slot(&self.ws.q, n, t));
+        if !(lingauss::linalg::all_finite(&V[..n * dx]) && lingauss::linalg::all_finite(&v[..dx])) {
             return Err(KlLqrError::NonFinite {
                 what: "value function V, v",
                 t,
@@ -500,22 +532,22 @@ impl<'a> KlLqrSolver<'a> {
         Ok(Ok(()))
     }
 
-    /// Resets the value buffers to `V_T = 0`, `v_T = 0` (before a hand-driven sweep).
-    pub(crate) fn reset_value(&mut self) {
-        self.ws.V.fill(0.0);
-        self.ws.v.fill(0.0);
-    }
-
-    /// `Q_t`, `q_t` into `self.ws.Q` (lower triangle only), `self.ws.q` from the value buffers
-    /// (`V_{t+1}`, `v_{t+1}`).
+    /// `Q_t`, `q_t` into step `t`'s slots of `self.ws.Q` (lower triangle, and the block
+    /// `Q_xu`), `self.ws.q`, from `V_{t+1}`, `v_{t+1}` in the other slots.
+    ///
+    /// `Q_t`'s lower triangle is `a·Cm_t` plus one product: `[Fm_tᵀV  b·E_t]·[Fm_t; L_t]`,
+    /// whose inner dimension runs over the `dX` columns of `Fm_tᵀV` (none at `t = T−1`, where
+    /// `V_T = 0`) and, at trajectory level, the `dU` columns of `b·E_t` (so that `PKLm_t` costs
+    /// `dU` more inner steps of the product instead of products and loops of its own).
     #[inline(always)]
     pub(crate) fn q_function(&mut self, t: usize, dual: Dual<'_>) {
-        let (t_len, dx) = (self.problem.horizon(), self.problem.dx());
-        let n = self.ws.q.len();
-        let du = n - dx;
+        let (t_len, dx, du) = (self.problem.horizon(), self.problem.dx(), self.problem.du());
+        let n = dx + du;
         let tri = n * (n + 1) / 2;
         let cm = &self.ws.cost_lower[t * tri..(t + 1) * tri];
         let cv = &self.ws.cost_v[t * n..(t + 1) * n];
+        let (Q, V_next) = slots(&mut self.ws.Q, n * n, t);
+        let (q, v_next) = slots(&mut self.ws.q, n, t);
         // Lower triangle only: column j from row j down, scaled by `a`.
         let a = match dual {
             Dual::Trajectory { eta, max_ent } => 1.0 / (eta + max_ent),
@@ -523,73 +555,76 @@ impl<'a> KlLqrSolver<'a> {
         };
         let mut at = 0;
         for j in 0..n {
-            let col = &mut self.ws.Q[j * n + j..(j + 1) * n];
-            for (q, c) in col.iter_mut().zip(&cm[at..at + n - j]) {
+            for (q, c) in Q[j * n + j..(j + 1) * n]
+                .iter_mut()
+                .zip(&cm[at..at + n - j])
+            {
                 *q = a * c;
             }
             at += n - j;
         }
-        if let Dual::Trajectory { eta, max_ent } = dual {
-            // + b·PKLm = b·[[K̄ᵀ(P̄K̄), ·], [−P̄K̄, P̄]] (lower triangle), + b·PKLv.
-            let b = eta / (eta + max_ent);
-            let terms = &self.ws.prev_terms;
-            let pk = &terms.pk[t * du * dx..(t + 1) * du * dx];
-            for j in 0..dx {
-                for i in 0..du {
-                    self.ws.Q[dx + i + j * n] -= b * pk[i + j * du];
+        let has_value = t + 1 < t_len;
+        // The inner range of Q's product: `Fm_tᵀV`'s columns, then `b·E_t`'s.
+        let (k0, k1) = match dual {
+            Dual::Trajectory { eta, max_ent } => {
+                // + b·PKLm (through the product), + b·PKLv.
+                let b = eta / (eta + max_ent);
+                let terms = &self.ws.prev_terms;
+                let e = &terms.pkl_left[t * n * du..(t + 1) * n * du];
+                for (f, e) in self.ws.FmtV[n * dx..].iter_mut().zip(e) {
+                    *f = b * e;
                 }
-            }
-            let P = self.problem.prev.precision(t);
-            for j in 0..du {
-                for i in j..du {
-                    self.ws.Q[dx + i + (dx + j) * n] += b * P[(i, j)];
+                let pv = &terms.pkl_v[t * n..(t + 1) * n];
+                for ((q, c), p) in q.iter_mut().zip(cv).zip(pv) {
+                    *q = a * c + b * p;
                 }
+                (if has_value { 0 } else { dx }, n)
             }
-            gemm::matmul(
-                view_mut(&mut self.ws.Q, n, n).submatrix_mut(0, 0, dx, dx),
-                Accum::Add,
-                view(&terms.gain_t[t * dx * du..(t + 1) * dx * du], dx, du),
-                view(pk, du, dx),
-                b,
-                Part::Lower,
-            );
-            let pv = &terms.pkl_v[t * n..(t + 1) * n];
-            for ((q, c), p) in self.ws.q.iter_mut().zip(cv).zip(pv) {
-                *q = a * c + b * p;
+            Dual::PerStep { .. } => {
+                q.copy_from_slice(cv);
+                (0, if has_value { dx } else { 0 })
             }
-        } else {
-            self.ws.q.copy_from_slice(cv);
-        }
-        if t + 1 < t_len {
-            let fv = self.problem.dynamics.fv(t);
-            let FmT = view(&self.ws.fm_t[t * n * dx..(t + 1) * n * dx], n, dx);
-            let V = view(&self.ws.V, dx, dx);
-            // Fmᵀ V (n × dX, V read by its lower triangle), then the lower triangle of
-            // (Fmᵀ V) Fm: both products have
-            // n = dX+dU rows, the kernel's fast dimension, and read Fm only through its stored
-            // transpose (one copy of the dynamics streamed per pass).
+        };
+        let fm_t = view(&self.ws.fm_t[t * n * n..(t + 1) * n * n], n, n);
+        let FmT = fm_t.submatrix(0, 0, n, dx);
+        if has_value {
+            // Fmᵀ V (n × dX, V read by its lower triangle): n = dX+dU rows, the kernel's fast
+            // dimension; Fm is read only through its stored transpose (one copy of the dynamics
+            // streamed per pass).
+            let V = MatRef::from_column_major_slice_with_stride(V_next, dx, dx, n);
             gemm::matmul_symmetric_rhs(
-                self.ws.FmtV.as_mut(),
+                view_mut(&mut self.ws.FmtV[..n * dx], n, dx),
                 Accum::Replace,
                 FmT,
                 V,
                 1.0,
                 Part::Full,
             );
+        }
+        if k1 > k0 {
             gemm::matmul(
-                view_mut(&mut self.ws.Q, n, n),
+                view_mut(Q, n, n),
                 Accum::Add,
-                self.ws.FmtV.as_ref(),
-                FmT.transpose(),
+                view(&self.ws.FmtV[n * k0..n * k1], n, k1 - k0),
+                fm_t.subcols(k0, k1 - k0).transpose(),
                 1.0,
                 Part::Lower,
             );
+        }
+        if has_value {
             // q += Fmᵀ v + (Fmᵀ V) fv.
-            let mut q = view_mut(&mut self.ws.q, n, 1);
-            let v = view(&self.ws.v, dx, 1);
+            let fv = self.problem.dynamics.fv(t);
+            let mut q = view_mut(q, n, 1);
+            let v = view(&v_next[..dx], dx, 1);
             gemm::matmul(q.as_mut(), Accum::Add, FmT, v, 1.0, Part::Full);
-            let FmtV = self.ws.FmtV.as_ref();
+            let FmtV = view(&self.ws.FmtV[..n * dx], n, dx);
             gemm::matmul(q, Accum::Add, FmtV, fv.as_mat(), 1.0, Part::Full);
+        }
+        // Q_xu (the upper-right block) from Q_ux: its columns are Q_ux's rows, contiguous.
+        for j in 0..du {
+            for i in 0..dx {
+                Q[i + (dx + j) * n] = Q[dx + j + i * n];
+            }
         }
     }
 
@@ -604,8 +639,9 @@ impl<'a> KlLqrSolver<'a> {
             Dual::PerStep { eta } => (1.0 / eta[t], true),
         };
         // M_t = r Q_uu (+ P̄), and the row-major [G g] = r [Q_ux q_u] (− [P̄K̄ P̄k̄]), from the
-        // lower triangle of Q.
-        let Q = &self.ws.Q;
+        // lower triangle of Q and its block Q_xu (Q_ux's rows as contiguous columns).
+        let Q = slot(&self.ws.Q, n * n, t);
+        let q = slot(&self.ws.q, n, t);
         for j in 0..du {
             for i in j..du {
                 let quu = Q[dx + i + (dx + j) * n];
@@ -615,14 +651,15 @@ impl<'a> KlLqrSolver<'a> {
                 self.ws.m_buf[j + i * du] = r * quu;
             }
         }
-        for j in 0..dx {
-            let qc = &Q[j * n + dx..(j + 1) * n];
-            for i in 0..du {
-                self.ws.rhs_buf[i * m + j] = r * qc[i];
-            }
-        }
         for i in 0..du {
-            self.ws.rhs_buf[i * m + dx] = r * self.ws.q[dx + i];
+            let row = &mut self.ws.rhs_buf[i * m..(i + 1) * m];
+            for (g, q) in row[..dx]
+                .iter_mut()
+                .zip(&Q[(dx + i) * n..(dx + i) * n + dx])
+            {
+                *g = r * q;
+            }
+            row[dx] = r * q[dx + i];
         }
         if shift {
             let P = self.problem.prev.precision(t);
@@ -666,47 +703,38 @@ impl<'a> KlLqrSolver<'a> {
         Ok(())
     }
 
-    /// `V_t`, `v_t` into the value buffers from `self.ws.Q`, `self.ws.q` and step `t` of the policy;
-    /// `V_t` is built on its lower triangle, which is all that the next step reads.
+    /// `V_t`, `v_t` in place of `Q_xx`, `q_x` in step `t`'s slots, from `Q_t`, `q_t` and step
+    /// `t` of the policy; `V_t` is built on its lower triangle, which is all that the next step
+    /// reads.
     #[inline(always)]
     fn value_update(&mut self, t: usize, dual: Dual<'_>) {
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let n = dx + du;
-        for j in 0..dx {
-            self.ws.V[j * dx + j..(j + 1) * dx].copy_from_slice(&self.ws.Q[j * n + j..j * n + dx]);
-        }
-        self.ws.v.copy_from_slice(&self.ws.q[..dx]);
-        // Q_xu (the upper-right block) from Q_ux, so that it has contiguous columns.
-        for j in 0..du {
-            for i in 0..dx {
-                self.ws.Q[i + (dx + j) * n] = self.ws.Q[dx + j + i * n];
-            }
-        }
-        let Q = view(&self.ws.Q, n, n);
-        let Qux = Q.submatrix(dx, 0, du, dx);
-        let Qxu = Q.submatrix(0, dx, dx, du);
+        let (Q, _) = slots(&mut self.ws.Q, n * n, t);
+        let (q, _) = slots(&mut self.ws.q, n, t);
         let K = self.policy.gain(t);
         let k = self.policy.offset(t);
-        let mut V = view_mut(&mut self.ws.V, dx, dx);
-        let mut v = view_mut(&mut self.ws.v, dx, 1);
         if let Dual::PerStep { .. } = dual {
-            // W = Q_ux + Q_uu K; V = Q_xx + Kᵀ W + Q_xu K.
+            // W = Q_ux + Q_uu K (before V overwrites the columns Q_ux sits in).
             let Quu = view(&self.ws.quu_buf, du, du);
-            self.ws.W.copy_from(Qux);
+            self.ws.W.copy_from(view(Q, n, n).submatrix(dx, 0, du, dx));
             gemm::matmul(self.ws.W.as_mut(), Accum::Add, Quu, K, 1.0, Part::Full);
-            let Kt = K.transpose();
-            gemm::matmul(
-                V.as_mut(),
-                Accum::Add,
-                Kt,
-                self.ws.W.as_ref(),
-                1.0,
-                Part::Lower,
-            );
-            // w = q_u + Q_uu k; v = q_x + Kᵀ w + Q_xu k.
-            self.ws.w.copy_from(view(&self.ws.q[dx..], du, 1).col(0));
+            // w = q_u + Q_uu k.
+            self.ws.w.copy_from(view(&q[dx..], du, 1).col(0));
             let w = self.ws.w.as_mut().as_mat_mut();
             gemm::matmul(w, Accum::Add, Quu, k.as_mat(), 1.0, Part::Full);
+        }
+        // Columns 0..dX (holding Q_xx, becoming V) and dX.. (holding Q_xu) are disjoint.
+        let (left, right) = Q.split_at_mut(n * dx);
+        let mut V = MatMut::from_column_major_slice_with_stride_mut(left, dx, dx, n);
+        let Qxu = MatRef::from_column_major_slice_with_stride(right, dx, du, n);
+        let (q_x, _) = q.split_at_mut(dx);
+        let mut v = view_mut(q_x, dx, 1);
+        if let Dual::PerStep { .. } = dual {
+            // V = Q_xx + Kᵀ W + Q_xu K; v = q_x + Kᵀ w + Q_xu k.
+            let Kt = K.transpose();
+            let W = self.ws.W.as_ref();
+            gemm::matmul(V.as_mut(), Accum::Add, Kt, W, 1.0, Part::Lower);
             let w = self.ws.w.as_ref().as_mat();
             gemm::matmul(v.as_mut(), Accum::Add, Kt, w, 1.0, Part::Full);
         }
@@ -719,7 +747,8 @@ impl<'a> KlLqrSolver<'a> {
     pub(crate) fn not_pd_error(&self, t: usize, dual: Dual<'_>, eta_limit: f64) -> KlLqrError {
         // Rebuild M_t from Q_t (the failed factorisation overwrote M) for its smallest eigenvalue.
         let (dx, du) = (self.problem.dx(), self.problem.du());
-        let Q = view(&self.ws.Q, dx + du, dx + du);
+        let n = dx + du;
+        let Q = view(slot(&self.ws.Q, n * n, t), n, n);
         let (m, eta) = match dual {
             Dual::Trajectory { eta, .. } => (
                 Mat::from_fn(du, du, |i, j| Q[(dx + i.max(j), dx + i.min(j))]),

@@ -367,7 +367,6 @@ impl KlLqrSolver<'_> {
         params: &StepKlParams,
         counts: &mut Counts,
     ) -> Result<()> {
-        self.reset_value();
         for t in (0..self.problem.horizon()).rev() {
             self.q_function(t, Dual::PerStep { eta });
             self.step_root(t, eta, epsilon[t], estimate, params, counts)?;
