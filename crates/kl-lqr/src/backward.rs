@@ -188,6 +188,9 @@ pub struct KlLqrWorkspace {
     /// columns), and the whole, transposed, the right factor of `Q`'s product (below).
     /// `L_tᵀ = [K̄_tᵀ; −I]` is written with `pkl_left`.
     fm_t: Vec<f64>,
+    /// `fv_t`, `dX` per step: copied with `fm_t`, so that the pass streams it from one array
+    /// rather than from one allocation per step.
+    fv: Vec<f64>,
     // Pass scratch.
     /// `[Fm_tᵀ V_{t+1}  b·E_t]` (`(dX+dU) × (dX+dU)`): the left factor of one product that
     /// adds both `Fm_tᵀ V_{t+1} Fm_t` and `b·PKLm_t = b·E_t L_t` to `Q_t`.
@@ -264,6 +267,7 @@ impl KlLqrWorkspace {
             cost_lower: vec![0.0; t_len * n * (n + 1) / 2],
             cost_v: vec![0.0; t_len * n],
             fm_t: vec![0.0; t_len * n * n],
+            fv: vec![0.0; t_len * dx],
             FmtV: vec![0.0; n * n],
             Q: vec![0.0; 2 * n * n],
             q: vec![0.0; 2 * n],
@@ -357,6 +361,9 @@ impl KlLqrWorkspace {
             }
             view_mut(&mut self.fm_t[t * n * n..t * n * n + n * dx], n, dx)
                 .copy_from(problem.dynamics.fm(t).transpose());
+            view_mut(&mut self.fv[t * dx..(t + 1) * dx], dx, 1)
+                .col_mut(0)
+                .copy_from(problem.dynamics.fv(t));
         }
         self.prev_terms.pkl_ready = false;
         self.prev_marginal_ready = false;
@@ -613,12 +620,12 @@ impl<'a> KlLqrSolver<'a> {
         }
         if has_value {
             // q += Fmᵀ v + (Fmᵀ V) fv.
-            let fv = self.problem.dynamics.fv(t);
+            let fv = view(&self.ws.fv[t * dx..(t + 1) * dx], dx, 1);
             let mut q = view_mut(q, n, 1);
             let v = view(&v_next[..dx], dx, 1);
             gemm::matmul(q.as_mut(), Accum::Add, FmT, v, 1.0, Part::Full);
             let FmtV = view(&self.ws.FmtV[..n * dx], n, dx);
-            gemm::matmul(q, Accum::Add, FmtV, fv.as_mat(), 1.0, Part::Full);
+            gemm::matmul(q, Accum::Add, FmtV, fv, 1.0, Part::Full);
         }
         // Q_xu (the upper-right block) from Q_ux: its columns are Q_ux's rows, contiguous.
         for j in 0..du {
