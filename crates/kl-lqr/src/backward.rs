@@ -694,19 +694,41 @@ impl<'a> KlLqrSolver<'a> {
             step.chol,
             step.precision,
         );
-        precision.copy_from(view(&self.ws.m_buf, du, du));
+        // Plain loops over the `dU`-sized outputs (faer's generic copies cost more than these
+        // few entries).
+        let sq = |buf: &[f64], i: usize, j: usize| buf[i + j * du];
+        for j in 0..du {
+            for i in 0..du {
+                precision[(i, j)] = sq(&self.ws.m_buf, i, j);
+            }
+        }
         chol_lower_packed(&mut self.ws.m_buf, du).map_err(|_| ())?;
         solve_chol_lower_rows(&self.ws.m_buf, du, &mut self.ws.rhs_buf, m);
         if !lingauss::linalg::all_finite(&self.ws.rhs_buf) {
             return Err(());
         }
-        let sol = MatRef::from_row_major_slice(&self.ws.rhs_buf, du, m);
-        zip!(gain.as_mut(), sol.submatrix(0, 0, du, dx)).for_each(|unzip!(g, s)| *g = -*s);
-        zip!(offset.as_mut(), sol.col(dx)).for_each(|unzip!(o, s)| *o = -*s);
+        let sol = &self.ws.rhs_buf;
+        for j in 0..dx {
+            for i in 0..du {
+                gain[(i, j)] = -sol[i * m + j];
+            }
+        }
+        for i in 0..du {
+            offset[i] = -sol[i * m + dx];
+        }
         inverse_from_chol_lower_packed(&self.ws.m_buf, du, &mut self.ws.s_buf);
-        covar.copy_from(view(&self.ws.s_buf, du, du));
+        for j in 0..du {
+            for i in 0..du {
+                covar[(i, j)] = sq(&self.ws.s_buf, i, j);
+            }
+        }
         chol_lower_packed(&mut self.ws.s_buf, du).map_err(|_| ())?;
-        chol.copy_from(view(&self.ws.s_buf, du, du).transpose());
+        // The reference's upper factor: the transpose of the lower one.
+        for j in 0..du {
+            for i in 0..du {
+                chol[(i, j)] = sq(&self.ws.s_buf, j, i);
+            }
+        }
         Ok(())
     }
 

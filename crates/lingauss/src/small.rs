@@ -84,6 +84,10 @@ pub fn solve_chol_lower_packed(l: &[f64], n: usize, b: &mut [f64]) {
 /// Overwrites the **row-major** `n × m` matrix `b` (`b[i·m + c]`) with `(L Lᵀ)⁻¹ b` for a
 /// packed lower Cholesky factor `l`. The inner loops run along rows of `b`, independent across
 /// columns, so they vectorise: the form for many right-hand sides (a gain `K_t` has `dX`).
+/// Per entry the arithmetic is that of [`solve_chol_lower_packed`] on the matching column.
+/// Always inlined, so that it vectorises as wide as its caller is compiled for
+/// ([`crate::linalg::with_avx512`]).
+#[inline(always)]
 pub fn solve_chol_lower_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     debug_assert_eq!(l.len(), n * n);
     debug_assert_eq!(b.len(), n * m);
@@ -114,14 +118,17 @@ pub fn solve_chol_lower_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     }
 }
 
-/// Writes `(L Lᵀ)⁻¹` (packed `n × n`, exactly symmetric) for a packed lower Cholesky factor `l`.
+/// Writes `(L Lᵀ)⁻¹` (packed `n × n`, exactly symmetric) for a packed lower Cholesky factor `l`:
+/// the `n` solves on the identity's columns, run together by [`solve_chol_lower_rows`] (the
+/// identity is its own row-major form, and the result is symmetrised), then `½(X + Xᵀ)`.
+#[inline(always)]
 pub fn inverse_from_chol_lower_packed(l: &[f64], n: usize, out: &mut [f64]) {
     debug_assert_eq!(out.len(), n * n);
     out.fill(0.0);
     for i in 0..n {
         out[i + i * n] = 1.0;
     }
-    solve_chol_lower_packed(l, n, out);
+    solve_chol_lower_rows(l, n, out, n);
     for j in 0..n {
         for i in j + 1..n {
             let s = 0.5 * (out[i + j * n] + out[j + i * n]);
