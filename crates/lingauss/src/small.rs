@@ -220,7 +220,7 @@ mod tests {
     }
 
     #[test]
-    fn row_major_solve_matches_the_column_solve() {
+    fn row_major_solve_is_bit_identical_to_the_column_solve() {
         for n in 1..=7 {
             let mut l = spd(n, 11 + n as u64);
             chol_lower_packed(&mut l, n).unwrap(); // ok: unit test
@@ -235,9 +235,15 @@ mod tests {
             let mut cols = cols;
             solve_chol_lower_packed(&l, n, &mut cols);
             solve_chol_lower_rows(&l, n, &mut rows, m);
+            // The same operations per entry, in the same order: equal to the last bit (which
+            // `inverse_from_chol_lower_packed` relies on).
             for c in 0..m {
                 for i in 0..n {
-                    assert!((rows[i * m + c] - cols[i + c * n]).abs() < 1e-13);
+                    assert_eq!(
+                        rows[i * m + c].to_bits(),
+                        cols[i + c * n].to_bits(),
+                        "n={n}"
+                    );
                 }
             }
         }
