@@ -22,6 +22,12 @@
 //! built and read on its lower triangle only (`Fmᵀ V` reads `V` as a symmetric operand,
 //! [`gemm::matmul_symmetric_rhs`]), where the reference symmetrises them after each step.
 //!
+//! How a step is computed: `PKLm = E L` with `E = [K̄ᵀP̄; −P̄]` and `L = [K̄  −I]`, so one product
+//! `[Fmᵀ V  b·E]·[Fm; L]` (`b = η/(η+ν)`) adds both `Fmᵀ V Fm` and `b·PKLm` to `Q`'s lower
+//! triangle, and `V_t` is then built in place of `Q_t`'s block `Q_xx` (two alternating slots,
+//! so that step `t−1` reads it where step `t` left it). Per step the pusher pass (`dX = 36`,
+//! `dU = 4`) issues ≈ 12 100 zmm multiply-adds in its six products (`benches/README.md`).
+//!
 //! A step whose `M` is not positive definite makes the pass fail at that step; the searches
 //! react by raising η there ([`PdRetryParams`]).
 
@@ -488,9 +494,9 @@ impl<'a> KlLqrSolver<'a> {
         terms.pkl_ready = true;
     }
 
-    /// Runs steps `from_t, from_t−1, …, 0`. For `from_t < T−1` the value buffers must hold
-    /// `V_{from_t+1}`, `v_{from_t+1}` (they do after a pass that failed at `from_t`: a failing
-    /// step leaves them untouched). The outer `Result` is a hard error, the inner one a
+    /// Runs steps `from_t, from_t−1, …, 0`. For `from_t < T−1` step `from_t+1`'s slots must
+    /// hold `V_{from_t+1}`, `v_{from_t+1}` (they do after a pass that failed at `from_t`: a
+    /// failing step writes only its own slots). The outer `Result` is a hard error, the inner one a
     /// non-PD step to retry.
     pub(crate) fn pass_from(&mut self, from_t: usize, dual: Dual<'_>) -> Result<Result<(), NotPd>> {
         // The per-step loops inlined into the body (setting up `Q`, the `dU × dU`
