@@ -84,6 +84,29 @@ fn step(
     r
 }
 
+/// Every stored number of two policies agrees bit for bit.
+fn assert_same_policy(what: &str, a: &LinGaussPolicy, b: &LinGaussPolicy) {
+    let bits = |m: faer::MatRef<'_, f64>| {
+        (0..m.ncols())
+            .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)].to_bits()))
+            .collect::<Vec<_>>()
+    };
+    for t in 0..a.horizon() {
+        assert_eq!(bits(a.gain(t)), bits(b.gain(t)), "{what}: K at t = {t}");
+        assert_eq!(
+            bits(a.offset(t).as_mat()),
+            bits(b.offset(t).as_mat()),
+            "{what}: k at t = {t}"
+        );
+        assert_eq!(bits(a.covar(t)), bits(b.covar(t)), "{what}: Σ at t = {t}");
+        assert_eq!(
+            bits(a.chol(t)),
+            bits(b.chol(t)),
+            "{what}: chol Σ at t = {t}"
+        );
+    }
+}
+
 /// Our own Cholesky of every step's stored precision `M_t`.
 fn assert_precisions_pd(what: &str, policy: &LinGaussPolicy) {
     for t in 0..policy.horizon() {
@@ -168,6 +191,14 @@ fn indefinite_action_cost_is_repaired_by_raising_eta() {
             .unwrap_or_else(|e| panic!("{what}: reference: {e}"));
         assert!(s.n_pd_retries > 0, "{what}: reference: no PD retry");
         assert_precisions_pd(&format!("{what}: reference"), &s.policy);
+        // A retry resumes the pass at the failed step on the value the steps after it left: a
+        // fresh pass at the final η reproduces the returned policy to the last bit.
+        let mut fresh = p.solver();
+        let eta = s.eta_of_returned_policy.clone();
+        let again = fresh
+            .backward_pass(Dual::PerStep { eta: &eta })
+            .unwrap_or_else(|e| panic!("{what}: fresh pass: {e}"));
+        assert_same_policy(&format!("{what}: resumed vs fresh"), &s.policy, again);
 
         let params = StepKlParams::default();
         let s = step(&p, 1e-2, eps, &params).unwrap_or_else(|e| panic!("{what}: fast: {e}"));
