@@ -548,7 +548,8 @@ impl<'a> KlLqrSolver<'a> {
     /// `Q_t`, `q_t` into step `t`'s slots of `self.ws.Q` (lower triangle, and the block
     /// `Q_xu`), `self.ws.q`, from `V_{t+1}`, `v_{t+1}` in the other slots.
     ///
-    /// `Q_t`'s lower triangle is `a·Cm_t` plus one product: `[Fm_tᵀV  b·E_t]·[Fm_t; L_t]`,
+    /// `Q_t`'s lower triangle is `a·Cm_t` plus one product, added onto the packed cost directly
+    /// ([`gemm::matmul_lower_onto_packed`]): `[Fm_tᵀV  b·E_t]·[Fm_t; L_t]`,
     /// whose inner dimension runs over the `dX` columns of `Fm_tᵀV` (none at `t = T−1`, where
     /// `V_T = 0`) and, at trajectory level, the `dU` columns of `b·E_t` (so that `PKLm_t` costs
     /// `dU` more inner steps of the product instead of products and loops of its own).
@@ -561,21 +562,10 @@ impl<'a> KlLqrSolver<'a> {
         let cv = &self.ws.cost_v[t * n..(t + 1) * n];
         let (Q, V_next) = slots(&mut self.ws.Q, n * n, t);
         let (q, v_next) = slots(&mut self.ws.q, n, t);
-        // Lower triangle only: column j from row j down, scaled by `a`.
         let a = match dual {
             Dual::Trajectory { eta, max_ent } => 1.0 / (eta + max_ent),
             Dual::PerStep { .. } => 1.0,
         };
-        let mut at = 0;
-        for j in 0..n {
-            for (q, c) in Q[j * n + j..(j + 1) * n]
-                .iter_mut()
-                .zip(&cm[at..at + n - j])
-            {
-                *q = a * c;
-            }
-            at += n - j;
-        }
         let has_value = t + 1 < t_len;
         // The inner range of Q's product: `Fm_tᵀV`'s columns, then `b·E_t`'s.
         let (k0, k1) = match dual {
@@ -614,16 +604,15 @@ impl<'a> KlLqrSolver<'a> {
                 Part::Full,
             );
         }
-        if k1 > k0 {
-            gemm::matmul(
-                view_mut(Q, n, n),
-                Accum::Add,
-                view(&self.ws.FmtV[n * k0..n * k1], n, k1 - k0),
-                fm_t.subcols(k0, k1 - k0).transpose(),
-                1.0,
-                Part::Lower,
-            );
-        }
+        // Q's lower triangle = a·Cm (packed) + the product (empty when k1 = k0).
+        gemm::matmul_lower_onto_packed(
+            view_mut(Q, n, n),
+            view(&self.ws.FmtV[n * k0..n * k1], n, k1 - k0),
+            fm_t.subcols(k0, k1 - k0).transpose(),
+            1.0,
+            cm,
+            a,
+        );
         if has_value {
             // q += Fmᵀ v + (Fmᵀ V) fv.
             let fv = view(&self.ws.fv[t * dx..(t + 1) * dx], dx, 1);

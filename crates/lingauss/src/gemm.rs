@@ -49,7 +49,7 @@ pub fn matmul(
     alpha: f64,
     part: Part,
 ) {
-    product(dst, accum, lhs, rhs, alpha, part, false);
+    product(dst, Onto::Accum(accum), lhs, rhs, alpha, part, false);
 }
 
 /// [`matmul`] with a symmetric `rhs` given by its lower triangle: `rhs_lower`'s entries above
@@ -73,14 +73,53 @@ pub fn matmul_symmetric_rhs(
         rhs_lower.nrows(),
         rhs_lower.ncols()
     );
-    product(dst, accum, lhs, rhs_lower, alpha, part, true);
+    product(dst, Onto::Accum(accum), lhs, rhs_lower, alpha, part, true);
+}
+
+/// `dst ← β·S + α·lhs·rhs` on the lower triangle of the square `dst` (the entries above its
+/// diagonal are left untouched), where `S` is a symmetric matrix given by its lower triangle
+/// packed column by column in `src_packed` (column `j` from row `j` down, `n(n+1)/2` entries):
+/// a backward pass's `Q = a·C + …` without unpacking the cost into `dst` first. The kernel
+/// computes each entry as `fma(Σ, α, β·s)`, the rounding of scaling `S` into `dst` and adding
+/// the product to it.
+///
+/// Panics if the shapes do not chain, `dst` is not square, or `src_packed` is shorter than
+/// `n(n+1)/2`.
+pub fn matmul_lower_onto_packed(
+    dst: MatMut<'_, f64>,
+    lhs: MatRef<'_, f64>,
+    rhs: MatRef<'_, f64>,
+    alpha: f64,
+    src_packed: &[f64],
+    beta: f64,
+) {
+    let n = dst.nrows();
+    assert!(
+        src_packed.len() >= n * (n + 1) / 2,
+        "gemm::matmul_lower_onto_packed: {} packed entries for a {n}×{n} triangle",
+        src_packed.len()
+    );
+    let onto = Onto::PackedLower {
+        src: src_packed,
+        beta,
+    };
+    product(dst, onto, lhs, rhs, alpha, Part::Lower, false);
+}
+
+/// What a product is added onto.
+#[derive(Clone, Copy)]
+enum Onto<'a> {
+    /// `dst` itself ([`Accum::Add`]) or nothing ([`Accum::Replace`]).
+    Accum(Accum),
+    /// `β·S`, `S` a packed lower triangle ([`matmul_lower_onto_packed`]).
+    PackedLower { src: &'a [f64], beta: f64 },
 }
 
 /// The product behind [`matmul`] and [`matmul_symmetric_rhs`] (`rhs_symmetric`: read `rhs` by
 /// its lower triangle).
 fn product(
     mut dst: MatMut<'_, f64>,
-    accum: Accum,
+    onto: Onto<'_>,
     lhs: MatRef<'_, f64>,
     rhs: MatRef<'_, f64>,
     alpha: f64,
@@ -108,6 +147,10 @@ fn product(
         && dst.row_stride() == 1
         && std::is_x86_feature_detected!("avx512f")
     {
+        let (src, beta) = match onto {
+            Onto::PackedLower { src, beta } => (src.as_ptr(), beta),
+            Onto::Accum(_) => (core::ptr::null(), 0.0),
+        };
         let op = avx512::Operands {
             m,
             n,
@@ -121,7 +164,9 @@ fn product(
             c: dst.as_ptr_mut(),
             ldc: dst.col_stride(),
             alpha,
-            add: matches!(accum, Accum::Add),
+            add: matches!(onto, Onto::Accum(Accum::Add)),
+            src,
+            beta,
             lower: part == Part::Lower,
         };
         // SAFETY: AVX-512F is available (checked above). The pointers and strides come from faer
@@ -133,6 +178,20 @@ fn product(
         unsafe { avx512::gemm(&op) };
         return;
     }
+    let accum = match onto {
+        Onto::Accum(accum) => accum,
+        Onto::PackedLower { src, beta } => {
+            // Unpack β·S into the lower triangle, then add the product onto it.
+            let mut at = 0;
+            for j in 0..n {
+                for i in j..m {
+                    dst[(i, j)] = beta * src[at + i - j];
+                }
+                at += m - j;
+            }
+            Accum::Add
+        }
+    };
     let dst_structure = match part {
         Part::Full => BlockStructure::Rectangular,
         Part::Lower => BlockStructure::TriangularLower,
@@ -215,6 +274,10 @@ mod avx512 {
         pub(super) ldc: isize,
         pub(super) alpha: f64,
         pub(super) add: bool,
+        /// When not null: `C ← β·S + α A B` with `S` packed lower (`C` square, `lower`), read
+        /// at `src + j·m − j(j−1)/2 + (i − j)` for entry `(i, j)`; `add` is then ignored.
+        pub(super) src: *const f64,
+        pub(super) beta: f64,
         pub(super) lower: bool,
     }
 
@@ -228,21 +291,22 @@ mod avx512 {
     pub(super) unsafe fn gemm(op: &Operands) {
         // SAFETY: as this function's.
         unsafe {
-            if op.b_symmetric {
-                sweep::<true>(op)
-            } else {
-                sweep::<false>(op)
+            match (op.b_symmetric, !op.src.is_null()) {
+                (true, _) => sweep::<true, false>(op),
+                (false, true) => sweep::<false, true>(op),
+                (false, false) => sweep::<false, false>(op),
             }
         }
     }
 
-    /// [`gemm`] for `op.b_symmetric == SYM` (a separate body, so that the general product's
-    /// loops carry nothing of the symmetric reads).
+    /// [`gemm`] for `op.b_symmetric == SYM` and a packed source (`!op.src.is_null()`) `== ONTO`
+    /// (separate bodies, so that the general product's loops carry nothing of either; a symmetric
+    /// `B` never comes with a packed source).
     ///
     /// # Safety
     /// As [`gemm`].
     #[target_feature(enable = "avx512f")]
-    unsafe fn sweep<const SYM: bool>(op: &Operands) {
+    unsafe fn sweep<const SYM: bool, const ONTO: bool>(op: &Operands) {
         let mut j0 = 0;
         while j0 < op.n {
             let rest = op.n - j0;
@@ -265,18 +329,18 @@ mod avx512 {
                 // `A` and its columns inside `B`; the caller guarantees the rest.
                 unsafe {
                     match (vectors, nr) {
-                        (3, 8) => block::<3, 8, SYM>(op, i0, j0, mask),
-                        (3, 4) => block::<3, 4, SYM>(op, i0, j0, mask),
-                        (3, 2) => block::<3, 2, SYM>(op, i0, j0, mask),
-                        (3, _) => block::<3, 1, SYM>(op, i0, j0, mask),
-                        (2, 8) => block::<2, 8, SYM>(op, i0, j0, mask),
-                        (2, 4) => block::<2, 4, SYM>(op, i0, j0, mask),
-                        (2, 2) => block::<2, 2, SYM>(op, i0, j0, mask),
-                        (2, _) => block::<2, 1, SYM>(op, i0, j0, mask),
-                        (_, 8) => block::<1, 8, SYM>(op, i0, j0, mask),
-                        (_, 4) => block::<1, 4, SYM>(op, i0, j0, mask),
-                        (_, 2) => block::<1, 2, SYM>(op, i0, j0, mask),
-                        (_, _) => block::<1, 1, SYM>(op, i0, j0, mask),
+                        (3, 8) => block::<3, 8, SYM, ONTO>(op, i0, j0, mask),
+                        (3, 4) => block::<3, 4, SYM, ONTO>(op, i0, j0, mask),
+                        (3, 2) => block::<3, 2, SYM, ONTO>(op, i0, j0, mask),
+                        (3, _) => block::<3, 1, SYM, ONTO>(op, i0, j0, mask),
+                        (2, 8) => block::<2, 8, SYM, ONTO>(op, i0, j0, mask),
+                        (2, 4) => block::<2, 4, SYM, ONTO>(op, i0, j0, mask),
+                        (2, 2) => block::<2, 2, SYM, ONTO>(op, i0, j0, mask),
+                        (2, _) => block::<2, 1, SYM, ONTO>(op, i0, j0, mask),
+                        (_, 8) => block::<1, 8, SYM, ONTO>(op, i0, j0, mask),
+                        (_, 4) => block::<1, 4, SYM, ONTO>(op, i0, j0, mask),
+                        (_, 2) => block::<1, 2, SYM, ONTO>(op, i0, j0, mask),
+                        (_, _) => block::<1, 1, SYM, ONTO>(op, i0, j0, mask),
                     }
                 }
                 i0 += mr;
@@ -292,7 +356,7 @@ mod avx512 {
     /// As [`gemm`], with the block inside `C`.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn block<const V: usize, const C: usize, const SYM: bool>(
+    unsafe fn block<const V: usize, const C: usize, const SYM: bool, const ONTO: bool>(
         op: &Operands,
         i0: usize,
         j0: usize,
@@ -368,7 +432,18 @@ mod avx512 {
                         m
                     };
                     let ptr = cj.add(v * LANES);
-                    let r: __m512d = if op.add {
+                    let r: __m512d = if ONTO {
+                        // Column `jj` of the packed triangle starts at `jj·m − jj(jj−1)/2`;
+                        // rows above the diagonal are masked out (`on_diagonal`).
+                        let jj = j0 + j;
+                        let row = i0 + v * LANES;
+                        // (`start ≥ jj`, so the subtraction cannot wrap.)
+                        let start = jj * op.m - jj * jj.saturating_sub(1) / 2;
+                        let at = start - jj + row;
+                        let s = _mm512_maskz_loadu_pd(m, op.src.wrapping_add(at));
+                        let s = _mm512_mul_pd(_mm512_set1_pd(op.beta), s);
+                        _mm512_fmadd_pd(acc[j], alpha, s)
+                    } else if op.add {
                         _mm512_fmadd_pd(acc[j], alpha, _mm512_maskz_loadu_pd(m, ptr))
                     } else {
                         _mm512_mul_pd(acc[j], alpha)

@@ -2,10 +2,11 @@
 //! size of the AVX-512 kernel (row tails 1 … 24, column chunks 8/4/2/1), strided views inside
 //! larger matrices (whose surroundings, and with `Part::Lower` the upper triangle, must stay
 //! untouched), transposed operands (faer's path), both accumulation modes, both parts, and
-//! `matmul_symmetric_rhs` with NaN above the symmetric operand's diagonal (never to be read).
+//! `matmul_symmetric_rhs` with NaN above the symmetric operand's diagonal (never to be read),
+//! and `matmul_lower_onto_packed` against scaling the packed triangle into `dst` first.
 
 use faer::{Accum, Mat};
-use lingauss::gemm::{matmul, matmul_symmetric_rhs, Part};
+use lingauss::gemm::{matmul, matmul_lower_onto_packed, matmul_symmetric_rhs, Part};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 
@@ -222,6 +223,70 @@ fn symmetric_rhs_is_bit_identical_to_the_mirrored_product() {
                 }
                 let (g, w) = (got[(i, j)], want[(i, j)]);
                 assert_eq!(g.to_bits(), w.to_bits(), "{m}×{n} ({i}, {j}): {g} vs {w}");
+            }
+        }
+    }
+}
+
+/// `β·S + α·A·B` onto a packed lower triangle equals, bit for bit on the kernel's path (and to
+/// round-off on faer's, with a transposed `lhs`), unpacking `β·S` into `dst` and adding the
+/// product; the upper triangle (NaN here) stays untouched.
+#[test]
+fn product_onto_a_packed_triangle_equals_unpacking_it_first() {
+    for n in [1, 2, 7, 8, 9, 23, 24, 25, 36, 40, 44] {
+        for k in [0, 1, 4, 36, 41] {
+            for lhs_transposed in [false, true] {
+                let lhs_parent = if lhs_transposed {
+                    filled(k, n, 7)
+                } else {
+                    filled(n, k, 7)
+                };
+                let lhs = if lhs_transposed {
+                    lhs_parent.transpose()
+                } else {
+                    lhs_parent.as_ref()
+                };
+                let rhs = filled(k, n, 8);
+                let full = filled(n, n, 9);
+                let packed: Vec<f64> = (0..n)
+                    .flat_map(|j| (j..n).map(move |i| (i, j)))
+                    .map(|(i, j)| full[(i, j)])
+                    .collect();
+                let (alpha, beta) = (0.75, -1.25);
+                let upper_nan =
+                    Mat::<f64>::from_fn(n, n, |i, j| if i < j { f64::NAN } else { 3.0 });
+                let mut got = upper_nan.clone();
+                matmul_lower_onto_packed(got.as_mut(), lhs, rhs.as_ref(), alpha, &packed, beta);
+                let mut want = upper_nan.clone();
+                for j in 0..n {
+                    for i in j..n {
+                        want[(i, j)] = beta * full[(i, j)];
+                    }
+                }
+                matmul(
+                    want.as_mut(),
+                    Accum::Add,
+                    lhs,
+                    rhs.as_ref(),
+                    alpha,
+                    Part::Lower,
+                );
+                for j in 0..n {
+                    for i in 0..n {
+                        let (g, w) = (got[(i, j)], want[(i, j)]);
+                        let what = format!("n {n} k {k} transposed {lhs_transposed} ({i}, {j})");
+                        if i < j {
+                            assert!(g.is_nan(), "{what}: upper triangle written");
+                        } else if lhs_transposed {
+                            assert!(
+                                (g - w).abs() <= 1e-13 * (1.0 + w.abs()),
+                                "{what}: {g} vs {w}"
+                            );
+                        } else {
+                            assert_eq!(g.to_bits(), w.to_bits(), "{what}: {g} vs {w}");
+                        }
+                    }
+                }
             }
         }
     }
