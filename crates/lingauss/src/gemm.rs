@@ -174,7 +174,8 @@ fn product(
         // j·csb` (p < k, j < n; with `b_symmetric` also the swapped `(j, p)`, in bounds since
         // `rhs` is square) and `c + i + j·ldc` (i < m, j < n) is in bounds, with unit row
         // strides for `a` and `c` as checked; `dst` is a unique mutable view, so `c` aliases
-        // neither `a` nor `b`.
+        // neither `a` nor `b`. A packed source holds `m(m+1)/2` entries (checked by
+        // `matmul_lower_onto_packed`), of which only those of the lower triangle are read.
         unsafe { avx512::gemm(&op) };
         return;
     }
@@ -386,7 +387,8 @@ mod avx512 {
         }
         // SAFETY: all pointer arithmetic, loads and stores below stay in bounds: rows
         // `i0 + 8v + lane` of unmasked lanes are `< m`, columns `j0 + j < n`, inner indices
-        // `p < k` (and, for a symmetric `B`, `k = n`, so `(j0 + j, p)` is inside `B` too);
+        // `p < k` (and, for a symmetric `B`, `k = n`, so `(j0 + j, p)` is inside `B` too); a
+        // packed source is read on the stored lanes only, entries `i ≥ j` of its triangle;
         // masked-out lanes are neither read nor written by the masked loads and stores.
         unsafe {
             let (rs, cs) = (op.rsb, op.csb);
