@@ -242,6 +242,18 @@ fn slot(buf: &[f64], len: usize, t: usize) -> &[f64] {
     &buf[(t % 2) * len..(t % 2 + 1) * len]
 }
 
+/// Copies the packed column-major square `src` (or its transpose) into `dst`, by plain loops:
+/// for the `dU × dU` policy outputs, where faer's generic copy costs more than the few entries.
+fn copy_packed(mut dst: MatMut<'_, f64>, src: &[f64], transpose: bool) {
+    let n = dst.nrows();
+    for j in 0..n {
+        for i in 0..n {
+            let (r, c) = if transpose { (j, i) } else { (i, j) };
+            dst[(i, j)] = src[r + c * n];
+        }
+    }
+}
+
 /// The mutable view of [`view`].
 fn view_mut(buf: &mut [f64], rows: usize, cols: usize) -> MatMut<'_, f64> {
     MatMut::from_column_major_slice_mut(buf, rows, cols)
@@ -689,14 +701,7 @@ impl<'a> KlLqrSolver<'a> {
             step.chol,
             step.precision,
         );
-        // Plain loops over the `dU`-sized outputs (faer's generic copies cost more than these
-        // few entries).
-        let sq = |buf: &[f64], i: usize, j: usize| buf[i + j * du];
-        for j in 0..du {
-            for i in 0..du {
-                precision[(i, j)] = sq(&self.ws.m_buf, i, j);
-            }
-        }
+        copy_packed(precision.as_mut(), &self.ws.m_buf, false);
         chol_lower_packed(&mut self.ws.m_buf, du).map_err(|_| ())?;
         solve_chol_lower_rows(&self.ws.m_buf, du, &mut self.ws.rhs_buf, m);
         if !lingauss::linalg::all_finite(&self.ws.rhs_buf) {
@@ -712,18 +717,10 @@ impl<'a> KlLqrSolver<'a> {
             offset[i] = -sol[i * m + dx];
         }
         inverse_from_chol_lower_packed(&self.ws.m_buf, du, &mut self.ws.s_buf);
-        for j in 0..du {
-            for i in 0..du {
-                covar[(i, j)] = sq(&self.ws.s_buf, i, j);
-            }
-        }
+        copy_packed(covar.as_mut(), &self.ws.s_buf, false);
         chol_lower_packed(&mut self.ws.s_buf, du).map_err(|_| ())?;
         // The reference's upper factor: the transpose of the lower one.
-        for j in 0..du {
-            for i in 0..du {
-                chol[(i, j)] = sq(&self.ws.s_buf, j, i);
-            }
-        }
+        copy_packed(chol.as_mut(), &self.ws.s_buf, true);
         Ok(())
     }
 

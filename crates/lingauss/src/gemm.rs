@@ -115,8 +115,8 @@ enum Onto<'a> {
     PackedLower { src: &'a [f64], beta: f64 },
 }
 
-/// The product behind [`matmul`] and [`matmul_symmetric_rhs`] (`rhs_symmetric`: read `rhs` by
-/// its lower triangle).
+/// The product behind [`matmul`], [`matmul_symmetric_rhs`] (`rhs_symmetric`: read `rhs` by its
+/// lower triangle) and [`matmul_lower_onto_packed`] (`onto`).
 fn product(
     mut dst: MatMut<'_, f64>,
     onto: Onto<'_>,
@@ -197,46 +197,27 @@ fn product(
         Part::Full => BlockStructure::Rectangular,
         Part::Lower => BlockStructure::TriangularLower,
     };
-    let rect = BlockStructure::Rectangular;
+    // faer's product of `lhs` with the part `structure` of `rhs`, onto `dst`'s `part`.
+    let faer_product = |dst: MatMut<'_, f64>, accum, rhs, structure| {
+        triangular::matmul(
+            dst,
+            dst_structure,
+            accum,
+            lhs,
+            BlockStructure::Rectangular,
+            rhs,
+            structure,
+            alpha,
+            Par::Seq,
+        )
+    };
     if rhs_symmetric {
         // lhs·tril(rhs) + lhs·(strict tril(rhs))ᵀ, each reading only the lower triangle.
-        let lower = BlockStructure::TriangularLower;
-        triangular::matmul(
-            dst.as_mut(),
-            dst_structure,
-            accum,
-            lhs,
-            rect,
-            rhs,
-            lower,
-            alpha,
-            Par::Seq,
-        );
+        faer_product(dst.as_mut(), accum, rhs, BlockStructure::TriangularLower);
         let strict_upper = BlockStructure::StrictTriangularUpper;
-        let add = Accum::Add;
-        triangular::matmul(
-            dst,
-            dst_structure,
-            add,
-            lhs,
-            rect,
-            rhs.transpose(),
-            strict_upper,
-            alpha,
-            Par::Seq,
-        );
+        faer_product(dst, Accum::Add, rhs.transpose(), strict_upper);
     } else {
-        triangular::matmul(
-            dst,
-            dst_structure,
-            accum,
-            lhs,
-            rect,
-            rhs,
-            rect,
-            alpha,
-            Par::Seq,
-        );
+        faer_product(dst, accum, rhs, BlockStructure::Rectangular);
     }
     clear_upper_simd_state();
 }
@@ -258,8 +239,7 @@ mod avx512 {
     /// `C (m×n, column stride ldc, unit row stride) ← [C +] α A B` with `A` `m×k` (column stride
     /// `lda`, unit row stride) and `B` `k×n` (strides `rsb`, `csb`); with `lower`, only the
     /// blocks that meet the lower triangle are computed and only its entries stored; with
-    /// `b_symmetric`, `B`'s entry
-    /// `(p, j)` is read at `(max(p, j), min(p, j))`.
+    /// `b_symmetric`, `B`'s entry `(p, j)` is read at `(max(p, j), min(p, j))`.
     pub(super) struct Operands {
         pub(super) m: usize,
         pub(super) n: usize,
