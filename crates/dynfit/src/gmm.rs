@@ -51,9 +51,12 @@ pub const INIT_SIGMA_REG: f64 = 2e-6;
 pub const MSTEP_SIGMA_REG: f64 = 1e-6;
 /// Clusters with mass below `REBOOT_MASS / K` are rebooted (uniform weights).
 pub const REBOOT_MASS: f64 = 1e-4;
-/// Floor of a cluster's log mass (`ln f64::MIN_POSITIVE`): a cluster whose responsibilities all
-/// underflow keeps this mass instead of `−∞`, so the GMM state stays finite and serialisable.
-pub const LOGMASS_FLOOR: f64 = -708.3964185322641;
+/// Floor of a cluster's log mass, binding only where the log mass would be `−∞` (every
+/// log-responsibility of the cluster `−∞`), so the GMM state stays finite and serialisable. A
+/// cluster that loses (almost) all responsibility keeps its log mass in log space, however far
+/// below `ln f64::MIN_POSITIVE` it falls, as the reference's does: its log-densities next
+/// E-step, and so the responsibilities and the log-likelihood, depend on it.
+pub const LOGMASS_FLOOR: f64 = f64::MIN;
 /// M-step points with a normalised weight `w_nk ≤ WEIGHT_CUTOFF` are left out of `Σ_k`. With
 /// `Σ_n w_nk = 1`, such a point changes `Σ_k` (in the metric of `Σ_k`) by `w_nk m²`, `m` its
 /// Mahalanobis distance, so all `Npts` of them together by less than `Npts · 1e-30 · max m²`:
@@ -556,8 +559,8 @@ impl Gmm {
         let total = logsumexp(&ws.lmass);
         let kf = k as f64;
         for c in 0..k {
-            // A cluster left with no responsibility at all keeps a mass of e^LOGMASS_FLOOR rather
-            // than 0: the state stays finite (and serialisable), and it is rebooted below anyway.
+            // A dead cluster keeps its (finite) log mass, far below the smallest positive mass;
+            // only a log mass of −∞ is held at the finite LOGMASS_FLOOR. Either is rebooted.
             self.logmass[c] = (ws.lmass[c] - total).max(LOGMASS_FLOOR);
             if self.logmass[c].exp() < REBOOT_MASS / kf {
                 ws.W.col_as_slice_mut(c).fill(1.0 / npts as f64);

@@ -286,7 +286,8 @@ fn invalid_parameters_and_missing_data() {
 
 /// Regression (found by `fit_dynamics_gmm`): a cluster whose responsibilities all underflowed got
 /// a log mass of −∞, which JSON writes as `null`, so the saved prior state could not be read
-/// back. The log mass is now floored at `LOGMASS_FLOOR`, and a non-finite one is rejected.
+/// back. A log mass of −∞ is now held at `LOGMASS_FLOOR`, a finite one kept as it is (however
+/// small, as the reference keeps it), and a non-finite one is rejected on input.
 #[test]
 fn regression_gmm_state_with_an_empty_cluster_stays_finite() {
     use dynfit::{Gmm, LOGMASS_FLOOR};
@@ -294,28 +295,32 @@ fn regression_gmm_state_with_an_empty_cluster_stays_finite() {
     let sigma = vec![faer::Mat::<f64>::identity(1, 1); 2];
     let e = Gmm::from_parts(mu.clone(), sigma.clone(), vec![0.0, f64::NEG_INFINITY], 10);
     assert!(e.is_err());
-    // Two far-apart blobs and a third cluster placed where no point is: after EM its mass is
-    // floored, not −∞, and the state round-trips.
+    // Two far-apart blobs, a third cluster where no point is (its squared Mahalanobis distances
+    // overflow: log-responsibilities −∞) and a fourth far out but finite: after EM the third's
+    // log mass is the floor, the fourth's its own value far below ln(f64::MIN_POSITIVE), and the
+    // state round-trips.
     let data = faer::Mat::from_fn(
         40,
         1,
         |i, _| if i < 20 { -1.0 } else { 1.0 } + 1e-3 * i as f64,
     );
-    let mu = faer::Mat::from_fn(3, 1, |k, _| [-1.0, 1.0, 1e6][k]);
-    let sigma = vec![faer::Mat::<f64>::identity(1, 1) * 0.01; 3];
-    let mut g = Gmm::from_parts(mu, sigma, vec![(1.0f64 / 3.0).ln(); 3], 40).unwrap();
+    let mu = faer::Mat::from_fn(4, 1, |k, _| [-1.0, 1.0, 1e160, 7.0][k]);
+    let sigma = vec![faer::Mat::<f64>::identity(1, 1) * 0.01; 4];
+    let mut g = Gmm::from_parts(mu, sigma, vec![0.25f64.ln(); 4], 40).unwrap();
     let one = dynfit::EmParams {
         max_iterations: 1,
         ..dynfit::EmParams::default()
     };
     g.em(data.as_ref(), &one).unwrap();
-    assert!(g
-        .logmass()
-        .iter()
-        .all(|l| l.is_finite() && *l >= LOGMASS_FLOOR));
+    assert_eq!(g.logmass()[2], LOGMASS_FLOOR);
+    assert!(g.logmass()[3] < f64::MIN_POSITIVE.ln(), "{:?}", g.logmass());
+    assert!(g.logmass()[3] > LOGMASS_FLOOR);
     let text = serde_json::to_string(&g).unwrap();
     let back: Gmm = serde_json::from_str(&text).unwrap();
     assert_eq!(serde_json::to_string(&back).unwrap(), text);
+    // EM goes on from that state without a non-finite log-likelihood.
+    g.em(data.as_ref(), &dynfit::EmParams::default()).unwrap();
+    assert!(g.logmass().iter().all(|l| l.is_finite()));
 }
 
 /// Data so large that the Gram matrix of the sample form overflows gives a typed error naming

@@ -7,8 +7,8 @@ mod common;
 
 use common::*;
 use dynfit::{
-    fit_posterior, fit_with_prior, ClusterInit, DynamicsPriorGmm, EmParams, EmStop, EmStopReason,
-    FitParams, GmmPriorParams, NiwPrior,
+    fit_posterior, fit_with_prior, ClusterInit, DynamicsPriorGmm, EmInfo, EmParams, EmStop,
+    EmStopReason, FitParams, Gmm, GmmPriorParams, NiwPrior, PriorStateJson,
 };
 use golden::{assert_close, assert_close_scalar, f64_of, flat, get, Value};
 
@@ -97,7 +97,7 @@ fn check_prior_eval(what: &str, priors: &[NiwPrior], g: &Value, rel: f64) {
 
 #[test]
 fn dyn_gmm_two_stages_match_reference() {
-    for (path, v) in &golden::files("dyn_gmm_") {
+    for (path, v) in &golden::cases("dyn_gmm") {
         let name = path.display().to_string();
         let (gp, fp) = params_of(v, EmStop::Reference);
         let mut prior = DynamicsPriorGmm::new(gp).unwrap();
@@ -105,6 +105,7 @@ fn dyn_gmm_two_stages_match_reference() {
         for (si, st) in stages.iter().enumerate() {
             let what = format!("{name} stage {si}");
             let s = samples_from(get(st, "samples"));
+            let before = prior.clone();
             let info = prior
                 .update(&s, &init_of(st))
                 .unwrap_or_else(|e| panic!("{what}: {e}"));
@@ -144,22 +145,22 @@ fn dyn_gmm_two_stages_match_reference() {
             );
 
             // EM trace.
-            let lls = get(st, "em_loglik_per_iter").as_array().unwrap();
-            assert_eq!(
-                info.iterations,
-                lls.len(),
-                "{what}: EM iterations (E-steps) vs em_loglik_per_iter"
-            );
-            assert_eq!(info.log_likelihoods.len(), lls.len());
-            assert_eq!(info.stop, stop_of(st), "{what}: stop reason");
-            assert_eq!(info.m_steps, lls.len() - 1, "{what}: M-steps");
-            assert_close(
-                &format!("{what} em_loglik"),
-                &info.log_likelihoods,
-                get(st, "em_loglik_per_iter"),
-                1e-6,
-                1e-8,
-            );
+            let (lls, _) = flat(get(st, "em_loglik_per_iter"));
+            check_em_stop(&what, &info, &lls, lls.len(), stop_of(st));
+            if info.iterations != lls.len() {
+                // Round-off moved the stop by one E-step: compare the parameters after as many
+                // M-steps as the reference made (and go on from there).
+                let m_steps = reference_m_steps(&lls, stop_of(st));
+                let em = prior.params().em.clone();
+                let forced = EmParams {
+                    max_iterations: m_steps,
+                    stop: EmStop::Never,
+                    ..em.clone()
+                };
+                prior = with_em(before, forced);
+                prior.update(&s, &init_of(st)).unwrap();
+                prior = with_em(prior, em);
+            }
 
             // GMM after EM.
             let g = prior.gmm().expect("fitted");
@@ -260,63 +261,136 @@ fn dyn_gmm_two_stages_match_reference() {
     }
 }
 
-/// §13 row 9: with the fixed (absolute) stop test, stage 1 (negative log-likelihood) converges
-/// where `|Δll| < 1e-5·|prev_ll|` first holds on the reference's own trace, before the
-/// reference's decrease at E-step 45; stage 0 (positive log-likelihood) is unchanged.
+/// Relative size of a log-likelihood change below which whether a stop test fires on it is
+/// round-off (golden/README.md, medium set: a decrease of 1.2e-9 at ll ≈ −50.6 decides the
+/// reference's own stop, and perturbing the samples by 1e-15 moves it by one E-step).
+const ROUNDOFF_LL: f64 = 1e-10;
+
+/// Our EM run against the reference's trace `lls`, expected to stop after `expected` E-steps
+/// for `reason`: the same E-step, or one either way where the change that decides it is below
+/// [`ROUNDOFF_LL`]; the log-likelihoods of the common E-steps agree to 1e-6.
+fn check_em_stop(what: &str, info: &EmInfo, lls: &[f64], expected: usize, reason: EmStopReason) {
+    let ours = info.iterations;
+    assert_eq!(
+        info.log_likelihoods.len(),
+        ours,
+        "{what}: one ll per E-step"
+    );
+    if ours == expected {
+        assert_eq!(info.stop, reason, "{what}: stop reason");
+    } else {
+        assert_eq!(
+            ours.abs_diff(expected),
+            1,
+            "{what}: EM stopped after {ours} E-steps, the reference's trace says {expected}"
+        );
+        // The E-step whose stop test came out differently here and in the reference.
+        let d = ours.min(expected) - 1;
+        let change = lls[d] - lls[d - 1];
+        assert!(
+            change.abs() <= ROUNDOFF_LL * lls[d].abs(),
+            "{what}: EM stopped after {ours} E-steps, expected {expected}; the deciding change \
+             {change:e} at E-step {d} is not round-off (ll {})",
+            lls[d]
+        );
+        eprintln!(
+            "{what}: EM stopped after {ours} E-steps, the reference after {expected}: the \
+             deciding change at E-step {d} is {change:e} (ll {}), below round-off",
+            lls[d]
+        );
+    }
+    let m_steps = if info.stop == EmStopReason::MaxIterations {
+        ours
+    } else {
+        ours - 1
+    };
+    assert_eq!(info.m_steps, m_steps, "{what}: M-steps");
+    let common = ours.min(expected);
+    assert_close(
+        &format!("{what} em_loglik"),
+        &info.log_likelihoods[..common],
+        &Value::from(lls[..common].to_vec()),
+        1e-6,
+        1e-8,
+    );
+}
+
+/// M-steps the reference made over its trace `lls` (the last E-step's on an early stop is not
+/// followed by one).
+fn reference_m_steps(lls: &[f64], reason: EmStopReason) -> usize {
+    match reason {
+        EmStopReason::MaxIterations => lls.len(),
+        _ => lls.len() - 1,
+    }
+}
+
+/// `prior` with other EM parameters.
+fn with_em(prior: DynamicsPriorGmm, em: EmParams) -> DynamicsPriorGmm {
+    let mut j = PriorStateJson::from(prior);
+    j.params.em = em;
+    DynamicsPriorGmm::try_from(j).unwrap()
+}
+
+/// `prior` with the reference's GMM `ge` (a stage's `gmm_after_em`).
+fn with_gmm(prior: DynamicsPriorGmm, ge: &Value) -> DynamicsPriorGmm {
+    let (mu, shape) = flat(get(ge, "mu"));
+    let (k, d) = (shape[0], shape[1]);
+    let (sigma, _) = flat(get(ge, "sigma"));
+    let (logmass, _) = flat(get(ge, "logmass"));
+    let gmm = Gmm::from_parts(
+        faer::Mat::from_fn(k, d, |i, j| mu[i * d + j]),
+        (0..k)
+            .map(|c| faer::Mat::from_fn(d, d, |i, j| sigma[(c * d + i) * d + j]))
+            .collect(),
+        logmass,
+        f64_of(get(ge, "N"), "N") as usize,
+    )
+    .unwrap();
+    let mut j = PriorStateJson::from(prior);
+    j.gmm = Some(gmm);
+    DynamicsPriorGmm::try_from(j).unwrap()
+}
+
+/// §13 row 9: the fixed (absolute) stop test `|Δll| < 1e-5·|prev_ll|` stops where it, or the
+/// decrease test, first holds on the reference's own trace; where the reference's relative test
+/// cannot fire (ll < 0) that is before the reference stops. Each warm-started stage starts from
+/// the reference's GMM of the stage before, so that its trace applies.
 #[test]
-fn fixed_stop_rule_stops_earlier_on_stage_1() {
-    for (path, v) in &golden::files("dyn_gmm_") {
+fn fixed_stop_rule_stops_where_it_first_holds_on_the_reference_trace() {
+    for (path, v) in &golden::cases("dyn_gmm") {
         let name = path.display().to_string();
         let (gp, _) = params_of(v, EmStop::Fixed);
         let mut prior = DynamicsPriorGmm::new(gp).unwrap();
         let stages = get(v, "stages").as_array().unwrap();
         for (si, st) in stages.iter().enumerate() {
+            let what = format!("{name} stage {si} (fixed rule)");
             let s = samples_from(get(st, "samples"));
+            if si > 0 {
+                prior = with_gmm(prior, get(&stages[si - 1], "gmm_after_em"));
+            }
             let info = prior.update(&s, &init_of(st)).unwrap();
             let (lls, _) = flat(get(st, "em_loglik_per_iter"));
-            // Where an absolute test would have stopped on the reference's trace.
-            let expected =
-                (1..lls.len()).find(|&i| (lls[i] - lls[i - 1]).abs() < 1e-5 * lls[i - 1].abs());
-            match expected {
-                Some(i) => {
-                    assert_eq!(info.stop, EmStopReason::Converged, "{name} stage {si}");
-                    assert_eq!(
-                        info.iterations,
-                        i + 1,
-                        "{name} stage {si}: stopping E-step index"
-                    );
-                    assert_close(
-                        &format!("{name} stage {si} lls (fixed rule)"),
-                        &info.log_likelihoods,
-                        &Value::from(lls[..=i].to_vec()),
-                        1e-6,
-                        1e-8,
-                    );
+            let fires = (1..lls.len()).find_map(|i| {
+                if lls[i] < lls[i - 1] {
+                    Some((i, EmStopReason::Decreased))
+                } else if (lls[i] - lls[i - 1]).abs() < 1e-5 * lls[i - 1].abs() {
+                    Some((i, EmStopReason::Converged))
+                } else {
+                    None
                 }
-                None => assert_eq!(info.iterations, lls.len(), "{name} stage {si}"),
-            }
-            if si == 0 {
-                assert_eq!(
-                    info.iterations,
-                    lls.len(),
-                    "{name}: stage 0 (ll > 0) stops where the reference does"
-                );
-            } else {
-                assert!(
-                    info.iterations < lls.len(),
-                    "{name}: the fixed rule must stop before the reference's {} E-steps (got {})",
-                    lls.len(),
-                    info.iterations
-                );
-                eprintln!(
-                    "{name} stage {si}: fixed rule stops after {} E-steps (index {}), reference after {} (index {}, {:?})",
-                    info.iterations,
-                    info.iterations - 1,
-                    lls.len(),
-                    lls.len() - 1,
-                    stop_of(st)
-                );
-            }
+            });
+            let (expected, reason) = match fires {
+                Some((i, r)) => (i + 1, r),
+                None => (lls.len(), stop_of(st)),
+            };
+            check_em_stop(&what, &info, &lls, expected, reason);
+            eprintln!(
+                "{what}: stops after {} E-steps ({:?}), the reference's rule after {} ({:?})",
+                info.iterations,
+                info.stop,
+                lls.len(),
+                stop_of(st)
+            );
         }
     }
 }

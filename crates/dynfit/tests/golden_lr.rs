@@ -9,7 +9,7 @@ use golden::{f64_of, get};
 
 #[test]
 fn dyn_lr_matches_reference() {
-    let files = golden::files("dyn_lr_");
+    let files = golden::cases("dyn_lr");
     for (path, v) in &files {
         let s = samples_from(get(v, "inputs/samples"));
         let params = FitParams {
@@ -42,7 +42,7 @@ fn dyn_lr_matches_reference() {
 /// conventions give different fits (and the rank-one one is what the golden file used).
 #[test]
 fn regularization_kind_changes_the_fit() {
-    for (_, v) in &golden::files("dyn_lr_") {
+    for (_, v) in &golden::cases("dyn_lr") {
         let s = samples_from(get(v, "inputs/samples"));
         let big = FitParams {
             regularization: 1e-2,

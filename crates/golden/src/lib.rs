@@ -1,17 +1,21 @@
 //! # golden — conformance-test support
 //!
 //! The golden vectors produced by the reference implementation (cbfinn/gps @ 82fa6cc) live,
-//! unchanged, in this crate's `data/` folder. Conformance tests find them **by prefix**
-//! (`dyn_lr_`, `dyn_gmm_`, `fwd_kl_`, …) in the folder named by the environment variable
-//! `PILQR_GOLDEN_DIR` (default: `crates/golden/data`), so the suite can be pointed at any
-//! other reference output of the same format:
+//! unchanged, in this crate's `data/` folder ([`DATA_DIR`]), at two problem sizes (`*_small`,
+//! `*_medium`). Conformance tests ask for every file of one **case** ([`cases`]: `dyn_lr`,
+//! `dyn_gmm`, `fwd_kl`, …, the value of each file's `case` field, which its name starts with) in
+//! the folder named by the environment variable `PILQR_GOLDEN_DIR` (default: [`DATA_DIR`]), so
+//! the suite can be pointed at any other reference output of the same format, at any size:
 //!
-//! * a prefix with no file in that folder is reported on stderr and skipped;
+//! * the files found for a case are reported on stderr (run with `--nocapture` to see them);
+//! * a case with no file is an error in the crate's own folder (its completeness is also
+//!   checked directly by [`CASES`]' test) and, in any other folder, reported and skipped;
 //! * a folder with no golden file at all (no `*.json`) is an error, so a wrong path cannot
 //!   silently skip the whole suite.
 //!
 //! Comparisons ([`assert_close`] and friends) are elementwise `|a − e| ≤ abs + rel·|e|` and
-//! report the worst element with its index path.
+//! report the worst element with its index path; [`assert_close_scaled`] puts the absolute floor
+//! at a fraction of the array's largest entry.
 
 use std::path::{Path, PathBuf};
 
@@ -20,11 +24,31 @@ pub use serde_json::Value;
 /// Environment variable naming the folder of golden files.
 pub const GOLDEN_DIR_VAR: &str = "PILQR_GOLDEN_DIR";
 
-/// The folder of golden files: `$PILQR_GOLDEN_DIR`, or this crate's `data/`.
+/// This crate's own folder of golden files.
+pub const DATA_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data");
+
+/// Every case the suite tests, with the sizes of it that [`DATA_DIR`] holds (`None`: one file
+/// without a size, named after the case).
+pub const CASES: &[(&str, &[&str])] = &[
+    ("costs", &[]),
+    ("lin_gauss_init", &[]),
+    ("dyn_lr", &["small", "medium"]),
+    ("dyn_gmm", &["small", "medium"]),
+    ("fwd_kl", &["small", "medium"]),
+    ("lqr_traj", &["small", "medium"]),
+    ("lqr_step", &["small", "medium"]),
+    ("pi2", &["small", "medium"]),
+    ("pilqr", &["small", "medium"]),
+    ("pilqr_stepadjust", &["small", "medium"]),
+    ("pilqr_two_iter", &["small", "medium"]),
+    ("mdgps", &["small"]),
+];
+
+/// The folder of golden files: `$PILQR_GOLDEN_DIR`, or [`DATA_DIR`].
 pub fn dir() -> PathBuf {
     match std::env::var_os(GOLDEN_DIR_VAR) {
         Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("data"),
+        _ => PathBuf::from(DATA_DIR),
     }
 }
 
@@ -35,14 +59,51 @@ fn fail(msg: String) -> ! {
     panic!("{msg}") // ok: test support; a bad golden file fails the test
 }
 
-/// Every `PREFIX*.json` in [`dir`], sorted by name, parsed.
+/// Every file of the golden case `case` in [`dir`] (name starting with `case`, `"case"` field
+/// equal to it), sorted by name, parsed.
 ///
-/// Panics (this is test support) when the folder has no JSON file at all or a file does
-/// not parse; returns an empty list, after saying so on stderr, when only this prefix has
-/// no file.
-pub fn files(prefix: &str) -> Vec<(PathBuf, Value)> {
+/// Panics (this is test support) when the folder has no JSON file at all, a file does not
+/// parse, or the case has no file in [`DATA_DIR`]; in another folder, a case without a file is
+/// reported on stderr and gives an empty list.
+pub fn cases(case: &str) -> Vec<(PathBuf, Value)> {
     let d = dir();
-    let entries = std::fs::read_dir(&d).unwrap_or_else(|e| {
+    let found = cases_in(&d, case);
+    let names: Vec<String> = found
+        .iter()
+        .filter_map(|(p, _)| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    if found.is_empty() {
+        if same_folder(&d, Path::new(DATA_DIR)) {
+            fail(format!(
+                "golden: no file of case `{case}` in the crate's own folder {}",
+                d.display()
+            ));
+        }
+        eprintln!(
+            "golden: no file of case `{case}` in {}; skipped",
+            d.display()
+        );
+    } else {
+        eprintln!(
+            "golden: case `{case}`: {} file(s) in {}: {}",
+            found.len(),
+            d.display(),
+            names.join(", ")
+        );
+    }
+    found
+}
+
+fn same_folder(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
+
+/// [`cases`] in the folder `d`, without reporting.
+fn cases_in(d: &Path, case: &str) -> Vec<(PathBuf, Value)> {
+    let entries = std::fs::read_dir(d).unwrap_or_else(|e| {
         fail(format!(
             "golden folder {} ({GOLDEN_DIR_VAR}): {e}",
             d.display()
@@ -58,22 +119,12 @@ pub fn files(prefix: &str) -> Vec<(PathBuf, Value)> {
         d.display()
     );
     all.sort();
-    let chosen: Vec<PathBuf> = all
-        .into_iter()
+    all.into_iter()
         .filter(|p| {
             p.file_name()
                 .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with(prefix))
+                .is_some_and(|n| n.starts_with(case))
         })
-        .collect();
-    if chosen.is_empty() {
-        eprintln!(
-            "golden: no file with prefix `{prefix}` in {}; skipped",
-            d.display()
-        );
-    }
-    chosen
-        .into_iter()
         .map(|p| {
             let text = std::fs::read_to_string(&p)
                 .unwrap_or_else(|e| fail(format!("reading {}: {e}", p.display())));
@@ -81,6 +132,7 @@ pub fn files(prefix: &str) -> Vec<(PathBuf, Value)> {
                 .unwrap_or_else(|e| fail(format!("parsing {}: {e}", p.display())));
             (p, v)
         })
+        .filter(|(_, v)| v.get("case").and_then(Value::as_str) == Some(case))
         .collect()
 }
 
@@ -202,6 +254,16 @@ pub fn assert_close_flat(
     }
 }
 
+/// As [`assert_close`] with the absolute floor at `max(abs, rel·max|e|)`: relative agreement
+/// where the array is at its scale, absolute where its entries cancel far below it (a dual
+/// temperature accurate to `rel` moves every entry by about `rel` of the array's scale).
+#[track_caller]
+pub fn assert_close_scaled(what: &str, actual: &[f64], expected: &Value, rel: f64, abs: f64) {
+    let (e, shape) = flat(expected);
+    let scale = e.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    assert_close_flat(what, actual, &e, &shape, rel, abs.max(rel * scale));
+}
+
 /// Asserts a scalar within `abs + rel·|e|`.
 #[track_caller]
 pub fn assert_close_scalar(what: &str, actual: f64, expected: f64, rel: f64, abs: f64) {
@@ -212,11 +274,37 @@ pub fn assert_close_scalar(what: &str, actual: f64, expected: f64, rel: f64, abs
 mod tests {
     use super::*;
 
+    /// The crate's own folder holds every case at every size [`CASES`] lists, and nothing else.
     #[test]
-    fn default_folder_has_every_golden_prefix() {
-        for p in ["costs", "lin_gauss_init", "dyn_lr_", "dyn_gmm_", "fwd_kl_"] {
-            assert!(!files(p).is_empty(), "prefix {p}");
+    fn crate_folder_holds_every_case_at_every_size() {
+        let d = Path::new(DATA_DIR);
+        let mut expected = 0;
+        for (case, sizes) in CASES {
+            let found = cases_in(d, case);
+            let got: Vec<&str> = found
+                .iter()
+                .map(|(_, v)| v.get("size").and_then(Value::as_str).unwrap_or(""))
+                .collect();
+            if sizes.is_empty() {
+                assert_eq!(got, [""], "case {case}: one file without a size");
+            }
+            for size in *sizes {
+                assert!(got.contains(size), "case {case}: no `{size}` file");
+            }
+            assert!(
+                got.iter().all(|s| s.is_empty() || sizes.contains(s)),
+                "case {case}: sizes {got:?}"
+            );
+            expected += found.len();
         }
+        let json = std::fs::read_dir(d)
+            .unwrap() // ok: unit test
+            .filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "json"))
+            })
+            .count();
+        assert_eq!(json, expected, "files in {DATA_DIR} that belong to no case");
     }
 
     #[test]

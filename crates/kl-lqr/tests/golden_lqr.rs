@@ -79,7 +79,7 @@ fn as_vec(v: &Value) -> Vec<f64> {
 
 #[test]
 fn trajectory_level_search_matches_reference() {
-    for (path, v) in golden::files("lqr_traj_") {
+    for (path, v) in golden::cases("lqr_traj") {
         let variants = get(&v, "variants").as_array().unwrap();
         let case = load(get(&variants[0], "inputs"));
         let problem = LqrProblem::new(&case.dynamics, &case.cost, &case.prior).unwrap();
@@ -183,7 +183,7 @@ fn as_str(v: &Value) -> &str {
 
 fn step_variants() -> Vec<(String, Case, Value)> {
     let mut out = Vec::new();
-    for (path, v) in golden::files("lqr_step_") {
+    for (path, v) in golden::cases("lqr_step") {
         let variants = get(&v, "variants").as_array().unwrap();
         for var in variants {
             let name = format!("{}: {}", path.display(), as_str(get(var, "name")));

@@ -55,7 +55,7 @@ fn mats_flat(ms: &[faer::Mat<f64>]) -> Vec<f64> {
 
 #[test]
 fn forward_kl_costs_match_reference() {
-    for (path, v) in golden::files("fwd_kl_") {
+    for (path, v) in golden::cases("fwd_kl") {
         let name = path.display().to_string();
         let c = load(&v);
         let out = get(&v, "outputs");
@@ -182,7 +182,7 @@ fn forward_kl_costs_match_reference() {
 
 #[test]
 fn cost_expansion_matches_reference() {
-    for (path, v) in golden::files("fwd_kl_") {
+    for (path, v) in golden::cases("fwd_kl") {
         let name = path.display().to_string();
         let c = load(&v);
         let stacked: StackedCostDerivativesJson =
@@ -225,7 +225,7 @@ fn cost_expansion_matches_reference() {
 
 #[test]
 fn replaying_stored_noise_reproduces_the_recorded_actions() {
-    for (path, v) in golden::files("fwd_kl_") {
+    for (path, v) in golden::cases("fwd_kl") {
         let name = path.display().to_string();
         let c = load(&v);
         // The samples were drawn with the prior controller: u = K x + k + cholᵀ ε.

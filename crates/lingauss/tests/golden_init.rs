@@ -69,7 +69,7 @@ fn check(name: &str, p: &LinGaussPolicy, golden_policy: &Value) {
 #[test]
 fn init_lqr_and_init_pd_match_reference() {
     let mut n_cases = 0;
-    for (path, v) in golden::files("lin_gauss_init") {
+    for (path, v) in golden::cases("lin_gauss_init") {
         let cases = get(&v, "cases").as_array().unwrap();
         for (ci, c) in cases.iter().enumerate() {
             let name = format!("{}: case {ci}", path.display());

@@ -108,7 +108,7 @@ fn pi2_params(hp: &Value) -> Pi2Params {
 
 #[test]
 fn pilqr_update_matches_reference() {
-    for (path, v) in golden::files("pilqr_small") {
+    for (path, v) in golden::cases("pilqr") {
         let vars = get(&v, "variants").as_array().unwrap();
         let c = load(get(&vars[0], "inputs"));
         let cs = mat_of(get(get(&vars[0], "inputs"), "cs"));
@@ -257,7 +257,7 @@ fn pilqr_update_matches_reference() {
 
 #[test]
 fn step_adjustment_matches_reference() {
-    for (path, v) in golden::files("pilqr_stepadjust_") {
+    for (path, v) in golden::cases("pilqr_stepadjust") {
         let vars = get(&v, "variants").as_array().unwrap();
         let c = load(get(&vars[0], "inputs"));
         for var in vars {
@@ -333,13 +333,14 @@ fn step_adjustment_matches_reference() {
 
 #[test]
 fn generated_step_bounds_are_the_reference_arrays() {
-    // ALG_PILQR's arrays for T = 100: linspace(0.01, 0.5, 100) and linspace(10, 5, 100); the
-    // golden file's T = 10 arrays are the same endpoints.
-    let p = StepAdjustParams::for_horizon(10);
-    assert_eq!(p.min_step_mult.first(), Some(&0.01));
-    assert_eq!(p.max_step_mult.last(), Some(&5.0));
-    for (path, v) in golden::files("pilqr_stepadjust_") {
+    // ALG_PILQR's arrays for T = 100 are linspace(0.01, 0.5, 100) and linspace(10, 5, 100); the
+    // golden files carry arrays of their own horizon with the same endpoints.
+    for (path, v) in golden::cases("pilqr_stepadjust") {
         let hp = get(get(&get(&v, "variants")[0], "inputs"), "hyperparams");
+        let horizon = get(hp, "min_step_mult").as_array().unwrap().len();
+        let p = StepAdjustParams::for_horizon(horizon);
+        assert_eq!(p.min_step_mult.first(), Some(&0.01));
+        assert_eq!(p.max_step_mult.last(), Some(&5.0));
         assert_close(
             &format!("{}: min", path.display()),
             &p.min_step_mult,
@@ -361,7 +362,7 @@ fn generated_step_bounds_are_the_reference_arrays() {
 /// recorded predicted and actual improvements of the MDGPS files (REFERENCE.md §8, §13 row 23).
 #[test]
 fn improvement_multiplier_matches_reference() {
-    for (path, v) in golden::files("mdgps_") {
+    for (path, v) in golden::cases("mdgps") {
         for it in get(&v, "iterations").as_array().unwrap() {
             let Some(adj) = it.get("mdgps_stepadjust") else {
                 continue;

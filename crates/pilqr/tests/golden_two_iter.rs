@@ -4,7 +4,8 @@
 //! the GMM prior from the recorded initial assignment with the reference EM stop), cost expansion
 //! from the synthetic cost, the residual step rule from the second iteration, and the update with
 //! the reference's per-step LQR search. Tolerance 1e-4 (the PI² temperature is our exact dual
-//! root where the reference ran L-BFGS-B); each iteration is fed the recorded samples.
+//! root where the reference ran L-BFGS-B); each iteration is fed the recorded samples, and each
+//! later one starts from the recorded controller, LQR duals and step multipliers.
 
 use cost::{eval_samples, CostConfig, SyntheticCostParams};
 use dynfit::{ClusterInit, DynamicsPriorGmm, EmParams, EmStop, GmmPriorParams};
@@ -56,11 +57,15 @@ fn assert_policy(name: &str, p: &LinGaussPolicy, expected: &Value) {
 /// 1e-4 relative with an absolute floor of 1e-4 × the array's largest entry (see
 /// [`assert_policy`]; the residual `cs − ĉ` cancels to entries far below its scale).
 fn close(name: &str, actual: &[f64], expected: &Value) {
-    let scale = golden::flat(expected)
-        .0
-        .iter()
-        .fold(0.0_f64, |m, x| m.max(x.abs()));
-    assert_close(name, actual, expected, REL, ABS.max(REL * scale));
+    golden::assert_close_scaled(name, actual, expected, REL, ABS);
+}
+
+/// A per-step array, or a scalar the reference broadcasts over the horizon.
+fn per_step(v: &Value, t_len: usize) -> Vec<f64> {
+    match v {
+        Value::Array(_) => vec_of(v),
+        s => vec![s.as_f64().unwrap(); t_len],
+    }
 }
 
 fn flat_mat(m: faer::MatRef<'_, f64>) -> Vec<f64> {
@@ -123,7 +128,7 @@ fn dynamics_model(hp: &Value) -> DynamicsModel {
 
 #[test]
 fn two_pilqr_iterations_match_reference() {
-    for (path, v) in golden::files("pilqr_two_iter_") {
+    for (path, v) in golden::cases("pilqr_two_iter") {
         let name = path.display().to_string();
         let inputs = get(&v, "inputs");
         let hp = get(inputs, "hyperparams");
@@ -141,6 +146,17 @@ fn two_pilqr_iterations_match_reference() {
                 driver.policy(),
                 get(it, "policy_used_for_sampling"),
             );
+            if i > 0 {
+                // A later iteration starts from the recorded inputs (golden/README.md: a change
+                // of 1e-6 in iteration 0's PI² temperature moves iteration 1's LQR η by up to
+                // 6e-3), with our own dynamics prior (its GMM was compared above).
+                let mut state = driver.state();
+                state.policy =
+                    serde_json::from_value(get(it, "policy_used_for_sampling").clone()).unwrap();
+                state.eta = per_step(get(it, "eta_before"), t_len);
+                state.step_mult = per_step(get(it, "step_mult_before"), t_len);
+                driver = Pilqr::from_state(state, config(hp, t_len)).unwrap();
+            }
             let samples: TrajectorySamples =
                 serde_json::from_value(get(it, "samples").clone()).unwrap();
             let derivs = eval_samples(&cost, &samples).unwrap();
@@ -163,6 +179,21 @@ fn two_pilqr_iterations_match_reference() {
                     &init,
                 )
                 .unwrap();
+            if let (Some(ge), DynamicsModel::GmmPrior(prior)) =
+                (it.get("gmm_after_em"), &driver.state().dynamics)
+            {
+                let g = prior.gmm().unwrap();
+                let sigma: Vec<f64> = (0..g.num_clusters())
+                    .flat_map(|k| flat_mat(g.sigma(k)))
+                    .collect();
+                for (key, ours) in [
+                    ("mu", flat_mat(g.means())),
+                    ("sigma", sigma),
+                    ("logmass", g.logmass().to_vec()),
+                ] {
+                    assert_close(&format!("{w}: gmm.{key}"), &ours, get(ge, key), 1e-5, 1e-10);
+                }
+            }
             let (dyn_, adj, update) = driver.last_stages().unwrap();
             let ti = get(it, "traj_info");
             let fm: Vec<f64> = (0..t_len).flat_map(|t| flat_mat(dyn_.fm(t))).collect();
@@ -179,10 +210,7 @@ fn two_pilqr_iterations_match_reference() {
             assert_close(
                 &format!("{w}: step_mult_after_adjust"),
                 &report.step_mult,
-                &match &it["step_mult_after_adjust"] {
-                    Value::Array(_) => it["step_mult_after_adjust"].clone(),
-                    s => Value::from(vec![s.as_f64().unwrap(); t_len]),
-                },
+                &Value::from(per_step(get(it, "step_mult_after_adjust"), t_len)),
                 REL,
                 ABS,
             );

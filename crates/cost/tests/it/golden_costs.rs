@@ -47,7 +47,7 @@ fn settings(v: &Value) -> Vec<(String, f64, f64, f64, &Value)> {
 
 #[test]
 fn loss_shapes_match_golden() {
-    let files = golden::files("costs");
+    let files = golden::cases("costs");
     for (path, v) in &files {
         let inp = inputs(v);
         let cases = settings(v);
@@ -156,7 +156,7 @@ fn model(loss: &Loss, inp: &Inputs, t: usize, x: &[f64]) -> (f64, Vec<f64>, Mat<
 
 #[test]
 fn exact_log_hessian_differs_from_reference_and_matches_finite_differences() {
-    for (_, v) in &golden::files("costs") {
+    for (_, v) in &golden::cases("costs") {
         let inp = inputs(v);
         let dx = inp.jd[0].ncols();
         for (name, l1, l2, alpha, s) in settings(v) {
@@ -243,7 +243,7 @@ fn exact_log_hessian_differs_from_reference_and_matches_finite_differences() {
 
 #[test]
 fn ramps_match_golden() {
-    for (_, v) in &golden::files("costs") {
+    for (_, v) in &golden::cases("costs") {
         let ramps = get(v, "outputs/ramps").as_object().expect("ramps object");
         assert_eq!(ramps.len(), 4);
         for (name, r) in ramps {

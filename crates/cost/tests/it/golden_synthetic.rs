@@ -30,13 +30,17 @@ fn stack(derivs: &[CostDerivatives], f: impl Fn(&CostDerivatives, usize) -> Vec<
 
 #[test]
 fn synthetic_cost_derivatives_match_fwd_kl() {
-    let files = golden::files("fwd_kl");
+    let files = golden::cases("fwd_kl");
     for (path, v) in &files {
         let name = path.display().to_string();
         let cost = params(v).to_config();
         let s = samples(get(v, "inputs/samples"));
         let derivs = eval_samples(&cost, &s).unwrap();
-        assert_eq!(derivs.len(), 12);
+        assert_eq!(
+            derivs.len(),
+            s.len(),
+            "{name}: one derivative set per sample"
+        );
         let e = get(v, "inputs/cost_derivs_per_sample");
         close(
             &format!("{name} l"),
@@ -95,7 +99,7 @@ fn synthetic_cost_derivatives_match_fwd_kl() {
 /// The same cost written by hand as a JSON configuration evaluates identically.
 #[test]
 fn synthetic_cost_as_json_config() {
-    for (_, v) in &golden::files("fwd_kl") {
+    for (_, v) in &golden::cases("fwd_kl") {
         let p = get(v, "inputs/cost_params");
         let text = format!(
             r#"{{"type": "sum", "terms": [
@@ -125,8 +129,8 @@ fn synthetic_cost_as_json_config() {
 #[test]
 fn synthetic_cost_reproduces_sampled_costs_of_iteration_files() {
     let mut checked = 0;
-    for prefix in ["pilqr_two_iter", "mdgps_"] {
-        for (path, v) in &golden::files(prefix) {
+    for case in ["pilqr_two_iter", "mdgps"] {
+        for (path, v) in &golden::cases(case) {
             let cost = params(v).to_config();
             let iters = get(v, "iterations").as_array().expect("iterations array");
             for (i, it) in iters.iter().enumerate() {
