@@ -25,7 +25,7 @@
 //!   of the dynamics prior), at `n = 76` only; `faer_lower` computes the lower triangle only.
 //!
 //! * `small_gemm` — faer's `matmul` (triangular `matmul` for a lower part) against
-//!   `lingauss::gemm::matmul` on the per-step products of an LQR backward pass at the pusher size:
+//!   `dense::gemm::matmul` on the per-step products of an LQR backward pass at the pusher size:
 //!   `V·Fm` (36×36·36×40), the lower triangle of `Fmᵀ·(V Fm)` (40×36·36×40, `Fmᵀ` stored
 //!   column-major) and the lower triangle of `Q_xu·K` (36×4·4×36).
 //!
@@ -402,7 +402,7 @@ fn bench_weighted_gram(c: &mut Criterion) {
 }
 
 fn bench_small_gemm(c: &mut Criterion) {
-    use lingauss::gemm::{self, Part};
+    use dense::gemm::{self, Part};
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let mut group = c.benchmark_group("small_gemm");
     // (name, m, n, k, part)

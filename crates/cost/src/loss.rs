@@ -24,8 +24,8 @@
 //! Paper Eq. 8, `ℓ(z) = ½ α‖z‖² + β √(γ + ‖z‖²)`, is the sqrt shape with `wp = 1`,
 //! `l2 = α`, `l1 = β`, `alpha = γ`.
 
+use dense::matmul;
 use faer::{Accum, Col, ColMut, ColRef, Mat, MatMut, MatRef};
-use lingauss::linalg::matmul;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{

@@ -41,7 +41,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{EmParams, EmStop};
-use lingauss::linalg::{clear_upper_simd_state, mirror_lower};
+use dense::clear_upper_simd_state;
+use lingauss::linalg::mirror_lower;
 
 use crate::util::{check_finite, check_shape, chol_buffer, chol_in_place, exp_or_zero, logsumexp};
 

@@ -53,9 +53,9 @@
 //! All kernels are sequential with workspaces made once per call: faer (`Par::Seq`) for the
 //! covariance form and the GMM, whose E-step whitens with explicit inverse Cholesky factors
 //! (triangular products, see `gmm`), with the upper vector-register state cleared after faer
-//! kernels before our own scalar loops; the sample form runs on `lingauss::gemm` and
-//! `lingauss::small`, its per-step body compiled for AVX-512F where the CPU has it
-//! (`lingauss::linalg::with_avx512`). Each step's output is validated as it is produced
+//! kernels before our own scalar loops; the sample form runs on `dense::gemm` and
+//! `dense::small`, its per-step body compiled for the widest SIMD level available
+//! (`dense::with_wide_simd`). Each step's output is validated as it is produced
 //! ([`lingauss::DynamicsBuilder`]).
 #![deny(missing_docs)]
 #![allow(non_snake_case)]

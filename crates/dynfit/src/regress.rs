@@ -33,8 +33,9 @@ use lingauss::{DynamicsBuilder, LinGaussDynamics, TrajectorySamples};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{FitParams, RegressionForm, Regularization, X0Prior};
-use lingauss::gemm::{self, Part};
-use lingauss::linalg::{clear_upper_simd_state, mirror_lower};
+use dense::clear_upper_simd_state;
+use dense::gemm::{self, Part};
+use lingauss::linalg::mirror_lower;
 
 use crate::util::{check_pivots, check_psd_scaled, chol_buffer, chol_in_place};
 
@@ -273,7 +274,7 @@ impl StepWorkspace {
     ) -> Result<()> {
         // The loops inlined here (loading and centring, the sample form's solve, the offset,
         // the small Cholesky) run 8 lanes wide where the CPU allows.
-        lingauss::linalg::with_avx512(
+        dense::with_wide_simd(
             #[inline(always)]
             || {
                 let (dx, dxu) = (self.dx, self.dx + self.du);
@@ -365,7 +366,7 @@ impl GramWorkspace {
             self.G[j + j * n] += shift;
             self.diag[j] = self.G[j + j * n];
         }
-        lingauss::small::chol_lower_packed(&mut self.G, n).map_err(|pivot| {
+        dense::small::chol_lower_packed(&mut self.G, n).map_err(|pivot| {
             DynFitError::NotPositiveDefinite {
                 what: what(),
                 pivot,

@@ -8,7 +8,7 @@ use faer::linalg::cholesky::llt::factor::{
 use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef, Par};
 
-use lingauss::linalg::clear_upper_simd_state;
+use dense::clear_upper_simd_state;
 
 use crate::error::{DynFitError, Result};
 

@@ -31,10 +31,10 @@
 //! A step whose `M` is not positive definite makes the pass fail at that step; the searches
 //! react by raising η there ([`PdRetryParams`]).
 
+use dense::gemm::{self, Part};
+use dense::small::{chol_lower_packed, inverse_from_chol_lower_packed, solve_chol_lower_rows};
+use dense::{clear_upper_simd_state, matmul};
 use faer::{unzip, zip, Accum, Col, Mat, MatMut, MatRef};
-use lingauss::gemm::{self, Part};
-use lingauss::linalg::{clear_upper_simd_state, matmul};
-use lingauss::small::{chol_lower_packed, inverse_from_chol_lower_packed, solve_chol_lower_rows};
 use lingauss::{ForwardWorkspace, KlWorkspace, LinGaussPolicy, TrajDistribution};
 use serde::{Deserialize, Serialize};
 
@@ -514,7 +514,7 @@ impl<'a> KlLqrSolver<'a> {
         // The per-step loops inlined into the body (setting up `Q`, the `dU × dU`
         // factorisations, the policy writes, the value update and its checks) run 8 lanes wide
         // where the CPU allows.
-        lingauss::linalg::with_avx512(
+        dense::with_wide_simd(
             #[inline(always)]
             || self.pass_from_body(from_t, dual),
         )

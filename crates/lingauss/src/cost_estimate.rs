@@ -15,7 +15,7 @@
 //!
 //! Both preallocate once per call; nothing allocates per time step.
 
-use crate::linalg::matmul;
+use dense::matmul;
 use faer::{Accum, Col, ColRef, Mat, MatRef};
 use serde::{Deserialize, Serialize};
 

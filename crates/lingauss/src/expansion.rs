@@ -15,7 +15,7 @@
 //! Shapes: samples `X[N][T×dX]`, `U[N][T×dU]`; `N` [`CostDerivatives`] of `T` steps; output
 //! [`QuadraticCost`] (`cc[T]`, `cv[T][dX+dU]`, `Cm[T][(dX+dU)²]`) and `cs[N×T]`.
 
-use crate::linalg::matmul;
+use dense::matmul;
 use faer::{Accum, Col, Mat};
 use serde::{Deserialize, Serialize};
 

@@ -18,8 +18,9 @@
 //! [`forward_in_place`] reuses both (what a dual search calling the forward pass many times
 //! wants). Neither allocates per time step.
 
-use crate::gemm::{self, Part};
-use crate::linalg::{matmul, mirror_lower};
+use crate::linalg::mirror_lower;
+use dense::gemm::{self, Part};
+use dense::matmul;
 use faer::prelude::{Reborrow, ReborrowMut};
 use faer::{Accum, Col, ColRef, Mat, MatRef};
 use serde::{Deserialize, Serialize};

@@ -32,7 +32,7 @@
 //!
 //! Output: a [`LinGaussPolicy`] of `T` steps, `K[T][dU×dX]`.
 
-use crate::linalg::matmul;
+use dense::matmul;
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Col, Mat, Side};
 use serde::{Deserialize, Serialize};

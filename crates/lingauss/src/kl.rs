@@ -30,7 +30,7 @@
 //! `T` steps of `dX+dU`. The `_in_place` forms write `per_t[T]` with a reusable
 //! [`KlWorkspace`] and do not allocate.
 
-use crate::linalg::matmul;
+use dense::matmul;
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
@@ -65,7 +65,7 @@ pub fn precision_from_chol_into(chol: MatRef<'_, f64>, mut out: MatMut<'_, f64>)
     }
     solve_lower_triangular_in_place(chol.transpose(), out.rb_mut(), Par::Seq);
     solve_upper_triangular_in_place(chol, out.rb_mut(), Par::Seq);
-    crate::linalg::clear_upper_simd_state();
+    dense::clear_upper_simd_state();
 }
 
 /// Scratch space of the KL formulas for one `(dX, dU)`.

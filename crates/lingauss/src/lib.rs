@@ -24,11 +24,10 @@
 //! | [`cost_estimate`] | Laplace cost `cc + ½tr(ΣCm) + ½μᵀCmμ + μᵀcv`; the PILQR model ĉ by noise replay through the mean dynamics from `x0mu` (or each sample's `x0`, [`CHatStart`]) (REFERENCE.md §3, §13 row 22) | marginal, cost → `[T]`; samples, policy, dynamics, cost → `mu_all[N][T×(dX+dU)]`, `ĉ[N×T]` |
 //! | [`expansion`] | the cost model `cc, cv, Cm` re-expanded about the origin from per-sample derivatives, averaged over samples, and `cs` (REFERENCE.md §1) | samples, `N` [`CostDerivatives`] → [`QuadraticCost`], `cs[N×T]` |
 //! | [`init`] | initial controllers `init_lqr` (guessed dynamics + LQR) and `init_pd`, on explicit actuated position/velocity indices (REFERENCE.md §9, §13 row 18) | params, `x0[dX]`, `dU`, `T` → [`LinGaussPolicy`] |
-//! | [`gemm`] | small dense products `C ← βC + αAB` (full or lower triangle) by an AVX-512 register-blocked kernel, faer elsewhere | in place |
-//! | [`small`] | unblocked Cholesky factor, solve and inverse on packed column-major slices, for the `dU × dU` systems of per-step policy updates | in place |
 //! | `strategies` | (feature `proptest-strategies`) proptest strategies for SPD matrices, policies, dynamics, samples and costs | sizes → strategies |
 //!
-//! The per-step loops (forward pass, KLs, cost estimates) allocate once per call; the
+//! The per-step products and factorisations run on the `dense` crate's kernels. The per-step
+//! loops (forward pass, KLs, cost estimates) allocate once per call; the
 //! `_in_place` forms with [`ForwardWorkspace`] / [`KlWorkspace`] do not allocate at all.
 //!
 //! ## JSON forms
@@ -56,13 +55,11 @@ pub mod cost_estimate;
 pub mod error;
 pub mod expansion;
 pub mod forward;
-pub mod gemm;
 pub mod init;
 pub mod json;
 pub mod kl;
 pub mod linalg;
 pub mod replay;
-pub mod small;
 #[cfg(feature = "proptest-strategies")]
 pub mod strategies;
 

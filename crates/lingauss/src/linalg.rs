@@ -4,9 +4,8 @@
 //!
 //! The conversions, `chol_upper` and the definiteness checks allocate and are meant for
 //! constructors and I/O. The rest does not allocate and also serves the per-time-step loops:
-//! [`matmul`], [`mirror_lower`], [`frobenius_dot`], [`all_finite`], [`all_finite_mat`] and
-//! [`with_avx512`], which
-//! compiles a per-step body for AVX-512F where the CPU has it.
+//! [`mirror_lower`], [`frobenius_dot`], [`all_finite`] and [`all_finite_mat`] (the scans
+//! compiled through [`dense::with_wide_simd`]). The dense kernels are in the `dense` crate.
 
 use faer::linalg::solvers::DenseSolveCore;
 use faer::{Col, ColRef, Mat, MatMut, MatRef, Side};
@@ -40,29 +39,8 @@ pub fn check_len(what: &str, len: usize, n: usize) -> Result<()> {
     Ok(())
 }
 
-/// Runs `f` inside a function compiled with AVX-512F enabled when the CPU has it (checked at
-/// run time), so that the loops inlined into `f` vectorise 8 lanes wide instead of the baseline
-/// SSE2's 2; elsewhere runs `f` as it is. For per-step bodies of small loops over `dX`-sized
-/// slices. Mark the closure `#[inline(always)]`, and the functions it calls likewise, so that
-/// they are compiled into the wide version rather than called from it.
-#[inline(always)]
-pub fn with_avx512<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        fn wide<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: `wide` requires only AVX-512F, which the CPU was just checked to have.
-            return unsafe { wide(f) };
-        }
-    }
-    f()
-}
-
 /// Whether every entry of `v` is finite: a branch-free scan (vectorised; 8 lanes wide on CPUs
-/// with AVX-512F).
+/// with AVX-512F, 4 with AVX2).
 pub fn all_finite(v: &[f64]) -> bool {
     all_finite_columns(std::iter::once(v))
 }
@@ -72,7 +50,7 @@ pub fn all_finite(v: &[f64]) -> bool {
 /// exponent bits set iff some entry is not finite.
 fn all_finite_columns<'a>(mut columns: impl Iterator<Item = &'a [f64]>) -> bool {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
-    with_avx512(
+    dense::with_wide_simd(
         #[inline(always)]
         || columns.all(|v| v.iter().fold(0_u64, |acc, x| acc | (x * 0.0).to_bits()) & EXP == 0),
     )
@@ -362,44 +340,6 @@ pub fn cols_from_nested(
         .enumerate()
         .map(|(t, v)| col_from_slice(&format!("{what}[{t}]"), v, n))
         .collect()
-}
-
-/// Clears the upper halves of the AVX vector registers (`vzeroupper`) when the CPU has AVX.
-///
-/// faer's AVX-512 matrix kernels return with the upper register state dirty. Code compiled for
-/// baseline x86-64 (legacy SSE encoding, i.e. all of ours and `f64::exp`'s callers) then pays a
-/// merge penalty on every vector instruction: measured here, 113 000 `exp` calls took 1.0 ms
-/// normally and 30 ms right after one faer product. Call this after a faer kernel and before
-/// scalar loops in hot code. It is safe code: a pulp-dispatched function that touches a 256-bit
-/// register, at whose exit the compiler inserts the `vzeroupper`; on other CPUs it does nothing.
-#[inline]
-pub fn clear_upper_simd_state() {
-    use faer::traits::pulp::{Arch, Simd, WithSimd};
-    struct ZeroUpper;
-    impl WithSimd for ZeroUpper {
-        type Output = ();
-        #[inline(always)]
-        fn with_simd<S: Simd>(self, simd: S) {
-            core::hint::black_box(simd.splat_f64s(0.0));
-        }
-    }
-    Arch::new().dispatch(ZeroUpper);
-}
-
-/// `dst = beta·dst + alpha·lhs·rhs` on `f64` matrices, sequential: the full product of
-/// [`gemm::matmul`](crate::gemm::matmul) (its own kernel at the small per-step sizes, faer's
-/// otherwise, followed by [`clear_upper_simd_state`] so that scalar code after it runs at full
-/// speed). Use it instead of faer's in loops that mix products with scalar arithmetic.
-#[inline]
-pub fn matmul(
-    mut dst: impl faer::mat::AsMatMut<T = f64, Rows = usize, Cols = usize>,
-    beta: faer::Accum,
-    lhs: impl faer::mat::AsMatRef<T = f64, Rows = usize, Cols = usize>,
-    rhs: impl faer::mat::AsMatRef<T = f64, Rows = usize, Cols = usize>,
-    alpha: f64,
-) {
-    let (dst, lhs, rhs) = (dst.as_mat_mut(), lhs.as_mat_ref(), rhs.as_mat_ref());
-    crate::gemm::matmul(dst, beta, lhs, rhs, alpha, crate::gemm::Part::Full);
 }
 
 #[cfg(test)]

@@ -21,10 +21,10 @@
 //! forever ([`RetryRule::Reference`] reproduces that, still capped), then
 //! [`Pi2Error::SingularCovariance`].
 
+use dense::small::chol_lower_packed;
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, Side};
 use lingauss::replay::check_samples_policy;
-use lingauss::small::chol_lower_packed;
 use lingauss::{feedforward_controls, LinGaussError, LinGaussPolicy, TrajectorySamples};
 use serde::{Deserialize, Serialize};
 
@@ -356,7 +356,7 @@ pub fn well_conditioned(s: MatRef<'_, f64>) -> bool {
         return false;
     }
     let mut inv = vec![0.0; n * n];
-    lingauss::small::inverse_from_chol_lower_packed(&buf, n, &mut inv);
+    dense::small::inverse_from_chol_lower_packed(&buf, n, &mut inv);
     inv.iter().all(|v| v.is_finite())
 }
 

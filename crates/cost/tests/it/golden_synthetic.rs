@@ -1,7 +1,7 @@
 //! The golden synthetic cost (`golden/README.md`, "Synthetic problem"): recompute
-//! `inputs/cost_derivs_per_sample` of `fwd_kl_small.json` from `inputs/cost_params` and the
-//! samples (rel 1e-6, abs 1e-9), and the sampled costs `cs` of every golden file that carries
-//! `cost_params` with samples.
+//! `inputs/cost_derivs_per_sample` of every `fwd_kl` file from `inputs/cost_params` and the
+//! samples (rel 1e-6, with an absolute floor of 1e-6 × each array's largest entry), and the
+//! sampled costs `cs` of every golden file that carries `cost_params` with samples.
 
 use cost::{eval_samples, sampled_costs, CostConfig, CostFunction, SyntheticCostParams};
 use faer::Mat;
@@ -19,6 +19,17 @@ fn samples(v: &Value) -> TrajectorySamples {
 
 fn params(v: &Value) -> SyntheticCostParams {
     serde_json::from_value(get(v, "inputs/cost_params").clone()).unwrap()
+}
+
+/// [`close`] with an absolute floor of `rel` × the array's largest entry: the reference's ramp is
+/// float32 (golden/README.md: ≤ 2e-7 relative on the ramped state term), and where the unramped
+/// bilinear term cancels it an entry is left far below that term's scale.
+fn close_scaled(what: &str, actual: &[f64], expected: &Value, rel: f64, abs: f64) {
+    let (e, _) = golden::flat(expected);
+    if let Some((i, _, _, r)) = golden::worst(actual, &e, rel, abs) {
+        eprintln!("{what}: worst ratio {r:.3e} at flat {i} (before the scaled floor)");
+    }
+    golden::assert_close_scaled(what, actual, expected, rel, abs);
 }
 
 fn stack(derivs: &[CostDerivatives], f: impl Fn(&CostDerivatives, usize) -> Vec<f64>) -> Vec<f64> {
@@ -42,42 +53,42 @@ fn synthetic_cost_derivatives_match_fwd_kl() {
             "{name}: one derivative set per sample"
         );
         let e = get(v, "inputs/cost_derivs_per_sample");
-        close(
+        close_scaled(
             &format!("{name} l"),
             &stack(&derivs, |d, t| vec![d.l()[t]]),
             get(e, "l"),
             REL,
             ABS,
         );
-        close(
+        close_scaled(
             &format!("{name} lx"),
             &stack(&derivs, |d, t| flat_col(d.lx(t))),
             get(e, "lx"),
             REL,
             ABS,
         );
-        close(
+        close_scaled(
             &format!("{name} lu"),
             &stack(&derivs, |d, t| flat_col(d.lu(t))),
             get(e, "lu"),
             REL,
             ABS,
         );
-        close(
+        close_scaled(
             &format!("{name} lxx"),
             &stack(&derivs, |d, t| flat_mat(d.lxx(t))),
             get(e, "lxx"),
             REL,
             ABS,
         );
-        close(
+        close_scaled(
             &format!("{name} luu"),
             &stack(&derivs, |d, t| flat_mat(d.luu(t))),
             get(e, "luu"),
             REL,
             ABS,
         );
-        close(
+        close_scaled(
             &format!("{name} lux"),
             &stack(&derivs, |d, t| flat_mat(d.lux(t))),
             get(e, "lux"),
@@ -86,7 +97,7 @@ fn synthetic_cost_derivatives_match_fwd_kl() {
         );
         // cs = l
         let cs = sampled_costs(&derivs).unwrap();
-        close(
+        close_scaled(
             &format!("{name} cs"),
             &flat_mat(cs.as_ref()),
             get(v, "inputs/cs"),

@@ -1,12 +1,14 @@
-//! `lingauss::gemm::matmul` against a naive triple loop, on random shapes that cover every block
-//! size of the AVX-512 kernel (row tails 1 … 24, column chunks 8/4/2/1), strided views inside
+//! `dense::gemm::matmul` against a naive triple loop, at every SIMD level the CPU supports (each
+//! giving the same bits), on random shapes that cover every block size of the kernel (row tails
+//! 1 … 24, column chunks 8/4/2/1), strided views inside
 //! larger matrices (whose surroundings, and with `Part::Lower` the upper triangle, must stay
 //! untouched), transposed operands (faer's path), both accumulation modes, both parts, and
 //! `matmul_symmetric_rhs` with NaN above the symmetric operand's diagonal (never to be read),
 //! and `matmul_lower_onto_packed` against scaling the packed triangle into `dst` first.
 
+use dense::gemm::{matmul, matmul_lower_onto_packed, matmul_symmetric_rhs, Part};
+use dense::{with_level, Level};
 use faer::{Accum, Mat};
-use lingauss::gemm::{matmul, matmul_lower_onto_packed, matmul_symmetric_rhs, Part};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 
@@ -116,16 +118,33 @@ proptest! {
             rhs_parent.submatrix(r0, c0, k, n)
         };
         let before = filled(m + r0 + 1, n + c0 + 1, c.seed ^ 2);
-        let mut dst_parent = before.clone();
         let product = if c.symmetric { matmul_symmetric_rhs } else { matmul };
-        product(
-            dst_parent.submatrix_mut(r0, c0, m, n),
-            if c.add { Accum::Add } else { Accum::Replace },
-            lhs,
-            rhs,
-            c.alpha,
-            if c.lower { Part::Lower } else { Part::Full },
-        );
+        // The product at every level this CPU supports: the same bits on each.
+        let at_levels: Vec<Mat<f64>> = Level::supported()
+            .into_iter()
+            .map(|level| {
+                let mut dst_parent = before.clone();
+                with_level(level, || {
+                    product(
+                        dst_parent.submatrix_mut(r0, c0, m, n),
+                        if c.add { Accum::Add } else { Accum::Replace },
+                        lhs,
+                        rhs,
+                        c.alpha,
+                        if c.lower { Part::Lower } else { Part::Full },
+                    )
+                });
+                dst_parent
+            })
+            .collect();
+        for other in &at_levels[1..] {
+            for j in 0..n + c0 + 1 {
+                for i in 0..m + r0 + 1 {
+                    prop_assert_eq!(other[(i, j)].to_bits(), at_levels[0][(i, j)].to_bits(), "levels differ at ({}, {})", i, j);
+                }
+            }
+        }
+        let dst_parent = &at_levels[0];
         let rhs_at = |p: usize, j: usize| {
             if c.symmetric {
                 rhs[(p.max(j), p.min(j))]
@@ -182,10 +201,16 @@ fn replace_ignores_nan_in_the_destination() {
     }
 }
 
-/// On the kernel's path (contiguous columns), the symmetric-operand product is bit for bit the
+/// On the kernel's path (contiguous columns), at every level, the symmetric-operand product is bit for bit the
 /// product with the mirrored operand: the same sums in the same order.
 #[test]
 fn symmetric_rhs_is_bit_identical_to_the_mirrored_product() {
+    for level in Level::supported() {
+        with_level(level, || symmetric_rhs_at_level(level));
+    }
+}
+
+fn symmetric_rhs_at_level(level: Level) {
     for (m, n, part) in [
         (40, 36, Part::Full),
         (42, 38, Part::Full),
@@ -222,7 +247,11 @@ fn symmetric_rhs_is_bit_identical_to_the_mirrored_product() {
                     continue;
                 }
                 let (g, w) = (got[(i, j)], want[(i, j)]);
-                assert_eq!(g.to_bits(), w.to_bits(), "{m}×{n} ({i}, {j}): {g} vs {w}");
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "{level:?} {m}×{n} ({i}, {j}): {g} vs {w}"
+                );
             }
         }
     }
@@ -233,6 +262,12 @@ fn symmetric_rhs_is_bit_identical_to_the_mirrored_product() {
 /// product; the upper triangle (NaN here) stays untouched.
 #[test]
 fn product_onto_a_packed_triangle_equals_unpacking_it_first() {
+    for level in Level::supported() {
+        with_level(level, || onto_packed_at_level(level));
+    }
+}
+
+fn onto_packed_at_level(level: Level) {
     for n in [1, 2, 7, 8, 9, 23, 24, 25, 36, 40, 44] {
         for k in [0, 1, 4, 36, 41] {
             for lhs_transposed in [false, true] {
@@ -274,7 +309,8 @@ fn product_onto_a_packed_triangle_equals_unpacking_it_first() {
                 for j in 0..n {
                     for i in 0..n {
                         let (g, w) = (got[(i, j)], want[(i, j)]);
-                        let what = format!("n {n} k {k} transposed {lhs_transposed} ({i}, {j})");
+                        let what =
+                            format!("{level:?} n {n} k {k} transposed {lhs_transposed} ({i}, {j})");
                         if i < j {
                             assert!(g.is_nan(), "{what}: upper triangle written");
                         } else if lhs_transposed {

@@ -86,7 +86,7 @@ pub fn solve_chol_lower_packed(l: &[f64], n: usize, b: &mut [f64]) {
 /// columns, so they vectorise: the form for many right-hand sides (a gain `K_t` has `dX`).
 /// Per entry the arithmetic is that of [`solve_chol_lower_packed`] on the matching column.
 /// Always inlined, so that it vectorises as wide as its caller is compiled for
-/// ([`crate::linalg::with_avx512`]).
+/// ([`crate::with_wide_simd`]).
 #[inline(always)]
 pub fn solve_chol_lower_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     debug_assert_eq!(l.len(), n * n);
