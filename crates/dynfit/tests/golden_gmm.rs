@@ -46,17 +46,29 @@ fn init_of(stage: &Value) -> ClusterInit {
     }
 }
 
+/// The stop reason the reference logged (`em_stop_reason`, its log messages): a decrease, the
+/// convergence test, or the iteration cap (panics on anything else).
 fn stop_of(stage: &Value) -> EmStopReason {
-    let r = get(stage, "em_stop_reason/0")
-        .as_str()
-        .unwrap_or("")
-        .to_lowercase();
-    if r.contains("converged") {
-        EmStopReason::Converged
-    } else if r.contains("decreased") {
+    let msgs = get(stage, "em_stop_reason")
+        .as_array()
+        .expect("em_stop_reason is a list");
+    let text: Vec<String> = msgs
+        .iter()
+        .map(|m| {
+            m.as_str()
+                .expect("em_stop_reason entries are strings")
+                .to_lowercase()
+        })
+        .collect();
+    let text = text.join(" | ");
+    if text.contains("log-likelihood decreased") {
         EmStopReason::Decreased
-    } else {
+    } else if text.contains("converged") {
+        EmStopReason::Converged
+    } else if text.contains("reached max_iterations") {
         EmStopReason::MaxIterations
+    } else {
+        panic!("unrecognised em_stop_reason {text:?}")
     }
 }
 
@@ -203,9 +215,14 @@ fn dyn_gmm_two_stages_match_reference() {
                 get(st, "prior_eval_per_t"),
                 1e-5,
             );
-            // The single-step evaluation agrees with the batched one.
-            let p3 = prior.eval(step_points(&s, 3).as_ref()).unwrap();
-            assert!(max_abs_diff(&p3.Phi, &pe[3].Phi) < 1e-12 * (1.0 + max_abs(&pe[3].Phi)));
+            // The single-step evaluation agrees with the batched one at every step.
+            for (t, pt) in pe.iter().enumerate() {
+                let p = prior.eval(step_points(&s, t).as_ref()).unwrap();
+                assert!(
+                    max_abs_diff(&p.Phi, &pt.Phi) < 1e-12 * (1.0 + max_abs(&pt.Phi)),
+                    "{what}: single-step prior at t = {t}"
+                );
+            }
             let p0 = prior.initial_state().unwrap();
             let ge0 = get(st, "prior_initial_state");
             assert_close(
@@ -284,13 +301,18 @@ fn check_em_stop(what: &str, info: &EmInfo, lls: &[f64], expected: usize, reason
             1,
             "{what}: EM stopped after {ours} E-steps, the reference's trace says {expected}"
         );
-        // The E-step whose stop test came out differently here and in the reference.
+        // The E-step whose stop test came out differently here and in the reference: its
+        // change is at round-off from the decrease test's threshold (0) or the convergence
+        // test's (1e-5·|prev ll|).
         let d = ours.min(expected) - 1;
         let change = lls[d] - lls[d - 1];
+        let margin = change
+            .abs()
+            .min((change.abs() - 1e-5 * lls[d - 1].abs()).abs());
         assert!(
-            change.abs() <= ROUNDOFF_LL * lls[d].abs(),
+            margin <= ROUNDOFF_LL * lls[d].abs(),
             "{what}: EM stopped after {ours} E-steps, expected {expected}; the deciding change \
-             {change:e} at E-step {d} is not round-off (ll {})",
+             {change:e} at E-step {d} is not within round-off of a stop threshold (ll {})",
             lls[d]
         );
         eprintln!(

@@ -161,6 +161,24 @@ pub fn f64_of(v: &Value, what: &str) -> f64 {
         .unwrap_or_else(|| fail(format!("golden `{what}`: not a number: {v}")))
 }
 
+/// A per-step quantity of horizon `t_len`: an array of that length, or a scalar the reference
+/// broadcasts over the horizon (panics on anything else).
+pub fn per_step(v: &Value, t_len: usize) -> Vec<f64> {
+    match v {
+        Value::Array(a) => {
+            let out: Vec<f64> = a.iter().map(|x| f64_of(x, "per-step entry")).collect();
+            assert_eq!(
+                out.len(),
+                t_len,
+                "golden per-step array of length {}, horizon {t_len}",
+                out.len()
+            );
+            out
+        }
+        s => vec![f64_of(s, "per-step scalar"); t_len],
+    }
+}
+
 /// Flattens a nested numeric array (any depth, C order) with its shape.
 pub fn flat(v: &Value) -> (Vec<f64>, Vec<usize>) {
     fn rec(v: &Value, depth: usize, shape: &mut Vec<usize>, out: &mut Vec<f64>) {

@@ -207,7 +207,7 @@ fn per_step_reference_search_matches_reference() {
         };
         let eps = as_vec(get(hp, "kl_step_per_t"));
         let t_len = eps.len();
-        let eta0 = vec![as_f64(get(get(&var, "inputs"), "eta_init")); t_len];
+        let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), t_len);
         let mut solver = KlLqrSolver::new(problem);
         let sol = solver.solve_per_step(&eta0, &eps, &params).unwrap();
         let out = get(&var, "outputs");
@@ -313,11 +313,13 @@ fn per_step_fast_search_meets_the_constraint() {
         let hp = get(&var, "hyperparams");
         let params = StepKlParams {
             use_prev_distr: get(hp, "use_prev_distr").as_bool().unwrap(),
+            min_eta: as_f64(get(hp, "min_eta")),
+            max_eta: as_f64(get(hp, "max_eta")),
             search: StepSearch::Fast,
             ..StepKlParams::default()
         };
         let eps = as_vec(get(hp, "kl_step_per_t"));
-        let eta0 = vec![1.0; eps.len()];
+        let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), eps.len());
         let mut solver = KlLqrSolver::new(problem);
         let sol = solver.solve_per_step(&eta0, &eps, &params).unwrap();
         assert!(

@@ -55,6 +55,17 @@ pub enum CovarianceUpdate {
     WeightedMl,
 }
 
+impl CovarianceUpdate {
+    /// The update the reference's `covariance_damping` hyperparameter names: a damping, or
+    /// `None` for the weighted covariance itself.
+    pub fn from_reference_damping(damping: Option<f64>) -> Self {
+        match damping {
+            Some(damping) => CovarianceUpdate::Damped { damping },
+            None => CovarianceUpdate::WeightedMl,
+        }
+    }
+}
+
 /// The controls PI² reweights.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ControlSource {

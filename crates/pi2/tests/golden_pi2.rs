@@ -37,10 +37,9 @@ fn params_of(var: &Value, temperature: TemperatureRule) -> Pi2Params {
     Pi2Params {
         temperature,
         min_temperature: get(hp, "min_temperature").as_f64().unwrap(),
-        covariance: match hp["covariance_damping"].as_f64() {
-            Some(d) if d > 0.0 => CovarianceUpdate::Damped { damping: d },
-            _ => CovarianceUpdate::WeightedMl,
-        },
+        covariance: CovarianceUpdate::from_reference_damping(
+            get(hp, "covariance_damping").as_f64(),
+        ),
         controls: if get(inputs, "use_lqr_actions").as_bool().unwrap() {
             ControlSource::Replayed
         } else {
@@ -193,11 +192,16 @@ fn dual_temperature_updates_match_reference() {
         // Our exact root: the weights meet ε, η and the policy agree with scipy's to 1e-4.
         let params = params_of(&var, TemperatureRule::Dual { kl_threshold: eps });
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
+        // Where the reference's weights meet ε (the KL to uniform cannot exceed ln N, and a
+        // temperature held at its floor leaves it below ε), ours do too.
+        let ref_kl = vec_of(get(out, "weights_kl_vs_uniform"));
         for (t, kl) in u.weights_kl.iter().enumerate() {
-            assert!(
-                (kl - eps).abs() < 1e-4,
-                "{name}: t = {t}: weights' KL {kl} vs ε {eps}"
-            );
+            if (ref_kl[t] - eps).abs() < 1e-4 {
+                assert!(
+                    (kl - eps).abs() < 1e-4,
+                    "{name}: t = {t}: weights' KL {kl} vs ε {eps}"
+                );
+            }
         }
         assert_close(
             &format!("{name}: eta_returned"),

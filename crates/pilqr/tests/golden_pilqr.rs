@@ -99,9 +99,9 @@ fn pi2_params(hp: &Value) -> Pi2Params {
             kl_threshold: get(pi2, "kl_threshold").as_f64().unwrap(),
         },
         min_temperature: get(pi2, "min_temperature").as_f64().unwrap(),
-        covariance: CovarianceUpdate::Damped {
-            damping: get(pi2, "covariance_damping").as_f64().unwrap(),
-        },
+        covariance: CovarianceUpdate::from_reference_damping(
+            get(pi2, "covariance_damping").as_f64(),
+        ),
         ..Pi2Params::default()
     }
 }
@@ -121,9 +121,9 @@ fn pilqr_update_matches_reference() {
             );
             let t_len = c.prior.horizon();
             let base = vec_of(get(inputs, "base_kl_step"));
-            let mult = get(inputs, "step_mult").as_f64().unwrap();
-            let eps: Vec<f64> = base.iter().map(|b| b * mult).collect();
-            let eta0 = vec![get(inputs, "eta_init").as_f64().unwrap(); t_len];
+            let mult = golden::per_step(get(inputs, "step_mult"), t_len);
+            let eps: Vec<f64> = base.iter().zip(&mult).map(|(b, m)| b * m).collect();
+            let eta0 = golden::per_step(get(inputs, "eta_init"), t_len);
             let params = PilqrParams {
                 lqr: kl_lqr::StepKlParams::reference(),
                 pi2: pi2_params(hp),

@@ -8,7 +8,7 @@
 //! later one starts from the recorded controller, LQR duals and step multipliers.
 
 use cost::{eval_samples, CostConfig, SyntheticCostParams};
-use dynfit::{ClusterInit, DynamicsPriorGmm, EmParams, EmStop, GmmPriorParams};
+use dynfit::{ClusterInit, DynamicsPriorGmm, EmParams, EmStop, FitParams, GmmPriorParams};
 use golden::{assert_close, get, Value};
 use kl_lqr::StepKlParams;
 use lingauss::{LinGaussPolicy, TrajectorySamples};
@@ -60,14 +60,6 @@ fn close(name: &str, actual: &[f64], expected: &Value) {
     golden::assert_close_scaled(name, actual, expected, REL, ABS);
 }
 
-/// A per-step array, or a scalar the reference broadcasts over the horizon.
-fn per_step(v: &Value, t_len: usize) -> Vec<f64> {
-    match v {
-        Value::Array(_) => vec_of(v),
-        s => vec![s.as_f64().unwrap(); t_len],
-    }
-}
-
 fn flat_mat(m: faer::MatRef<'_, f64>) -> Vec<f64> {
     (0..m.nrows())
         .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
@@ -77,6 +69,8 @@ fn flat_mat(m: faer::MatRef<'_, f64>) -> Vec<f64> {
 fn config(hp: &Value, t_len: usize) -> PilqrConfig {
     let alg = get(hp, "algorithm");
     let pi2 = get(get(hp, "traj_opt"), "pi2");
+    let lqr = get(get(hp, "traj_opt"), "lqr");
+    let f = |v: &Value, k: &str| get(v, k).as_f64().unwrap();
     PilqrConfig {
         base_kl_step: vec_of(get(alg, "kl_step")),
         step_adjust: StepAdjustParams {
@@ -84,21 +78,31 @@ fn config(hp: &Value, t_len: usize) -> PilqrConfig {
             max_step_mult: vec_of(get(alg, "max_step_mult")),
             ratio_dec: get(alg, "step_rule_res_ratio_dec").as_f64().unwrap(),
             ratio_inc: get(alg, "step_rule_res_ratio_inc").as_f64().unwrap(),
-            per_step: true,
+            per_step: get(lqr, "cons_per_step").as_bool().unwrap(),
         },
         update: PilqrParams {
-            lqr: StepKlParams::reference(),
+            lqr: StepKlParams {
+                use_prev_distr: get(lqr, "use_prev_distr").as_bool().unwrap(),
+                min_eta: f(lqr, "min_eta"),
+                max_eta: f(lqr, "max_eta"),
+                ..StepKlParams::reference()
+            },
             pi2: Pi2Params {
                 temperature: TemperatureRule::Dual {
                     kl_threshold: get(pi2, "kl_threshold").as_f64().unwrap(),
                 },
                 min_temperature: get(pi2, "min_temperature").as_f64().unwrap(),
-                covariance: CovarianceUpdate::Damped {
-                    damping: get(pi2, "covariance_damping").as_f64().unwrap(),
-                },
+                covariance: CovarianceUpdate::from_reference_damping(
+                    get(pi2, "covariance_damping").as_f64(),
+                ),
                 ..Pi2Params::default()
             },
             ..PilqrParams::default()
+        },
+        fit: FitParams {
+            regularization: f(get(hp, "dynamics"), "regularization"),
+            initial_state_var: f(alg, "initial_state_var"),
+            ..FitParams::default()
         },
         ..PilqrConfig::for_horizon(t_len)
     }
@@ -108,7 +112,7 @@ fn dynamics_model(hp: &Value) -> DynamicsModel {
     let d = get(hp, "dynamics");
     match get(d, "kind").as_str().unwrap() {
         "lr" => DynamicsModel::Lr,
-        _ => DynamicsModel::GmmPrior(Box::new(
+        "gmm" => DynamicsModel::GmmPrior(Box::new(
             DynamicsPriorGmm::new(GmmPriorParams {
                 max_clusters: get(d, "max_clusters").as_u64().unwrap() as usize,
                 min_samples_per_cluster: get(d, "min_samples_per_cluster").as_u64().unwrap()
@@ -123,6 +127,7 @@ fn dynamics_model(hp: &Value) -> DynamicsModel {
             })
             .unwrap(),
         )),
+        other => panic!("unknown dynamics kind {other:?}"),
     }
 }
 
@@ -146,17 +151,15 @@ fn two_pilqr_iterations_match_reference() {
                 driver.policy(),
                 get(it, "policy_used_for_sampling"),
             );
-            if i > 0 {
-                // A later iteration starts from the recorded inputs (golden/README.md: a change
-                // of 1e-6 in iteration 0's PI² temperature moves iteration 1's LQR η by up to
-                // 6e-3), with our own dynamics prior (its GMM was compared above).
-                let mut state = driver.state();
-                state.policy =
-                    serde_json::from_value(get(it, "policy_used_for_sampling").clone()).unwrap();
-                state.eta = per_step(get(it, "eta_before"), t_len);
-                state.step_mult = per_step(get(it, "step_mult_before"), t_len);
-                driver = Pilqr::from_state(state, config(hp, t_len)).unwrap();
-            }
+            // Every iteration starts from the recorded inputs (golden/README.md: a change of
+            // 1e-6 in iteration 0's PI² temperature moves iteration 1's LQR η by up to
+            // 6e-3), with our own dynamics prior (its GMM is compared below).
+            let mut state = driver.state();
+            state.policy =
+                serde_json::from_value(get(it, "policy_used_for_sampling").clone()).unwrap();
+            state.eta = golden::per_step(get(it, "eta_before"), t_len);
+            state.step_mult = golden::per_step(get(it, "step_mult_before"), t_len);
+            driver = Pilqr::from_state(state, config(hp, t_len)).unwrap();
             let samples: TrajectorySamples =
                 serde_json::from_value(get(it, "samples").clone()).unwrap();
             let derivs = eval_samples(&cost, &samples).unwrap();
@@ -179,10 +182,21 @@ fn two_pilqr_iterations_match_reference() {
                     &init,
                 )
                 .unwrap();
+            let gmm_kind = get(get(hp, "dynamics"), "kind") == "gmm";
+            assert_eq!(
+                it.get("gmm_after_em").is_some(),
+                gmm_kind,
+                "{w}: gmm_after_em"
+            );
             if let (Some(ge), DynamicsModel::GmmPrior(prior)) =
                 (it.get("gmm_after_em"), &driver.state().dynamics)
             {
                 let g = prior.gmm().unwrap();
+                assert_eq!(
+                    g.n_init() as f64,
+                    get(ge, "N").as_f64().unwrap(),
+                    "{w}: gmm N"
+                );
                 let sigma: Vec<f64> = (0..g.num_clusters())
                     .flat_map(|k| flat_mat(g.sigma(k)))
                     .collect();
@@ -210,7 +224,7 @@ fn two_pilqr_iterations_match_reference() {
             assert_close(
                 &format!("{w}: step_mult_after_adjust"),
                 &report.step_mult,
-                &Value::from(per_step(get(it, "step_mult_after_adjust"), t_len)),
+                &Value::from(golden::per_step(get(it, "step_mult_after_adjust"), t_len)),
                 REL,
                 ABS,
             );
@@ -218,6 +232,11 @@ fn two_pilqr_iterations_match_reference() {
                 &format!("{w}: kl_step_per_t"),
                 &report.epsilon,
                 get(it, "kl_step_per_t"),
+            );
+            assert_eq!(
+                adj.is_some(),
+                it.get("stepadjust_ratio_per_t").is_some(),
+                "{w}: step adjustment"
             );
             if let Some(adj) = adj {
                 close(
