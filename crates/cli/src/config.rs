@@ -6,6 +6,7 @@ use anyhow::{bail, Context, Result};
 use cost::LogHessian;
 use dynfit::{FitParams, GmmPriorParams};
 use kl_lqr::StepKlParams;
+use lingauss::Fidelity;
 use pi2::{CovarianceUpdate, Pi2Params, TemperatureRule};
 use pilqr::{LqrFlmConfig, PilqrConfig, PilqrParams, StepAdjustParams};
 use serde::{Deserialize, Serialize};
@@ -325,6 +326,10 @@ pub struct RunConfig {
     pub threads: usize,
     /// Evaluation episodes of the final controller per condition (noise as in training).
     pub eval_samples: usize,
+    /// Which side of the compatibility switches the defaults take (`lingauss::Fidelity`):
+    /// `fixed` (the reference's bugs fixed) or `reference` (every switch as the reference).
+    #[serde(default)]
+    pub fidelity: Fidelity,
     /// Reacher settings (present for the reacher).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reacher: Option<ReacherOptions>,
@@ -361,6 +366,7 @@ impl RunConfig {
             seed: 0,
             threads: 0,
             eval_samples: 10,
+            fidelity: Fidelity::Fixed,
             reacher: (task == TaskName::Reacher).then(ReacherOptions::default),
             pusher: (task == TaskName::Pusher).then(PusherOptions::default),
             dynamics: DynamicsOptions::default(),
@@ -381,8 +387,41 @@ impl RunConfig {
         }
     }
 
-    /// Parses a TOML file's text; `task` and `algo` may be omitted when given here (the
-    /// defaults of the pair fill every missing key). Unknown keys are errors.
+    /// The task a TOML file's text names: its `task` key, else its one task table (`[reacher]`
+    /// or `[pusher]`); `None` when it names none.
+    pub fn task_named_in(text: &str) -> Result<Option<TaskName>> {
+        let value: toml::Table = toml::from_str(text).context("malformed TOML")?;
+        match value.get("task") {
+            Some(toml::Value::String(s)) => Ok(Some(parse_enum::<TaskName>(s, "task")?)),
+            Some(v) => bail!("`task` must be a string, found {v}"),
+            None => Ok(task_table(&value)),
+        }
+    }
+
+    /// This config with every compatibility switch set as `fidelity` says
+    /// (`lingauss::Fidelity`): the GMM prior's EM stop and window, the fit's regularisation and
+    /// `Φ0`, PILQR's and LQR-FLM's LQR searches and PD retries, PI²'s retry rule, ĉ's start and
+    /// the pusher's log Hessian.
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Self {
+        self.fidelity = fidelity;
+        self.dynamics.prior = self.dynamics.prior.with_fidelity(fidelity);
+        self.dynamics.fit = self.dynamics.fit.with_fidelity(fidelity);
+        self.pilqr.update = self.pilqr.update.with_fidelity(fidelity);
+        self.lqr_flm.lqr = self.lqr_flm.lqr.with_fidelity(fidelity);
+        self.pi2 = self.pi2.with_fidelity(fidelity);
+        if let Some(p) = &mut self.pusher {
+            p.log_hessian = match LogHessian::for_fidelity(fidelity) {
+                LogHessian::Exact => Hessian::Exact,
+                LogHessian::Reference => Hessian::Reference,
+            };
+        }
+        self
+    }
+
+    /// Parses a TOML file's text; `task` and `algo` may be omitted when given here, and `task`
+    /// also when the file has exactly one task table, `[reacher]` or `[pusher]` (the
+    /// defaults of the pair fill every missing key, with the compatibility switches of the
+    /// file's `fidelity`, [`RunConfig::with_fidelity`]). Unknown keys are errors.
     pub fn from_toml(text: &str, task: Option<TaskName>, algo: Option<AlgoName>) -> Result<Self> {
         let mut value: toml::Table = toml::from_str(text).context("malformed TOML")?;
         let pick = |value: &toml::Table, key: &str| -> Result<Option<String>> {
@@ -392,17 +431,27 @@ impl RunConfig {
                 Some(v) => bail!("`{key}` must be a string, found {v}"),
             }
         };
+        // Without a `task` key, the task given here, else the one whose table the file has.
         let task = match (pick(&value, "task")?, task) {
             (Some(s), _) => parse_enum::<TaskName>(&s, "task")?,
             (None, Some(t)) => t,
-            (None, None) => bail!("the config names no `task` (reacher or pusher)"),
+            (None, None) => match task_table(&value) {
+                Some(t) => t,
+                None => bail!("the config names no `task` (reacher or pusher)"),
+            },
         };
         let algo = match (pick(&value, "algo")?, algo) {
             (Some(s), _) => parse_enum::<AlgoName>(&s, "algo")?,
             (None, Some(a)) => a,
             (None, None) => bail!("the config names no `algo` (pilqr, lqr-flm or pi2)"),
         };
-        let defaults = toml::Table::try_from(Self::defaults(task, algo))?;
+        let fidelity = match pick(&value, "fidelity")? {
+            Some(s) => Fidelity::deserialize(toml::Value::String(s.clone())).map_err(|_| {
+                anyhow::anyhow!("unknown fidelity `{s}` (expected fixed or reference)")
+            })?,
+            None => Fidelity::Fixed,
+        };
+        let defaults = toml::Table::try_from(Self::defaults(task, algo).with_fidelity(fidelity))?;
         merge(&mut value, &defaults);
         let config: Self = serde_path_to_error::deserialize(toml::Value::Table(value))
             .map_err(|e| anyhow::anyhow!("config key `{}`: {}", e.path(), e.inner()))?;
@@ -511,6 +560,17 @@ impl RunConfig {
     }
 }
 
+/// The task whose table (`[reacher]` or `[pusher]`) a config has, when it has exactly one.
+fn task_table(value: &toml::Table) -> Option<TaskName> {
+    let mut found = [("reacher", TaskName::Reacher), ("pusher", TaskName::Pusher)]
+        .into_iter()
+        .filter(|(key, _)| value.contains_key(*key));
+    match (found.next(), found.next()) {
+        (Some((_, t)), None) => Some(t),
+        _ => None,
+    }
+}
+
 /// Fills every key of `defaults` missing in `value`, recursively.
 fn merge(value: &mut toml::Table, defaults: &toml::Table) {
     for (k, d) in defaults {
@@ -554,6 +614,7 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "seed" => "seeds every random draw: noise stream per (iteration, condition, sample), EM initialisation",
         "threads" => "rayon threads for the rollouts; 0 = one per core (results do not depend on it)",
         "eval_samples" => "rollouts of the final controller per condition, for the final metric",
+        "fidelity" => "fixed (the reference's bugs fixed) | reference (every compatibility switch as the reference; sets the defaults of the switches below)",
         "reacher.targets" => "disk (Gym since 2019) | square (Gym <= 2018)",
         "reacher.train_conditions" => "training conditions (the paper: 16)",
         "reacher.train_seed" => "seed of the training conditions",
@@ -577,4 +638,89 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "pi2.max_retries" => "temperature increases at most per step on a singular covariance",
         _ => return None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dynfit::EmStop;
+    use kl_lqr::{PdRetry, StepSearch};
+    use pi2::RetryRule;
+
+    /// `fidelity = "reference"` sets every switch's default to the reference's; a key given in
+    /// the file still wins; `fixed` (the default) keeps the fixes.
+    #[test]
+    fn fidelity_sets_every_compatibility_switch() {
+        let reference = RunConfig::from_toml(
+            "task = \"pusher\"\nalgo = \"pilqr\"\nfidelity = \"reference\"\n",
+            None,
+            None,
+        )
+        .unwrap(); // ok: unit test
+        let fixed =
+            RunConfig::from_toml("task = \"pusher\"\nalgo = \"pilqr\"\n", None, None).unwrap(); // ok: unit test
+        assert_eq!(
+            fixed,
+            RunConfig::defaults(TaskName::Pusher, AlgoName::Pilqr)
+        );
+        for (c, f) in [(&reference, Fidelity::Reference), (&fixed, Fidelity::Fixed)] {
+            let r = f.is_reference();
+            assert_eq!(c.fidelity, f);
+            assert_eq!(c.dynamics.prior.em.stop == EmStop::Reference, r);
+            assert_eq!(c.pilqr.update.lqr.search == StepSearch::Reference, r);
+            assert_eq!(
+                c.pilqr.update.lqr.pd.rule == PdRetry::ReferenceAccumulate,
+                r
+            );
+            assert_eq!(c.lqr_flm.lqr.search == StepSearch::Reference, r);
+            assert_eq!(c.pilqr.update.pi2.retry == RetryRule::Reference, r);
+            assert_eq!(c.pi2.retry == RetryRule::Reference, r);
+            assert_eq!(
+                c.pusher.as_ref().map(|p| p.log_hessian),
+                Some(if r {
+                    Hessian::Reference
+                } else {
+                    Hessian::Exact
+                })
+            );
+        }
+        // The config round-trips, and a key in the file overrides the preset.
+        let text = toml::to_string(&reference).unwrap(); // ok: unit test
+        assert_eq!(RunConfig::from_toml(&text, None, None).unwrap(), reference); // ok: unit test
+        let mixed = RunConfig::from_toml(
+            "task = \"pusher\"\nalgo = \"pilqr\"\nfidelity = \"reference\"\n\
+             [pusher]\nlog_hessian = \"exact\"\n",
+            None,
+            None,
+        )
+        .unwrap(); // ok: unit test
+        assert_eq!(mixed.pusher.unwrap().log_hessian, Hessian::Exact); // ok: unit test
+        assert_eq!(mixed.pi2.retry, RetryRule::Reference);
+        assert!(
+            RunConfig::from_toml("task = \"pusher\"\nfidelity = \"exactish\"\n", None, None)
+                .is_err()
+        );
+    }
+
+    /// A config without a `task` key takes the task of its one task table, never a default.
+    #[test]
+    fn a_task_table_names_the_task() {
+        let c = RunConfig::from_toml(
+            "[pusher]\ncost_shape = \"sqrt\"\n",
+            None,
+            Some(AlgoName::Pi2),
+        )
+        .unwrap(); // ok: unit test
+        assert_eq!(c.task, TaskName::Pusher);
+        assert_eq!(
+            RunConfig::task_named_in("[pusher]\n").unwrap(), // ok: unit test
+            Some(TaskName::Pusher)
+        );
+        assert_eq!(
+            RunConfig::task_named_in("[pusher]\n[reacher]\n").unwrap(),
+            None
+        ); // ok: unit test
+        let e = RunConfig::from_toml("iterations = 3\n", None, Some(AlgoName::Pi2)).unwrap_err();
+        assert!(e.to_string().contains("names no `task`"), "{e}");
+    }
 }

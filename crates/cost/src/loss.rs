@@ -58,6 +58,16 @@ pub enum LogHessian {
     Reference,
 }
 
+impl LogHessian {
+    /// The Hessian [`Fidelity`](lingauss::Fidelity) names: exact when fixed, the reference's.
+    pub fn for_fidelity(fidelity: lingauss::Fidelity) -> Self {
+        match fidelity {
+            lingauss::Fidelity::Fixed => LogHessian::Exact,
+            lingauss::Fidelity::Reference => LogHessian::Reference,
+        }
+    }
+}
+
 /// A loss shape with its parameters. Defaults are the reference's `COST_STATE`:
 /// sqrt shape, `l1 = 0`, `l2 = 1`, `alpha = 1e-2`, exact log Hessian.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -2,6 +2,7 @@
 //! `algorithm/config.py`, the experiments' `regularization = 1e-6`) and the switches of
 //! REFERENCE.md §13 rows 6–10.
 
+use lingauss::Fidelity;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DynFitError, Result};
@@ -76,6 +77,17 @@ impl Default for FitParams {
 }
 
 impl FitParams {
+    /// These parameters under `fidelity`: [`Fidelity::Reference`] sets the reference's rank-one
+    /// regularisation and its undivided `Φ0` (§13 rows 6, 10, both the defaults);
+    /// [`Fidelity::Fixed`] leaves them (design choices, not fixes).
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Self {
+        if fidelity.is_reference() {
+            self.regularization_kind = Regularization::RankOne;
+            self.x0_prior = X0Prior::Reference;
+        }
+        self
+    }
+
     /// Checks that `regularization` and `initial_state_var` are finite and non-negative.
     pub fn validate(&self) -> Result<()> {
         nonneg("FitParams.regularization", self.regularization)?;
@@ -121,6 +133,16 @@ impl Default for EmParams {
 }
 
 impl EmParams {
+    /// These parameters with the stop rule of `fidelity` ([`EmStop::Fixed`] or
+    /// [`EmStop::Reference`], §13 row 9).
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Self {
+        self.stop = match fidelity {
+            Fidelity::Fixed => EmStop::Fixed,
+            Fidelity::Reference => EmStop::Reference,
+        };
+        self
+    }
+
     /// Checks `max_iterations ≥ 1` and a finite, non-negative tolerance.
     pub fn validate(&self) -> Result<()> {
         if self.max_iterations == 0 {
@@ -177,6 +199,17 @@ impl Default for GmmPriorParams {
 }
 
 impl GmmPriorParams {
+    /// These parameters under `fidelity`: the EM stop rule ([`EmParams::with_fidelity`]) and,
+    /// with [`Fidelity::Reference`], the reference's window of `max_samples − 1` trajectories
+    /// (§13 row 8, the default).
+    pub fn with_fidelity(mut self, fidelity: Fidelity) -> Self {
+        self.em = self.em.clone().with_fidelity(fidelity);
+        if fidelity.is_reference() {
+            self.window = Window::Reference;
+        }
+        self
+    }
+
     /// Number of trajectories the window keeps.
     pub fn window_len(&self) -> usize {
         match self.window {

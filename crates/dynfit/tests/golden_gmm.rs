@@ -11,8 +11,10 @@ use dynfit::{
     EmStopReason, FitParams, Gmm, GmmPriorParams, NiwPrior, PriorStateJson,
 };
 use golden::{assert_close, assert_close_scalar, f64_of, flat, get, Value};
+use lingauss::Fidelity;
 
-fn params_of(v: &Value, stop: EmStop) -> (GmmPriorParams, FitParams) {
+/// The file's prior and fit parameters under `fidelity`.
+fn params_of(v: &Value, fidelity: Fidelity) -> (GmmPriorParams, FitParams) {
     let h = get(v, "inputs/hyperparams");
     let u = |k: &str| f64_of(get(h, k), k) as usize;
     let gp = GmmPriorParams {
@@ -22,16 +24,17 @@ fn params_of(v: &Value, stop: EmStop) -> (GmmPriorParams, FitParams) {
         strength: f64_of(get(h, "strength"), "strength"),
         em: EmParams {
             max_iterations: u("gmm/max_iterations"),
-            stop,
             ..EmParams::default()
         },
         ..GmmPriorParams::default()
-    };
+    }
+    .with_fidelity(fidelity);
     let fp = FitParams {
         regularization: f64_of(get(h, "regularization"), "regularization"),
         initial_state_var: f64_of(get(h, "initial_state_var"), "initial_state_var"),
         ..FitParams::default()
-    };
+    }
+    .with_fidelity(fidelity);
     (gp, fp)
 }
 
@@ -111,7 +114,7 @@ fn check_prior_eval(what: &str, priors: &[NiwPrior], g: &Value, rel: f64) {
 fn dyn_gmm_two_stages_match_reference() {
     for (path, v) in &golden::cases("dyn_gmm") {
         let name = path.display().to_string();
-        let (gp, fp) = params_of(v, EmStop::Reference);
+        let (gp, fp) = params_of(v, Fidelity::Reference);
         let mut prior = DynamicsPriorGmm::new(gp).unwrap();
         let stages = get(v, "stages").as_array().expect("stages");
         for (si, st) in stages.iter().enumerate() {
@@ -381,7 +384,7 @@ fn with_gmm(prior: DynamicsPriorGmm, ge: &Value) -> DynamicsPriorGmm {
 fn fixed_stop_rule_stops_where_it_first_holds_on_the_reference_trace() {
     for (path, v) in &golden::cases("dyn_gmm") {
         let name = path.display().to_string();
-        let (gp, _) = params_of(v, EmStop::Fixed);
+        let (gp, _) = params_of(v, Fidelity::Fixed);
         let mut prior = DynamicsPriorGmm::new(gp).unwrap();
         let stages = get(v, "stages").as_array().unwrap();
         for (si, st) in stages.iter().enumerate() {

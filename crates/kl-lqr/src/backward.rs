@@ -97,6 +97,19 @@ pub struct PdRetryParams {
     pub t0: PdT0,
 }
 
+impl PdRetryParams {
+    /// These parameters under `fidelity`: the increment rule and the step-0 failure of the fix
+    /// ([`PdRetry::Fixed`], [`PdT0::Retry`]) or the reference ([`PdRetry::ReferenceAccumulate`],
+    /// [`PdT0::Reference`], §13 rows 13–14).
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        (self.rule, self.t0) = match fidelity {
+            lingauss::Fidelity::Fixed => (PdRetry::Fixed, PdT0::Retry),
+            lingauss::Fidelity::Reference => (PdRetry::ReferenceAccumulate, PdT0::Reference),
+        };
+        self
+    }
+}
+
 impl Default for PdRetryParams {
     fn default() -> Self {
         Self {

@@ -129,12 +129,29 @@ impl Default for StepKlParams {
 }
 
 impl StepKlParams {
-    /// The reference's search and settings (for conformance with `lqr_step_*`, `pilqr_*`).
+    /// The defaults with the reference's search (bracket, then Adam with the last step frozen);
+    /// the PD retries stay fixed. [`with_fidelity`](Self::with_fidelity)`(Fidelity::Reference)`
+    /// also restores the reference's retries.
     pub fn reference() -> Self {
         Self {
             search: StepSearch::Reference,
             ..Self::default()
         }
+    }
+
+    /// These parameters under `fidelity`: the exact search ([`StepSearch::Fast`]) or the
+    /// reference's bracket + Adam search with its last step frozen (§13 row 12), and the PD
+    /// retries of [`PdRetryParams::with_fidelity`].
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        match fidelity {
+            lingauss::Fidelity::Fixed => self.search = StepSearch::Fast,
+            lingauss::Fidelity::Reference => {
+                self.search = StepSearch::Reference;
+                self.adam_last_step = false;
+            }
+        }
+        self.pd = self.pd.with_fidelity(fidelity);
+        self
     }
 }
 

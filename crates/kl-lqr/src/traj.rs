@@ -49,6 +49,15 @@ pub struct TrajKlParams {
     pub record_trace: bool,
 }
 
+impl TrajKlParams {
+    /// These parameters with the PD retries of `fidelity` ([`PdRetryParams::with_fidelity`]);
+    /// the bracket search is the reference's in either case.
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        self.pd = self.pd.with_fidelity(fidelity);
+        self
+    }
+}
+
 impl Default for TrajKlParams {
     fn default() -> Self {
         Self {

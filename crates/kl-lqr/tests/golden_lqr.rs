@@ -6,7 +6,7 @@
 
 use golden::{assert_close, assert_close_scalar, get, Value};
 use kl_lqr::{KlLqrSolver, LqrProblem, StepKlParams, StepSearch, TrajKlParams};
-use lingauss::{LinGaussDynamics, LinGaussPolicy, QuadraticCost};
+use lingauss::{Fidelity, LinGaussDynamics, LinGaussPolicy, QuadraticCost};
 
 const REL: f64 = 1e-6;
 const ABS: f64 = 1e-9;
@@ -94,7 +94,8 @@ fn trajectory_level_search_matches_reference() {
                 max_eta: as_f64(get(hp, "max_eta")),
                 record_trace: true,
                 ..TrajKlParams::default()
-            };
+            }
+            .with_fidelity(Fidelity::Reference);
             let eps = as_f64(get(hp, "kl_step_total"));
             let mut solver = KlLqrSolver::new(problem);
             let sol = solver
@@ -203,8 +204,9 @@ fn per_step_reference_search_matches_reference() {
             min_eta: as_f64(get(hp, "min_eta")),
             max_eta: as_f64(get(hp, "max_eta")),
             record_trace: true,
-            ..StepKlParams::reference()
-        };
+            ..StepKlParams::default()
+        }
+        .with_fidelity(Fidelity::Reference);
         let eps = as_vec(get(hp, "kl_step_per_t"));
         let t_len = eps.len();
         let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), t_len);

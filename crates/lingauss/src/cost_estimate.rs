@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dynamics::LinGaussDynamics;
 use crate::error::{LinGaussError, Result};
+use crate::fidelity::Fidelity;
 use crate::forward::{check_policy_dynamics, forward, TrajDistribution};
 use crate::policy::LinGaussPolicy;
 use crate::quadcost::QuadraticCost;
@@ -94,6 +95,17 @@ pub enum CHatStart {
     X0Mu,
     /// From each sample's own recorded `x_0`.
     SampleX0,
+}
+
+impl CHatStart {
+    /// The start under `fidelity`: [`Fidelity::Reference`] replays from `x0mu` (the reference's,
+    /// and the default); [`Fidelity::Fixed`] leaves `self` (a design choice, not a fix).
+    pub fn with_fidelity(self, fidelity: Fidelity) -> Self {
+        match fidelity {
+            Fidelity::Reference => CHatStart::X0Mu,
+            Fidelity::Fixed => self,
+        }
+    }
 }
 
 /// Output of [`approximated_cost`].

@@ -54,6 +54,7 @@
 pub mod cost_estimate;
 pub mod error;
 pub mod expansion;
+pub mod fidelity;
 pub mod forward;
 pub mod init;
 pub mod json;
@@ -74,6 +75,7 @@ pub use cost_estimate::{
 pub use dynamics::{DynamicsBuilder, DynamicsJson, LinGaussDynamics};
 pub use error::{LinGaussError, Result};
 pub use expansion::{expand_cost, CostExpansion, StackedCostDerivativesJson};
+pub use fidelity::Fidelity;
 pub use forward::{forward, forward_in_place, ForwardWorkspace, TrajDistribution};
 pub use init::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams};
 pub use kl::{

@@ -121,6 +121,23 @@ pub struct Pi2Params {
     pub retry: RetryRule,
 }
 
+impl Pi2Params {
+    /// These parameters with the retry rule of `fidelity` ([`RetryRule::Keep`] or
+    /// [`RetryRule::Reference`], §13 row 15); with [`Fidelity::Reference`](lingauss::Fidelity)
+    /// also the reference's feedforward refit (§13 row 21, the default). The covariance update
+    /// and the temperature are hyper-parameters and stay.
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        match fidelity {
+            lingauss::Fidelity::Fixed => self.retry = RetryRule::Keep,
+            lingauss::Fidelity::Reference => {
+                self.retry = RetryRule::Reference;
+                self.refit = Refit::Feedforward;
+            }
+        }
+        self
+    }
+}
+
 impl Default for Pi2Params {
     fn default() -> Self {
         Self {

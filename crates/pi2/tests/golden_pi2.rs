@@ -4,7 +4,7 @@
 //! meets ε within 1e-4 and η, the policy and the weights agree to 1e-4 relative.
 
 use golden::{assert_close, assert_close_scaled, get, Value};
-use lingauss::{LinGaussPolicy, TrajectorySamples};
+use lingauss::{Fidelity, LinGaussPolicy, TrajectorySamples};
 use pi2::{pi2_update, ControlSource, CovarianceUpdate, Pi2Params, Pi2Update, TemperatureRule};
 
 const REL: f64 = 1e-6;
@@ -47,6 +47,7 @@ fn params_of(var: &Value, temperature: TemperatureRule) -> Pi2Params {
         },
         ..Pi2Params::default()
     }
+    .with_fidelity(Fidelity::Reference)
 }
 
 fn vec_of(v: &Value) -> Vec<f64> {

@@ -135,6 +135,15 @@ pub struct PilqrConfig {
 }
 
 impl PilqrConfig {
+    /// This config under `fidelity`: the update's and the dynamics fit's switches
+    /// ([`PilqrParams::with_fidelity`], [`FitParams::with_fidelity`]); a GMM prior takes its
+    /// own ([`dynfit::GmmPriorParams::with_fidelity`]).
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        self.update = self.update.with_fidelity(fidelity);
+        self.fit = self.fit.with_fidelity(fidelity);
+        self
+    }
+
     /// The reference's settings for horizon `t_len`.
     pub fn for_horizon(t_len: usize) -> Self {
         Self {
@@ -368,6 +377,14 @@ pub struct LqrFlmConfig {
 }
 
 impl LqrFlmConfig {
+    /// This config under `fidelity`: the LQR step's and the dynamics fit's switches
+    /// ([`kl_lqr::StepKlParams::with_fidelity`], [`FitParams::with_fidelity`]).
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        self.lqr = self.lqr.with_fidelity(fidelity);
+        self.fit = self.fit.with_fidelity(fidelity);
+        self
+    }
+
     /// The PILQR experiments' bounds (`linspace(0.4, 0.2, T)`, multipliers in
     /// `[linspace(0.01, 0.5, T), linspace(10, 5, T)]`) for horizon `t_len`.
     pub fn for_horizon(t_len: usize) -> Self {

@@ -53,6 +53,22 @@ pub struct PilqrParams {
     pub residual_temperature: ResidualTemperature,
 }
 
+impl PilqrParams {
+    /// These parameters under `fidelity`: the LQR step's and the PI² step's switches
+    /// ([`StepKlParams::with_fidelity`], [`Pi2Params::with_fidelity`]) and, with
+    /// [`Fidelity::Reference`](lingauss::Fidelity), ĉ from `x0mu` and the full-cost temperature
+    /// (§13 rows 20, 22, the defaults).
+    pub fn with_fidelity(mut self, fidelity: lingauss::Fidelity) -> Self {
+        self.lqr = self.lqr.with_fidelity(fidelity);
+        self.pi2 = self.pi2.with_fidelity(fidelity);
+        self.c_hat_start = self.c_hat_start.with_fidelity(fidelity);
+        if fidelity.is_reference() {
+            self.residual_temperature = ResidualTemperature::FullCost;
+        }
+        self
+    }
+}
+
 impl Default for PilqrParams {
     fn default() -> Self {
         Self {

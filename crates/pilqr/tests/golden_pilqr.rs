@@ -7,7 +7,8 @@
 
 use golden::{assert_close, assert_close_scalar, get, Value};
 use lingauss::{
-    forward, traj_distr_kl, LinGaussDynamics, LinGaussPolicy, QuadraticCost, TrajectorySamples,
+    forward, traj_distr_kl, Fidelity, LinGaussDynamics, LinGaussPolicy, QuadraticCost,
+    TrajectorySamples,
 };
 use pi2::{CovarianceUpdate, Pi2Params, TemperatureRule};
 use pilqr::{
@@ -125,10 +126,10 @@ fn pilqr_update_matches_reference() {
             let eps: Vec<f64> = base.iter().zip(&mult).map(|(b, m)| b * m).collect();
             let eta0 = golden::per_step(get(inputs, "eta_init"), t_len);
             let params = PilqrParams {
-                lqr: kl_lqr::StepKlParams::reference(),
                 pi2: pi2_params(hp),
                 ..PilqrParams::default()
-            };
+            }
+            .with_fidelity(Fidelity::Reference);
             let input = PilqrInput {
                 samples: &c.samples,
                 costs: cs.as_ref(),

@@ -1,17 +1,17 @@
 //! Conformance of the whole PILQR iteration with the reference (`pilqr_two_iter_*.json`;
 //! REFERENCE.md §7.3, golden/README.md "Integration files"): two iterations of
 //! `AlgorithmTrajOptPILQR.iteration` on the recorded samples — dynamics fit (plain regression, or
-//! the GMM prior from the recorded initial assignment with the reference EM stop), cost expansion
+//! the GMM prior from the recorded initial assignment), all in `Fidelity::Reference`, cost expansion
 //! from the synthetic cost, the residual step rule from the second iteration, and the update with
 //! the reference's per-step LQR search. Tolerance 1e-4 (the PI² temperature is our exact dual
 //! root where the reference ran L-BFGS-B); each iteration is fed the recorded samples, and each
 //! later one starts from the recorded controller, LQR duals and step multipliers.
 
 use cost::{eval_samples, CostConfig, SyntheticCostParams};
-use dynfit::{ClusterInit, DynamicsPriorGmm, EmParams, EmStop, FitParams, GmmPriorParams};
+use dynfit::{ClusterInit, DynamicsPriorGmm, FitParams, GmmPriorParams};
 use golden::{assert_close, get, Value};
 use kl_lqr::StepKlParams;
-use lingauss::{LinGaussPolicy, TrajectorySamples};
+use lingauss::{Fidelity, LinGaussPolicy, TrajectorySamples};
 use pi2::{CovarianceUpdate, Pi2Params, TemperatureRule};
 use pilqr::{
     DynamicsModel, Pilqr, PilqrConfig, PilqrParams, SampleBatch, StepAdjustParams,
@@ -85,7 +85,7 @@ fn config(hp: &Value, t_len: usize) -> PilqrConfig {
                 use_prev_distr: get(lqr, "use_prev_distr").as_bool().unwrap(),
                 min_eta: f(lqr, "min_eta"),
                 max_eta: f(lqr, "max_eta"),
-                ..StepKlParams::reference()
+                ..StepKlParams::default()
             },
             pi2: Pi2Params {
                 temperature: TemperatureRule::Dual {
@@ -106,6 +106,7 @@ fn config(hp: &Value, t_len: usize) -> PilqrConfig {
         },
         ..PilqrConfig::for_horizon(t_len)
     }
+    .with_fidelity(Fidelity::Reference)
 }
 
 fn dynamics_model(hp: &Value) -> DynamicsModel {
@@ -113,18 +114,17 @@ fn dynamics_model(hp: &Value) -> DynamicsModel {
     match get(d, "kind").as_str().unwrap() {
         "lr" => DynamicsModel::Lr,
         "gmm" => DynamicsModel::GmmPrior(Box::new(
-            DynamicsPriorGmm::new(GmmPriorParams {
-                max_clusters: get(d, "max_clusters").as_u64().unwrap() as usize,
-                min_samples_per_cluster: get(d, "min_samples_per_cluster").as_u64().unwrap()
-                    as usize,
-                max_samples: get(d, "max_samples").as_u64().unwrap() as usize,
-                strength: get(d, "strength").as_f64().unwrap(),
-                em: EmParams {
-                    stop: EmStop::Reference,
-                    ..EmParams::default()
-                },
-                ..GmmPriorParams::default()
-            })
+            DynamicsPriorGmm::new(
+                GmmPriorParams {
+                    max_clusters: get(d, "max_clusters").as_u64().unwrap() as usize,
+                    min_samples_per_cluster: get(d, "min_samples_per_cluster").as_u64().unwrap()
+                        as usize,
+                    max_samples: get(d, "max_samples").as_u64().unwrap() as usize,
+                    strength: get(d, "strength").as_f64().unwrap(),
+                    ..GmmPriorParams::default()
+                }
+                .with_fidelity(Fidelity::Reference),
+            )
             .unwrap(),
         )),
         other => panic!("unknown dynamics kind {other:?}"),

@@ -75,12 +75,16 @@ pub fn run(args: Args) -> Result<()> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
-            let mut config = RunConfig::from_toml(
-                &text,
-                args.task.or(Some(TaskName::Reacher)),
-                Some(args.algo),
-            )
-            .with_context(|| format!("invalid config {}", path.display()))?;
+            // The task of --task, else of the config (its `task` key or task table), else, for a
+            // cost from --cost-derivatives, the generic defaults (the reacher's).
+            let task = match args.task {
+                Some(t) => t,
+                None => RunConfig::task_named_in(&text)
+                    .with_context(|| format!("invalid config {}", path.display()))?
+                    .unwrap_or(TaskName::Reacher),
+            };
+            let mut config = RunConfig::from_toml(&text, Some(task), Some(args.algo))
+                .with_context(|| format!("invalid config {}", path.display()))?;
             // The file's `task` and `algo` keys must not silently override the flags.
             if let Some(task) = args.task.filter(|&t| t != config.task) {
                 let name = |t: TaskName| format!("{t:?}").to_lowercase();
