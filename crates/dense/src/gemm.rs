@@ -10,7 +10,7 @@
 //! | level | lanes | block of `C` (accumulator registers) |
 //! | --- | --- | --- |
 //! | AVX-512F | 8 | 24 × 8 (24 zmm of 32) |
-//! | AVX2 + FMA | 4 | 12 × 4 (12 ymm of 16) |
+//! | AVX2 + FMA | 4 | 8 × 6 (12 ymm of 16; 12 × 4 left none spare and spilled) |
 //! | scalar | 1 | 3 × 4 |
 //!
 //! No packing: `A` is read as contiguous columns, the row tail through masked loads (which never
@@ -229,10 +229,6 @@ fn product(
 mod kernel {
     use super::isa::Isa;
 
-    /// Row vectors per block of `C` (a block is `ROW_VECTORS · I::LANES` rows by up to
-    /// `I::COLS` columns; the last row vector is masked).
-    const ROW_VECTORS: usize = 3;
-
     /// `C (m×n, column stride ldc, unit row stride) ← [C +] α A B` with `A` `m×k` (column stride
     /// `lda`, unit row stride) and `B` `k×n` (strides `rsb`, `csb`); with `lower`, only the
     /// blocks that meet the lower triangle are computed and only its entries stored; with
@@ -259,8 +255,8 @@ mod kernel {
         pub(crate) lower: bool,
     }
 
-    /// Runs the product in blocks: columns in chunks of `I::COLS`, then halves of it down to 1;
-    /// rows in chunks of `ROW_VECTORS · I::LANES` from row 0 (or, with `lower`, from the
+    /// Runs the product in blocks: columns in chunks of `I::COLS`, the rest in chunks of 4, 2, 1;
+    /// rows in chunks of `I::ROWS · I::LANES` from row 0 (or, with `lower`, from the
     /// block's first column).
     ///
     /// # Safety
@@ -286,14 +282,19 @@ mod kernel {
     /// As [`gemm`].
     #[inline(always)]
     unsafe fn sweep<I: Isa, const SYM: bool, const ONTO: bool>(isa: I, op: &Operands) {
-        let mr_max = ROW_VECTORS * I::LANES;
+        let mr_max = I::ROWS * I::LANES;
         let mut j0 = 0;
         while j0 < op.n {
             let rest = op.n - j0;
-            let mut nr = I::COLS;
-            while nr > rest {
-                nr /= 2;
-            }
+            let nr = if rest >= I::COLS {
+                I::COLS
+            } else if rest >= 4 {
+                4
+            } else if rest >= 2 {
+                2
+            } else {
+                1
+            };
             let mut i0 = if op.lower { j0 } else { 0 };
             while i0 < op.m {
                 let mr = (op.m - i0).min(mr_max);
@@ -302,19 +303,10 @@ mod kernel {
                 // SAFETY: the block `[i0, i0+mr) × [j0, j0+nr)` lies inside `C`, its rows inside
                 // `A` and its columns inside `B`; the caller guarantees the rest.
                 unsafe {
-                    match (vectors, nr) {
-                        (3, 8) => block::<I, 3, 8, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (3, 4) => block::<I, 3, 4, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (3, 2) => block::<I, 3, 2, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (3, _) => block::<I, 3, 1, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (2, 8) => block::<I, 2, 8, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (2, 4) => block::<I, 2, 4, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (2, 2) => block::<I, 2, 2, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (2, _) => block::<I, 2, 1, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (_, 8) => block::<I, 1, 8, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (_, 4) => block::<I, 1, 4, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (_, 2) => block::<I, 1, 2, SYM, ONTO>(isa, op, i0, j0, tail),
-                        (_, _) => block::<I, 1, 1, SYM, ONTO>(isa, op, i0, j0, tail),
+                    if tail < I::LANES {
+                        block_of::<I, SYM, ONTO, true>(isa, op, i0, j0, vectors, nr, tail);
+                    } else {
+                        block_of::<I, SYM, ONTO, false>(isa, op, i0, j0, vectors, nr, tail);
                     }
                 }
                 i0 += mr;
@@ -323,13 +315,58 @@ mod kernel {
         }
     }
 
+    /// [`block`] for `vectors` row vectors and `nr` columns, with the last row vector partial
+    /// (`MASKED`, `tail < LANES`) or whole.
+    ///
+    /// # Safety
+    /// As [`block`].
+    #[inline(always)]
+    unsafe fn block_of<I: Isa, const SYM: bool, const ONTO: bool, const MASKED: bool>(
+        isa: I,
+        op: &Operands,
+        i0: usize,
+        j0: usize,
+        vectors: usize,
+        nr: usize,
+        tail: usize,
+    ) {
+        // SAFETY: as this function's.
+        unsafe {
+            match (vectors, nr) {
+                (3, 8) => block::<I, 3, 8, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 6) => block::<I, 2, 6, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (1, 6) => block::<I, 1, 6, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, 4) => block::<I, 3, 4, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, 2) => block::<I, 3, 2, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, _) => block::<I, 3, 1, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 8) => block::<I, 2, 8, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 4) => block::<I, 2, 4, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 2) => block::<I, 2, 2, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, _) => block::<I, 2, 1, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, 8) => block::<I, 1, 8, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, 4) => block::<I, 1, 4, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, 2) => block::<I, 1, 2, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, _) => block::<I, 1, 1, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+            }
+        }
+    }
+
     /// One block of `C`: rows `i0 … i0 + LANES·(V−1) + tail`, columns `j0 … j0+C`. The last of
-    /// the `V` row vectors holds `tail` (1 … LANES) rows.
+    /// the `V` row vectors holds `tail` rows: fewer than `LANES` exactly when `MASKED` (loaded
+    /// through a mask; a whole block keeps no mask in a register, which on AVX2 would take one
+    /// of the 16 the 3 × 4 block needs).
     ///
     /// # Safety
     /// As [`gemm`], with the block inside `C`.
     #[inline(always)]
-    unsafe fn block<I: Isa, const V: usize, const C: usize, const SYM: bool, const ONTO: bool>(
+    unsafe fn block<
+        I: Isa,
+        const V: usize,
+        const C: usize,
+        const SYM: bool,
+        const ONTO: bool,
+        const MASKED: bool,
+    >(
         isa: I,
         op: &Operands,
         i0: usize,
@@ -345,7 +382,7 @@ mod kernel {
                 let ap = op.a.add(i0).offset($p as isize * op.lda);
                 let mut a = [isa.zero(); V];
                 for (v, a) in a.iter_mut().enumerate() {
-                    *a = if v + 1 == V {
+                    *a = if MASKED && v + 1 == V {
                         isa.load_lanes(ap.add(v * lanes), 0, tail)
                     } else {
                         isa.load(ap.add(v * lanes))
@@ -393,6 +430,10 @@ mod kernel {
                 let bp = op.b.offset(p * rs + j0s * cs);
                 rank_one!(p, j => *bp.offset(j as isize * cs));
             }
+            // The stores below index the block by loop counters the compiler need not unroll: a
+            // copy for them keeps `acc` itself in registers through the inner loops (indexed
+            // dynamically, it would live in memory, every update a store).
+            let acc = core::hint::black_box(acc);
             let alpha = isa.splat(op.alpha);
             let c0 = op.c.add(i0).offset(j0 as isize * op.ldc);
             // With `lower`, a block starting on the diagonal (`i0 = j0`) holds entries above it
@@ -412,6 +453,9 @@ mod kernel {
                         continue;
                     }
                     let ptr = cj.add(v * lanes);
+                    // Whole vectors by plain loads and stores (masked ones are slower, much so
+                    // for stores on some CPUs).
+                    let whole = lo == 0 && hi == lanes;
                     let r = if ONTO {
                         // Column `jj` of the packed triangle starts at `jj·m − jj(jj−1)/2`;
                         // rows above the diagonal are not loaded (`lo`).
@@ -420,15 +464,28 @@ mod kernel {
                         // (`start ≥ jj`, so the subtraction cannot wrap.)
                         let start = jj * op.m - jj * jj.saturating_sub(1) / 2;
                         let at = start - jj + row;
-                        let s = isa.load_lanes(op.src.wrapping_add(at), lo, hi);
+                        let s = if whole {
+                            isa.load(op.src.wrapping_add(at))
+                        } else {
+                            isa.load_lanes(op.src.wrapping_add(at), lo, hi)
+                        };
                         let s = isa.mul(isa.splat(op.beta), s);
                         isa.mul_add(acc[j], alpha, s)
                     } else if op.add {
-                        isa.mul_add(acc[j], alpha, isa.load_lanes(ptr, lo, hi))
+                        let c = if whole {
+                            isa.load(ptr)
+                        } else {
+                            isa.load_lanes(ptr, lo, hi)
+                        };
+                        isa.mul_add(acc[j], alpha, c)
                     } else {
                         isa.mul(acc[j], alpha)
                     };
-                    isa.store_lanes(ptr, lo, hi, r);
+                    if whole {
+                        isa.store(ptr, r);
+                    } else {
+                        isa.store_lanes(ptr, lo, hi, r);
+                    }
                 }
             }
         }
@@ -446,7 +503,10 @@ mod isa {
         type V: Copy;
         /// Doubles per vector.
         const LANES: usize;
-        /// Columns of `C` per block: as many accumulators as leave registers for `A` and `B`.
+        /// Row vectors per block of `C` (1 … 3).
+        const ROWS: usize;
+        /// Columns of `C` per block (8, 6 or 4): with `ROWS`, as many accumulators as leave
+        /// registers for `A` and `B`.
         const COLS: usize;
         /// All lanes 0.
         fn zero(self) -> Self::V;
@@ -461,6 +521,11 @@ mod isa {
         /// # Safety
         /// `p .. p + LANES` readable, and the CPU supports the instruction set.
         unsafe fn load(self, p: *const f64) -> Self::V;
+        /// Stores the `LANES` doubles of `v` at `p`.
+        ///
+        /// # Safety
+        /// `p .. p + LANES` writable, and the CPU supports the instruction set.
+        unsafe fn store(self, p: *mut f64, v: Self::V);
         /// Lanes `lo..hi` from `p + lo ..`, the others 0 (`lo < hi ≤ LANES`).
         ///
         /// # Safety
@@ -480,6 +545,7 @@ mod isa {
     impl Isa for Scalar {
         type V = f64;
         const LANES: usize = 1;
+        const ROWS: usize = 3;
         const COLS: usize = 4;
         #[inline(always)]
         fn zero(self) -> f64 {
@@ -503,6 +569,11 @@ mod isa {
             unsafe { *p }
         }
         #[inline(always)]
+        unsafe fn store(self, p: *mut f64, v: f64) {
+            // SAFETY: the caller's contract.
+            unsafe { *p = v }
+        }
+        #[inline(always)]
         unsafe fn load_lanes(self, p: *const f64, _lo: usize, _hi: usize) -> f64 {
             // SAFETY: the caller's contract (`lo = 0`, `hi = 1`).
             unsafe { *p }
@@ -522,14 +593,15 @@ mod isa {
         use core::arch::x86_64::{
             __m256d, __m256i, __m512d, __mmask8, _mm256_andnot_si256, _mm256_fmadd_pd,
             _mm256_loadu_pd, _mm256_loadu_si256, _mm256_maskload_pd, _mm256_maskstore_pd,
-            _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm512_fmadd_pd, _mm512_loadu_pd,
-            _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_set1_pd,
-            _mm512_setzero_pd,
+            _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm512_fmadd_pd,
+            _mm512_loadu_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd, _mm512_mul_pd,
+            _mm512_set1_pd, _mm512_setzero_pd, _mm512_storeu_pd,
         };
 
         use super::Isa;
 
-        /// AVX2 + FMA: 16 ymm registers, 3 × 4 accumulators.
+        /// AVX2 + FMA: 16 ymm registers, 2 × 6 accumulators (3 × 4 would leave no register
+        /// spare, and the compiler spilled an accumulator on every inner iteration).
         #[derive(Clone, Copy)]
         pub(crate) struct Avx2;
 
@@ -555,7 +627,8 @@ mod isa {
         impl Isa for Avx2 {
             type V = __m256d;
             const LANES: usize = 4;
-            const COLS: usize = 4;
+            const ROWS: usize = 2;
+            const COLS: usize = 6;
             #[inline(always)]
             fn zero(self) -> __m256d {
                 // SAFETY: see the impl.
@@ -580,6 +653,11 @@ mod isa {
             unsafe fn load(self, p: *const f64) -> __m256d {
                 // SAFETY: see the impl.
                 unsafe { _mm256_loadu_pd(p) }
+            }
+            #[inline(always)]
+            unsafe fn store(self, p: *mut f64, v: __m256d) {
+                // SAFETY: see the impl.
+                unsafe { _mm256_storeu_pd(p, v) }
             }
             #[inline(always)]
             unsafe fn load_lanes(self, p: *const f64, lo: usize, hi: usize) -> __m256d {
@@ -610,6 +688,7 @@ mod isa {
         impl Isa for Avx512 {
             type V = __m512d;
             const LANES: usize = 8;
+            const ROWS: usize = 3;
             const COLS: usize = 8;
             #[inline(always)]
             fn zero(self) -> __m512d {
@@ -635,6 +714,11 @@ mod isa {
             unsafe fn load(self, p: *const f64) -> __m512d {
                 // SAFETY: see the impl.
                 unsafe { _mm512_loadu_pd(p) }
+            }
+            #[inline(always)]
+            unsafe fn store(self, p: *mut f64, v: __m512d) {
+                // SAFETY: see the impl.
+                unsafe { _mm512_storeu_pd(p, v) }
             }
             #[inline(always)]
             unsafe fn load_lanes(self, p: *const f64, lo: usize, hi: usize) -> __m512d {
