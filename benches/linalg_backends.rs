@@ -458,7 +458,7 @@ fn bench_small_gemm(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("faer", name), |bch| {
             bch.iter(|| faer_product(black_box(&mut theirs)))
         });
-        group.bench_function(BenchmarkId::new("lingauss_gemm", name), |bch| {
+        group.bench_function(BenchmarkId::new("dense_gemm", name), |bch| {
             bch.iter(|| {
                 gemm::matmul(
                     black_box(&mut ours).as_mut(),

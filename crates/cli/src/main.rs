@@ -5,6 +5,8 @@
 //! replays actions or policies, and evaluates policies. `pilqr <command> --help` explains
 //! every option. Parsing and reporting live here; the numerics are the library crates'.
 
+#![forbid(unsafe_code)]
+
 mod cmd;
 mod config;
 mod experiment;

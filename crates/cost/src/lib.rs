@@ -57,6 +57,7 @@
 //! ## Errors
 //! Every failure is a [`CostError`] naming the field and, where relevant, the time step and
 //! index: shape mismatches, NaN/Inf, out-of-range indices, negative weights, `alpha ≤ 0`.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

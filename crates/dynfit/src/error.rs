@@ -116,9 +116,6 @@ pub enum DynFitError {
     /// Building or validating a `lingauss` type failed.
     #[error(transparent)]
     LinGauss(#[from] LinGaussError),
-    /// Malformed JSON (state files).
-    #[error("malformed JSON: {0}")]
-    Json(#[from] serde_json::Error),
 }
 
 /// Result alias of this crate.

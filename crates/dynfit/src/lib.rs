@@ -57,6 +57,7 @@
 //! `dense::small`, its per-step body compiled for the widest SIMD level available
 //! (`dense::with_wide_simd`). Each step's output is validated as it is produced
 //! ([`lingauss::DynamicsBuilder`]).
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

@@ -17,6 +17,8 @@
 //! report the worst element with its index path; [`assert_close_scaled`] puts the absolute floor
 //! at a fraction of the array's largest entry.
 
+#![forbid(unsafe_code)]
+
 use std::path::{Path, PathBuf};
 
 pub use serde_json::Value;

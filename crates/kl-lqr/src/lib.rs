@@ -52,6 +52,7 @@
 //! | 14 | per-step non-PD at t = 0 taken as success, NaN policy | fixed (retried); [`PdT0::Reference`] reports it as an error |
 //! | 16 | scalar `kl_step` / numpy-scalar η crash | targets and η are explicit per-step slices |
 //! | 17 | `update_in_bwd_pass = False` crash | dropped |
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

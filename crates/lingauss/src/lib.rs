@@ -48,6 +48,7 @@
 //! Unknown fields are rejected; every validation failure names the field and its index. Read
 //! files with [`json::from_str`] / [`json::from_reader`]: their errors also carry the path of a
 //! malformed entry (`K[1][0][2]`), and numbers read back bit-for-bit.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

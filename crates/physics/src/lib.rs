@@ -29,6 +29,7 @@
 //! step it with controls held over the substeps, read joint positions and velocities, site
 //! positions and body poses. A blown-up simulation is a [`PhysicsError::Diverged`], never NaN
 //! in the output. Geometry is nalgebra's.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod error;

@@ -26,6 +26,7 @@
 //! |---|---|---|
 //! | 15 | singular-covariance retry loses the increment in dual mode, can spin | increment kept, bounded, typed error; [`RetryRule::Reference`] (still bounded) |
 //! | 21 | damped covariance, `K` unchanged, feedforward samples | default; [`CovarianceUpdate::WeightedMl`], [`Refit::WeightedMl`] options |
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

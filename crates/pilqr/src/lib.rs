@@ -19,6 +19,7 @@
 //!   [`TrajectoryOptimizer`] trait, implemented by [`Pilqr`], [`LqrFlm`] and [`Pi2Only`] — the
 //!   paper's three-way comparison is one switch;
 //! * [`synthetic`] — a seeded time-varying linear-Gaussian system to run them on.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
 

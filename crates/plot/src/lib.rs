@@ -19,6 +19,7 @@
 //! Text is drawn with a subset of DejaVu Sans compiled into the crate (`fonts/README.md`): plotters
 //! needs font metrics to lay out even an SVG, and an embedded font makes the output independent of
 //! the machine's fonts.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use std::fs::File;

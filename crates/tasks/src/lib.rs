@@ -22,6 +22,7 @@
 //! unclamped action recorded and only the first `T − 1` executed (§0.1); [`sample_conditions`]
 //! runs all (condition, sample) pairs in parallel on rayon with a seeded stream per pair, so
 //! the result is bit-identical for any number of threads.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod error;
