@@ -2,9 +2,7 @@
 //! probe of ENGINES.md §3.1 (armature exactly on the diagonal, no coupling), the slide's
 //! armature, and the implicit / explicit damping recursions.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use nalgebra::Vector3;
 use physics::{Engine, JointState, Model, World};
 use physics_ode::{DampingScheme, GyroscopicScheme, OdeEngine, OdeParams};

@@ -9,7 +9,7 @@ use pi2::{ControlSource, Pi2Error, Pi2Params, Pi2Update};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-// Not every test binary uses every builder.
+// Not every test module uses every builder.
 #[allow(unused_imports)]
 pub use lingauss::strategies::seeded::{rand_col, rand_mat, rand_spd, uniform};
 use rand_distr::StandardNormal;

@@ -9,7 +9,7 @@ use lingauss::{LinGaussDynamics, LinGaussPolicy, QuadraticCost};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-// Not every test binary uses every builder.
+// Not every test module uses every builder.
 #[allow(unused_imports)]
 pub use lingauss::strategies::seeded::{rand_col, rand_mat, rand_spd, uniform};
 

@@ -2,9 +2,7 @@
 //! contact lets a pushed box slide (friction holds it), bitmasks filter pairs, and the
 //! contact count is reported.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use physics::{Engine, JointState, World};
 use physics_ode::{OdeEngine, OdeParams};
 

@@ -8,9 +8,7 @@
 
 #![allow(non_snake_case)]
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use faer::Mat;
 use lingauss::strategies::{matrix, policy, samples};
 use lingauss::{LinGaussPolicy, TrajectorySamples};

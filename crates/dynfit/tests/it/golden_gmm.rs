@@ -3,9 +3,7 @@
 //! Tolerances from golden/README.md: GMM parameters 1e-5 relative; the posterior from the stored
 //! priors and the downstream dynamics 1e-6.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use dynfit::{
     fit_posterior, fit_with_prior, ClusterInit, DynamicsPriorGmm, EmInfo, EmParams, EmStop,
     EmStopReason, FitParams, Gmm, GmmPriorParams, NiwPrior, PriorStateJson,

@@ -1,9 +1,7 @@
 //! Conformance: plain regression against the reference (`dyn_lr_*.json`, REFERENCE.md §2.1),
 //! at the deterministic-linear-algebra tolerance of golden/README.md (rel 1e-6, abs 1e-9).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use dynfit::{fit_lr, FitParams, Regularization};
 use golden::{f64_of, get};
 

@@ -3,9 +3,7 @@
 //! forces are refused or end in `Diverged`, and a reset recovers. Worlds are created and
 //! dropped by the thousand.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use physics::{Body, Engine, Geom, Inertial, JointState, PhysicsError, Scene, Shape, World};
 use physics_ode::{OdeEngine, OdeParams};

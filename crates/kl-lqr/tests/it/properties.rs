@@ -4,9 +4,7 @@
 //! never costs more where that is a theorem, and the two constraint forms agree where they
 //! coincide (T = 1).
 
-mod common;
-
-use common::rel_diff;
+use crate::common::{self, rel_diff};
 use kl_lqr::{Dual, KlLqrSolver, LqrProblem, StepKlParams, StepKlSolution, TrajKlParams};
 use lingauss::strategies::{dynamics, policy, quadratic_cost};
 use lingauss::{

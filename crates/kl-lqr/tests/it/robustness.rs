@@ -3,9 +3,7 @@
 //! cost expansions, ill-conditioned costs, noiseless dynamics, extreme KL steps, T = 1, invalid
 //! arguments, mismatched shapes, the reference's t = 0 failure mode and overflow.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use faer::{Col, Mat};
 use kl_lqr::{
     Dual, KlLqrError, LqrProblem, PdRetryParams, PdT0, StepKlParams, StepKlSolution, TrajKlParams,

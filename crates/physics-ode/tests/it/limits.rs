@@ -2,9 +2,7 @@
 //! (the pusher gripper's [−3.3213, 3.3]: an AMotor fed the unwrapped angle), and slides; all
 //! together with the armature row on the same axis.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use nalgebra::Vector3;
 use physics::{JointState, World};
 

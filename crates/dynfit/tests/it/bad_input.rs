@@ -1,8 +1,6 @@
 //! Bad input: every failure is a typed error naming what and where, never a panic.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use dynfit::{
     fit_lr, fit_posterior, fit_with_prior, ClusterInit, DynFitError, DynamicsPriorGmm, EmParams,
     FitParams, Gmm, GmmPriorParams, NiwPrior, Regularization,

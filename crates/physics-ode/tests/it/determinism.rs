@@ -2,9 +2,7 @@
 //! in fresh worlds, after a reset, and in worlds stepping concurrently on several threads
 //! (each world has its own threading implementation; every thread its ODE data).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use physics::{JointState, World};
 
 /// The bits of every joint state of a rollout of the sweeper (contacts, stops, armature).

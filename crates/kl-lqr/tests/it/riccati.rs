@@ -5,9 +5,7 @@
 //! augmented cost `C/η + PKL` with `Σ_t = (Q_uu^{aug})⁻¹`, and the per-step pass is the
 //! appendix-8.1 recursion written out by hand.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use kl_lqr::{Dual, StepKlParams, TrajKlParams};
 use rand::Rng;
 

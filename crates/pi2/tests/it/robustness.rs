@@ -9,9 +9,7 @@
 
 #![allow(non_snake_case)]
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use faer::{Col, Mat};
 use lingauss::{LinGaussError, LinGaussPolicy, TrajectorySamples};
 use pi2::{

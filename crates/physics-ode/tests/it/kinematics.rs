@@ -2,11 +2,9 @@
 //! stays rest, hinge angles are continuous through many turns, and after stepping the ODE
 //! bodies still sit where the model's kinematics put them at the reported q.
 
-mod common;
-
 use std::f64::consts::{PI, TAU};
 
-use common::*;
+use crate::common::*;
 use nalgebra::{Isometry3, Vector3};
 use physics::{JointState, World};
 use physics_ode::OdeWorld;

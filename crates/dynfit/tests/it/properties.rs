@@ -1,8 +1,6 @@
 //! Properties (proptest, modest case counts) and fixed-seed statistical checks.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use dynfit::{
     fit_lr, fit_posterior, fit_with_prior, ClusterInit, DynamicsPriorGmm, EmParams, EmStop,
     FitParams, Gmm, GmmPriorParams, NiwPrior, RegressionForm, Regularization,

@@ -1,0 +1,6 @@
+//! Integration tests of the `tasks` crate in one binary: the task definitions against TASKS.md,
+//! the tasks on the ODE backend, and a short LQR-FLM learning check on the reacher.
+
+mod learning;
+mod model;
+mod ode;
