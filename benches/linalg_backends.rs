@@ -27,7 +27,9 @@
 //! * `small_gemm` — faer's `matmul` (triangular `matmul` for a lower part) against
 //!   `dense::gemm::matmul` on the per-step products of an LQR backward pass at the pusher size:
 //!   `V·Fm` (36×36·36×40), the lower triangle of `Fmᵀ·(V Fm)` (40×36·36×40, `Fmᵀ` stored
-//!   column-major) and the lower triangle of `Q_xu·K` (36×4·4×36).
+//!   column-major) and the lower triangle of `Q_xu·K` (36×4·4×36), at every SIMD level the CPU
+//!   has (`dense_avx512`, `dense_avx2`, `dense_scalar`: the scalar level's fused multiply-adds
+//!   are library calls on a baseline x86-64 build, so it is a fallback, not a fast path).
 //!
 //! Before timing, every pair of results is checked to agree to `1e-9` relative.
 
@@ -458,18 +460,24 @@ fn bench_small_gemm(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("faer", name), |bch| {
             bch.iter(|| faer_product(black_box(&mut theirs)))
         });
-        group.bench_function(BenchmarkId::new("dense_gemm", name), |bch| {
-            bch.iter(|| {
-                gemm::matmul(
-                    black_box(&mut ours).as_mut(),
-                    Accum::Replace,
-                    a.as_ref(),
-                    b.as_ref(),
-                    1.0,
-                    part,
-                )
-            })
-        });
+        // The kernel at every SIMD level this CPU has (`dense_<level>`): one run compares them.
+        for level in dense::Level::supported() {
+            let id = BenchmarkId::new(format!("dense_{level:?}").to_lowercase(), name);
+            group.bench_function(id, |bch| {
+                dense::with_level(level, || {
+                    bch.iter(|| {
+                        gemm::matmul(
+                            black_box(&mut ours).as_mut(),
+                            Accum::Replace,
+                            a.as_ref(),
+                            b.as_ref(),
+                            1.0,
+                            part,
+                        )
+                    })
+                })
+            });
+        }
     }
     group.finish();
 }
