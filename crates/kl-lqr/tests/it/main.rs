@@ -7,3 +7,4 @@ mod golden_lqr;
 mod properties;
 mod riccati;
 mod robustness;
+mod simd_levels;
