@@ -1,27 +1,17 @@
-//! Files a run writes: every one atomically (a temporary file in the same folder, flushed and
-//! renamed over the target), so a crash never leaves a half-written file.
+//! Files a run writes: every one atomically (`atomic_write`: a temporary file in the same
+//! folder, synced, renamed over the target, the folder synced), so a crash never leaves a
+//! half-written file.
 
 use std::fs;
-use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically (`atomic_write::write_atomic`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(match path.extension() {
-        Some(e) => format!("{}.tmp", e.to_string_lossy()),
-        None => "tmp".to_owned(),
-    });
-    let mut f =
-        fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
-    f.write_all(bytes)
-        .and_then(|()| f.sync_all())
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    drop(f);
-    fs::rename(&tmp, path)
-        .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
+    atomic_write::write_atomic(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Writes `value` as pretty JSON to `path` atomically.

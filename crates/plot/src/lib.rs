@@ -22,8 +22,6 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
-use std::fs::File;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -295,7 +293,7 @@ impl PlotError {
     }
 }
 
-/// Write `fig` as an SVG file of [`DEFAULT_SIZE`] at `path`, atomically (through `<path>.tmp`).
+/// Write `fig` as an SVG file of [`DEFAULT_SIZE`] at `path`, atomically (`atomic_write`).
 pub fn write_svg(fig: &Figure, path: &Path) -> Result<(), PlotError> {
     let data = prepare(fig).map_err(|problem| invalid(path, problem))?;
     register_font(path)?;
@@ -951,40 +949,19 @@ fn marker_element<DB: DrawingBackend>(
 // Atomic write
 // ---------------------------------------------------------------------------------------------
 
-/// Write `bytes` to `<path>.tmp`, sync it, and rename it over `path`; on failure remove the
-/// temporary file and leave `path` as it was.
+/// Writes `bytes` to `path` atomically (`atomic_write::write_atomic`); on failure `path` is
+/// left as it was.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PlotError> {
     if path.file_name().is_none() {
         return Err(PlotError::InvalidPath {
             path: path.to_path_buf(),
         });
     }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    let fail = |step: String, source: std::io::Error| PlotError::Write {
+    atomic_write::write_atomic(path, bytes).map_err(|source| PlotError::Write {
         path: path.to_path_buf(),
-        step,
+        step: "writing it atomically".to_owned(),
         source,
-    };
-    let result = (|| {
-        let mut file =
-            File::create(&tmp).map_err(|e| fail(format!("creating {}", tmp.display()), e))?;
-        file.write_all(bytes)
-            .and_then(|()| file.sync_all())
-            .map_err(|e| fail(format!("writing {}", tmp.display()), e))?;
-        drop(file);
-        std::fs::rename(&tmp, path).map_err(|e| {
-            fail(
-                format!("renaming {} to {}", tmp.display(), path.display()),
-                e,
-            )
-        })
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    })
 }
 
 #[cfg(test)]

@@ -149,6 +149,7 @@ fn a_run_killed_mid_iteration_resumes_to_the_same_numbers() {
     let dir = temp_dir("kill");
     let straight = dir.join("straight");
     run_ok(&mut tiny_train(&straight, 5));
+    assert!(straight.join("policy-005.json").exists());
     let killed = dir.join("killed");
     let mut child = tiny_train(&killed, 5)
         .stdout(Stdio::null())
@@ -160,8 +161,23 @@ fn a_run_killed_mid_iteration_resumes_to_the_same_numbers() {
     while !killed.join("policy-001.json").exists() && start.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(5));
     }
-    child.kill().ok();
-    child.wait().unwrap();
+    // Still running when killed: no exit status yet, the status afterwards is the kill's, and
+    // the last iteration's policies were never written.
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before it could be killed"
+    );
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(status.signal(), Some(9), "not killed: {status}");
+    }
+    assert!(killed.join("policy-001.json").exists());
+    assert!(
+        !killed.join("policy-005.json").exists(),
+        "the killed run finished"
+    );
     run_ok(
         pilqr()
             .args(["train", "--resume", "--quiet", "--out"])
