@@ -284,6 +284,37 @@ pub fn assert_close_scaled(what: &str, actual: &[f64], expected: &Value, rel: f6
     assert_close_flat(what, actual, &e, &shape, rel, abs.max(rel * scale));
 }
 
+/// A tolerance: [`assert_close`]'s or [`assert_close_scaled`]'s.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Tol {
+    /// `|a − e| ≤ abs + rel·|e|` elementwise: closed-form results.
+    Plain {
+        /// Relative part.
+        rel: f64,
+        /// Absolute floor.
+        abs: f64,
+    },
+    /// The same with the floor at `max(abs, rel·max|e|)`: results downstream of a dual
+    /// temperature, accurate to `rel` of their array's scale.
+    Scaled {
+        /// Relative part, also the floor's fraction of the largest entry.
+        rel: f64,
+        /// Smallest absolute floor.
+        abs: f64,
+    },
+}
+
+impl Tol {
+    /// Asserts `actual` against the golden array `expected` at this tolerance.
+    #[track_caller]
+    pub fn check(self, what: &str, actual: &[f64], expected: &Value) {
+        match self {
+            Tol::Plain { rel, abs } => assert_close(what, actual, expected, rel, abs),
+            Tol::Scaled { rel, abs } => assert_close_scaled(what, actual, expected, rel, abs),
+        }
+    }
+}
+
 /// Asserts a scalar within `abs + rel·|e|`.
 #[track_caller]
 pub fn assert_close_scalar(what: &str, actual: f64, expected: f64, rel: f64, abs: f64) {

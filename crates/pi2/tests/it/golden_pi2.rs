@@ -3,7 +3,7 @@
 //! dual variants rerun at their `eta_used`) 1e-6; with our own exact dual root, the weights' KL
 //! meets ε within 1e-4 and η, the policy and the weights agree to 1e-4 relative.
 
-use golden::{assert_close, assert_close_scaled, get, Value};
+use golden::{assert_close, get, Tol, Value};
 use lingauss::{Fidelity, LinGaussPolicy, TrajectorySamples};
 use pi2::{pi2_update, ControlSource, CovarianceUpdate, Pi2Params, Pi2Update, TemperatureRule};
 
@@ -78,27 +78,6 @@ fn policy_flat(p: &LinGaussPolicy) -> [Vec<f64>; 5] {
     out
 }
 
-/// How the policy and the weights are compared.
-#[derive(Clone, Copy)]
-enum Tol {
-    /// Relative `rel` with the absolute floor `ABS`: the reference's own temperatures.
-    Plain(f64),
-    /// Relative `rel` with an absolute floor of `rel` × each array's largest entry: with our own
-    /// temperature, entries that cancel to far below their array's scale (offsets `|k| ≈ 6e-4`
-    /// among `|k| ≈ 1`) agree in absolute terms.
-    Scaled(f64),
-}
-
-impl Tol {
-    #[track_caller]
-    fn check(self, what: &str, actual: &[f64], expected: &Value) {
-        match self {
-            Tol::Plain(rel) => assert_close(what, actual, expected, rel, ABS),
-            Tol::Scaled(rel) => assert_close_scaled(what, actual, expected, rel, ABS),
-        }
-    }
-}
-
 /// The update's policy, weights and their KL against `out` at `tol`, the feedforward controls
 /// at 1e-6.
 fn assert_update(name: &str, u: &Pi2Update, out: &Value, tol: Tol) {
@@ -161,7 +140,7 @@ fn fixed_temperature_updates_match_reference() {
         let params = params_of(&var, TemperatureRule::Fixed(eta.clone()));
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
         let out = get(&var, "outputs");
-        assert_update(&name, &u, out, Tol::Plain(REL));
+        assert_update(&name, &u, out, Tol::Plain { rel: REL, abs: ABS });
         assert_close(
             &format!("{name}: eta_returned"),
             &u.eta_returned,
@@ -211,10 +190,23 @@ fn dual_temperature_updates_match_reference() {
             DUAL_REL,
             0.0,
         );
-        assert_update(&name, &u, out, Tol::Scaled(DUAL_REL));
+        assert_update(
+            &name,
+            &u,
+            out,
+            Tol::Scaled {
+                rel: DUAL_REL,
+                abs: ABS,
+            },
+        );
         // The reference's own temperatures as fixed ones: the closed-form rest at 1e-6.
         let fixed = params_of(&var, TemperatureRule::Fixed(vec_of(get(out, "eta_used"))));
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &fixed).unwrap();
-        assert_update(&format!("{name} (stored η)"), &u, out, Tol::Plain(REL));
+        assert_update(
+            &format!("{name} (stored η)"),
+            &u,
+            out,
+            Tol::Plain { rel: REL, abs: ABS },
+        );
     }
 }

@@ -5,7 +5,7 @@
 //! weights' KL to ε within 1e-4) and the final policy agrees to 1e-4, or to 1e-6 when the
 //! residual step is rerun with the reference's stored temperatures.
 
-use golden::{assert_close, assert_close_scalar, get, Value};
+use golden::{assert_close, assert_close_scalar, get, Tol, Value};
 use lingauss::{
     forward, traj_distr_kl, Fidelity, LinGaussDynamics, LinGaussPolicy, QuadraticCost,
     TrajectorySamples,
@@ -18,6 +18,14 @@ use pilqr::{
 const REL: f64 = 1e-6;
 const ABS: f64 = 1e-9;
 const DUAL_REL: f64 = 1e-4;
+/// Closed-form results (golden/README.md: 1e-6 with a ~1e-9 floor).
+const PLAIN: Tol = Tol::Plain { rel: REL, abs: ABS };
+/// Results downstream of our own PI² temperature: 1e-4 of each array's scale (golden/README.md,
+/// medium set: weights near 1e-5 magnify an η difference of 2e-5 into 2e-4 relative).
+const DUAL: Tol = Tol::Scaled {
+    rel: DUAL_REL,
+    abs: ABS,
+};
 
 struct Case {
     samples: TrajectorySamples,
@@ -66,7 +74,7 @@ fn flat(m: faer::MatRef<'_, f64>) -> Vec<f64> {
         .collect()
 }
 
-fn assert_policy(name: &str, p: &LinGaussPolicy, expected: &Value, rel: f64) {
+fn assert_policy(name: &str, p: &LinGaussPolicy, expected: &Value, tol: Tol) {
     let mut f: [Vec<f64>; 5] = Default::default();
     for t in 0..p.horizon() {
         for (slot, m) in [
@@ -83,13 +91,7 @@ fn assert_policy(name: &str, p: &LinGaussPolicy, expected: &Value, rel: f64) {
         .into_iter()
         .enumerate()
     {
-        assert_close(
-            &format!("{name}: {key}"),
-            &f[i],
-            get(expected, key),
-            rel,
-            ABS,
-        );
+        tol.check(&format!("{name}: {key}"), &f[i], get(expected, key));
     }
 }
 
@@ -124,6 +126,14 @@ fn pilqr_update_matches_reference() {
             let base = vec_of(get(inputs, "base_kl_step"));
             let mult = golden::per_step(get(inputs, "step_mult"), t_len);
             let eps: Vec<f64> = base.iter().zip(&mult).map(|(b, m)| b * m).collect();
+            // The bounds the reference's LQR step used are `base_kl_step · step_mult`.
+            assert_close(
+                &format!("{name}: lqr_kl_step_per_t"),
+                &eps,
+                get(out, "lqr_kl_step_per_t"),
+                1e-15,
+                0.0,
+            );
             let eta0 = golden::per_step(get(inputs, "eta_init"), t_len);
             let params = PilqrParams {
                 pi2: pi2_params(hp),
@@ -146,7 +156,7 @@ fn pilqr_update_matches_reference() {
                 &format!("{name}: lqr_policy"),
                 &u.lqr.policy,
                 get(out, "lqr_policy"),
-                REL,
+                PLAIN,
             );
             assert_close(
                 &format!("{name}: lqr_eta_per_t"),
@@ -198,25 +208,21 @@ fn pilqr_update_matches_reference() {
                 0.0,
             );
             let w: Vec<f64> = u.pi2.weights.iter().flatten().copied().collect();
-            assert_close(
+            DUAL.check(
                 &format!("{name}: weights on the residual"),
                 &w,
                 get(out, "pi2_weights_on_residual_TxN"),
-                DUAL_REL,
-                ABS,
             );
-            assert_close(
+            DUAL.check(
                 &format!("{name}: residual weights' KL"),
                 &u.pi2.weights_kl,
                 get(out, "pi2_weights_on_residual_kl"),
-                DUAL_REL,
-                ABS,
             );
             assert_policy(
                 &format!("{name}: final_policy"),
                 &u.policy,
                 get(out, "final_policy"),
-                DUAL_REL,
+                DUAL,
             );
             // With the reference's stored temperatures the residual step is closed form.
             let eta_ref = vec_of(get(out, "pi2_eta_from_full_cost"));
@@ -232,7 +238,7 @@ fn pilqr_update_matches_reference() {
                 &format!("{name}: final_policy (stored η)"),
                 &step.policy,
                 get(out, "final_policy"),
-                REL,
+                PLAIN,
             );
             let w: Vec<f64> = step.weights.iter().flatten().copied().collect();
             assert_close(
