@@ -10,7 +10,7 @@ FUZZ_SECONDS ?= 30
 
 help:
 	@echo "make demo   - run the main job on built-in defaults"
-	@echo "make test   - formatting, clippy and the whole test suite, numeric crates again without AVX-512 (what CI runs)"
+	@echo "make test   - formatting, clippy and the whole test suite, numeric crates again without AVX-512 and without SIMD (what CI runs)"
 	@echo "make lint   - formatting and clippy only"
 	@echo "make bench  - criterion benchmarks (benches/)"
 	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
@@ -40,13 +40,15 @@ lint: toolchain
 	cargo clippy --workspace --all-targets -- -D warnings
 
 # Crates whose results go through the dense kernels: tested again with the AVX-512 paths off
-# (PILQR_SIMD=portable), so that an AVX-512 machine tests both; every SIMD level gives the same
-# bits, and dense's own tests compare all the levels the CPU has.
+# (PILQR_SIMD=portable), so that an AVX-512 machine tests both, and with no explicit SIMD
+# (PILQR_SIMD=scalar, the fallback of other targets); every SIMD level gives the same bits, and
+# dense's own tests compare all the levels the CPU has. Each run takes seconds.
 NUMERIC_CRATES := -p dense -p lingauss -p cost -p dynfit -p kl-lqr -p pi2 -p pilqr
 
 test: deps lint
 	cargo test --workspace --exclude pilqr-benches
 	PILQR_SIMD=portable cargo test $(NUMERIC_CRATES)
+	PILQR_SIMD=scalar cargo test $(NUMERIC_CRATES)
 	# The checked-in ODE bindings against a fresh bindgen run on the installed libode.
 	cargo test -p ode-sys --features bindgen --test bindings
 

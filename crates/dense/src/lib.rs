@@ -15,7 +15,8 @@
 //! | [`simd`] | the run-time [`Level`] (AVX-512F, AVX2 + FMA, scalar), the `PILQR_SIMD` switch, [`with_wide_simd`] for per-step bodies, and [`clear_upper_simd_state`] after faer kernels |
 //!
 //! Every level gives the same bits (the product kernel does the same fused multiply-adds in the
-//! same order at every width), so results do not depend on the machine, and
+//! same order at every width), so what runs on these kernels does not depend on the machine
+//! (faer's kernels, used for larger products, choose their own instruction set), and
 //! `PILQR_SIMD=portable` (no AVX-512) or `PILQR_SIMD=scalar` test the other paths on any CPU.
 //!
 //! ```
