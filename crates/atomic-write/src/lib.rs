@@ -8,10 +8,13 @@
 //! goes through it.
 //!
 //! ```
-//! let dir = tempfile::tempdir().unwrap();
+//! # fn main() -> std::io::Result<()> {
+//! let dir = tempfile::tempdir()?;
 //! let path = dir.path().join("policy.json");
-//! atomic_write::write_atomic(&path, b"{}").unwrap();
-//! assert_eq!(std::fs::read(&path).unwrap(), b"{}");
+//! atomic_write::write_atomic(&path, b"{}")?;
+//! assert_eq!(std::fs::read(&path)?, b"{}");
+//! # Ok(())
+//! # }
 //! ```
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]

@@ -717,7 +717,7 @@ mod tests {
             Some(TaskName::Pusher)
         );
         assert_eq!(
-            RunConfig::task_named_in("[pusher]\n[reacher]\n").unwrap(),
+            RunConfig::task_named_in("[pusher]\n[reacher]\n").unwrap(), // ok: unit test
             None
         ); // ok: unit test
         let e = RunConfig::from_toml("iterations = 3\n", None, Some(AlgoName::Pi2)).unwrap_err();

@@ -216,7 +216,8 @@ mod tests {
                 .unwrap(); // ok: unit test
         });
         assert_eq!(Level::current(), outer);
-        let _ = std::panic::catch_unwind(|| with_level(Level::Scalar, || panic!("inside")));
+        let inside = || with_level(Level::Scalar, || panic!("inside")); // ok: unit test
+        let _ = std::panic::catch_unwind(inside);
         assert_eq!(Level::current(), outer);
     }
 }
