@@ -5,7 +5,7 @@
 //! dispatch and packing (`benches/README.md`: 3.25 µs for a 36×36 · 36×40 product whose fused
 //! multiply-adds take ≈ 1.4 µs at the CPU's peak). [`matmul`] therefore runs a register-blocked
 //! kernel of its own, written once over the vector width and instantiated for each
-//! [`Level`](crate::simd::Level), chosen at run time ([`Level::current`](crate::simd::Level::current)):
+//! [`Level`], chosen at run time ([`Level::current`]):
 //!
 //! | level | lanes | block of `C` (accumulator registers) |
 //! | --- | --- | --- |

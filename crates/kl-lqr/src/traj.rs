@@ -6,7 +6,7 @@
 //!
 //! `ε = kl_step · step_mult · T` in the reference's terms (the caller passes the total). The
 //! Lagrangian with dual `η` (and max-entropy weight `ν`) is minimised by one backward pass on
-//! the augmented cost `c/(η+ν) − η/(η+ν)·log p̄` ([`Dual::Trajectory`]). The dual is searched
+//! the augmented cost `c/(η+ν) − η/(η+ν)·log p̄` ([`Dual::Trajectory`](crate::Dual::Trajectory)). The dual is searched
 //! by the reference's geometric bracket: start at the warm `η₀` inside `[min_eta, max_eta]`;
 //! each iteration runs a backward pass (raising η while `Q_uu` is not positive definite), the
 //! forward pass and the KL, stops when `|KL − ε| < tol·ε`, and otherwise moves
