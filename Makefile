@@ -42,8 +42,10 @@ lint: toolchain
 # Crates whose results go through the dense kernels: tested again with the AVX-512 paths off
 # (PILQR_SIMD=portable), so that an AVX-512 machine tests both, and with no explicit SIMD
 # (PILQR_SIMD=scalar, the fallback of other targets); every SIMD level gives the same bits, and
-# dense's own tests compare all the levels the CPU has. Each run takes seconds.
-NUMERIC_CRATES := -p dense -p lingauss -p cost -p dynfit -p kl-lqr -p pi2 -p pilqr
+# dense's own tests compare all the levels the CPU has. Each run takes seconds. `plot` joins
+# only so that the features resolved for this package set match the workspace's (plotters turns
+# on num-traits' defaults; without it faer's whole stack is built a second time).
+NUMERIC_CRATES := -p dense -p lingauss -p cost -p dynfit -p kl-lqr -p pi2 -p pilqr -p plot
 
 test: deps lint
 	cargo test --workspace --exclude pilqr-benches
