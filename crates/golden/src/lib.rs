@@ -163,12 +163,21 @@ pub fn f64_of(v: &Value, what: &str) -> f64 {
         .unwrap_or_else(|| fail(format!("golden `{what}`: not a number: {v}")))
 }
 
+/// A one-dimensional array of numbers (panics on anything else).
+pub fn numbers(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap_or_else(|| fail(format!("golden: expected an array of numbers, found {v}")))
+        .iter()
+        .map(|x| f64_of(x, "array entry"))
+        .collect()
+}
+
 /// A per-step quantity of horizon `t_len`: an array of that length, or a scalar the reference
 /// broadcasts over the horizon (panics on anything else).
 pub fn per_step(v: &Value, t_len: usize) -> Vec<f64> {
     match v {
-        Value::Array(a) => {
-            let out: Vec<f64> = a.iter().map(|x| f64_of(x, "per-step entry")).collect();
+        Value::Array(_) => {
+            let out = numbers(v);
             assert_eq!(
                 out.len(),
                 t_len,

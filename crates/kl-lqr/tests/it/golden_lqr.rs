@@ -73,10 +73,6 @@ fn as_f64(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
 
-fn as_vec(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(as_f64).collect()
-}
-
 #[test]
 fn trajectory_level_search_matches_reference() {
     for (path, v) in golden::cases("lqr_traj") {
@@ -207,7 +203,7 @@ fn per_step_reference_search_matches_reference() {
             ..StepKlParams::default()
         }
         .with_fidelity(Fidelity::Reference);
-        let eps = as_vec(get(hp, "kl_step_per_t"));
+        let eps = golden::numbers(get(hp, "kl_step_per_t"));
         let t_len = eps.len();
         let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), t_len);
         let mut solver = KlLqrSolver::new(problem);
@@ -297,7 +293,7 @@ fn per_step_reference_search_matches_reference() {
 fn backward_pass_at_stored_eta_matches_reference() {
     for (name, case, var) in step_variants() {
         let problem = LqrProblem::new(&case.dynamics, &case.cost, &case.prior).unwrap();
-        let eta = as_vec(get(get(&var, "outputs"), "eta_of_returned_policy"));
+        let eta = golden::numbers(get(get(&var, "outputs"), "eta_of_returned_policy"));
         let mut solver = KlLqrSolver::new(problem);
         let p = solver
             .backward_pass(kl_lqr::Dual::PerStep { eta: &eta })
@@ -320,7 +316,7 @@ fn per_step_fast_search_meets_the_constraint() {
             search: StepSearch::Fast,
             ..StepKlParams::default()
         };
-        let eps = as_vec(get(hp, "kl_step_per_t"));
+        let eps = golden::numbers(get(hp, "kl_step_per_t"));
         let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), eps.len());
         let mut solver = KlLqrSolver::new(problem);
         let sol = solver.solve_per_step(&eta0, &eps, &params).unwrap();

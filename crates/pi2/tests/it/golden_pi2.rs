@@ -50,14 +50,6 @@ fn params_of(var: &Value, temperature: TemperatureRule) -> Pi2Params {
     .with_fidelity(Fidelity::Reference)
 }
 
-fn vec_of(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 fn policy_flat(p: &LinGaussPolicy) -> [Vec<f64>; 5] {
     let mut out: [Vec<f64>; 5] = Default::default();
     for t in 0..p.horizon() {
@@ -134,7 +126,7 @@ fn fixed_temperature_updates_match_reference() {
             continue;
         }
         let eta = match &inputs["fixed_eta"] {
-            Value::Array(_) => vec_of(&inputs["fixed_eta"]),
+            Value::Array(_) => golden::numbers(&inputs["fixed_eta"]),
             v => vec![v.as_f64().unwrap(); c.policy.horizon()],
         };
         let params = params_of(&var, TemperatureRule::Fixed(eta.clone()));
@@ -174,7 +166,7 @@ fn dual_temperature_updates_match_reference() {
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
         // Where the reference's weights meet ε (the KL to uniform cannot exceed ln N, and a
         // temperature held at its floor leaves it below ε), ours do too.
-        let ref_kl = vec_of(get(out, "weights_kl_vs_uniform"));
+        let ref_kl = golden::numbers(get(out, "weights_kl_vs_uniform"));
         for (t, kl) in u.weights_kl.iter().enumerate() {
             if (ref_kl[t] - eps).abs() < 1e-4 {
                 assert!(
@@ -200,7 +192,10 @@ fn dual_temperature_updates_match_reference() {
             },
         );
         // The reference's own temperatures as fixed ones: the closed-form rest at 1e-6.
-        let fixed = params_of(&var, TemperatureRule::Fixed(vec_of(get(out, "eta_used"))));
+        let fixed = params_of(
+            &var,
+            TemperatureRule::Fixed(golden::numbers(get(out, "eta_used"))),
+        );
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &fixed).unwrap();
         assert_update(
             &format!("{name} (stored η)"),

@@ -60,14 +60,6 @@ fn mat_of(v: &Value) -> faer::Mat<f64> {
     })
 }
 
-fn vec_of(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 fn flat(m: faer::MatRef<'_, f64>) -> Vec<f64> {
     (0..m.nrows())
         .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
@@ -123,7 +115,7 @@ fn pilqr_update_matches_reference() {
                 get(var, "hyperparams"),
             );
             let t_len = c.prior.horizon();
-            let base = vec_of(get(inputs, "base_kl_step"));
+            let base = golden::numbers(get(inputs, "base_kl_step"));
             let mult = golden::per_step(get(inputs, "step_mult"), t_len);
             let eps: Vec<f64> = base.iter().zip(&mult).map(|(b, m)| b * m).collect();
             // The bounds the reference's LQR step used are `base_kl_step · step_mult`.
@@ -225,7 +217,7 @@ fn pilqr_update_matches_reference() {
                 DUAL,
             );
             // With the reference's stored temperatures the residual step is closed form.
-            let eta_ref = vec_of(get(out, "pi2_eta_from_full_cost"));
+            let eta_ref = golden::numbers(get(out, "pi2_eta_from_full_cost"));
             let step = residual_step(
                 &u.lqr.policy,
                 &c.samples,
@@ -272,15 +264,15 @@ fn step_adjustment_matches_reference() {
             let (inputs, out) = (get(var, "inputs"), get(var, "outputs"));
             let hp = get(inputs, "hyperparams");
             let params = StepAdjustParams {
-                min_step_mult: vec_of(get(hp, "min_step_mult")),
-                max_step_mult: vec_of(get(hp, "max_step_mult")),
+                min_step_mult: golden::numbers(get(hp, "min_step_mult")),
+                max_step_mult: golden::numbers(get(hp, "max_step_mult")),
                 ratio_dec: get(hp, "step_rule_res_ratio_dec").as_f64().unwrap(),
                 ratio_inc: get(hp, "step_rule_res_ratio_inc").as_f64().unwrap(),
                 per_step: get(hp, "cons_per_step").as_bool().unwrap(),
             };
             let t_len = c.prior.horizon();
             let before = match &inputs["step_mult_before"] {
-                Value::Array(_) => vec_of(&inputs["step_mult_before"]),
+                Value::Array(_) => golden::numbers(&inputs["step_mult_before"]),
                 s => vec![s.as_f64().unwrap(); t_len],
             };
             let cs = mat_of(get(inputs, "cs"));

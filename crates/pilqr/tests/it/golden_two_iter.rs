@@ -21,14 +21,6 @@ use pilqr::{
 const REL: f64 = 1e-4;
 const ABS: f64 = 1e-8;
 
-fn vec_of(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 fn flat_policy(p: &LinGaussPolicy) -> [Vec<f64>; 3] {
     let mut out: [Vec<f64>; 3] = Default::default();
     for t in 0..p.horizon() {
@@ -72,10 +64,10 @@ fn config(hp: &Value, t_len: usize) -> PilqrConfig {
     let lqr = get(get(hp, "traj_opt"), "lqr");
     let f = |v: &Value, k: &str| get(v, k).as_f64().unwrap();
     PilqrConfig {
-        base_kl_step: vec_of(get(alg, "kl_step")),
+        base_kl_step: golden::numbers(get(alg, "kl_step")),
         step_adjust: StepAdjustParams {
-            min_step_mult: vec_of(get(alg, "min_step_mult")),
-            max_step_mult: vec_of(get(alg, "max_step_mult")),
+            min_step_mult: golden::numbers(get(alg, "min_step_mult")),
+            max_step_mult: golden::numbers(get(alg, "max_step_mult")),
             ratio_dec: get(alg, "step_rule_res_ratio_dec").as_f64().unwrap(),
             ratio_inc: get(alg, "step_rule_res_ratio_inc").as_f64().unwrap(),
             per_step: get(lqr, "cons_per_step").as_bool().unwrap(),
