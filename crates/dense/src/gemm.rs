@@ -56,7 +56,7 @@ pub fn matmul(
     alpha: f64,
     part: Part,
 ) {
-    product(dst, Onto::Accum(accum), lhs, rhs, alpha, part, false);
+    product(dst, Onto::Accum(accum), lhs, rhs, alpha, part, Rhs::General);
 }
 
 /// [`matmul`] with a symmetric `rhs` given by its lower triangle: `rhs_lower`'s entries above
@@ -80,7 +80,47 @@ pub fn matmul_symmetric_rhs(
         rhs_lower.nrows(),
         rhs_lower.ncols()
     );
-    product(dst, Onto::Accum(accum), lhs, rhs_lower, alpha, part, true);
+    product(
+        dst,
+        Onto::Accum(accum),
+        lhs,
+        rhs_lower,
+        alpha,
+        part,
+        Rhs::SymmetricLower,
+    );
+}
+
+/// [`matmul`] with an upper-triangular `rhs`: its entries below the diagonal are never read and
+/// count as zeros, so the product skips them (half the multiply-adds of a square `rhs`), e.g.
+/// the whitening `Z = X L⁻ᵀ` by an inverse Cholesky factor. On the kernel's path the result is
+/// bit for bit that of [`matmul`] on `rhs` with its strict lower triangle zeroed (for finite
+/// `lhs`; the skipped terms are exact zeros); faer's path agrees to round-off.
+///
+/// Panics as [`matmul`] does, and if `rhs_upper` is not square.
+pub fn matmul_upper_rhs(
+    dst: MatMut<'_, f64>,
+    accum: Accum,
+    lhs: MatRef<'_, f64>,
+    rhs_upper: MatRef<'_, f64>,
+    alpha: f64,
+    part: Part,
+) {
+    assert!(
+        rhs_upper.nrows() == rhs_upper.ncols(),
+        "gemm::matmul_upper_rhs: rhs {}×{} is not square",
+        rhs_upper.nrows(),
+        rhs_upper.ncols()
+    );
+    product(
+        dst,
+        Onto::Accum(accum),
+        lhs,
+        rhs_upper,
+        alpha,
+        part,
+        Rhs::UpperTriangular,
+    );
 }
 
 /// `dst ← β·S + α·lhs·rhs` on the lower triangle of the square `dst` (the entries above its
@@ -110,7 +150,18 @@ pub fn matmul_lower_onto_packed(
         src: src_packed,
         beta,
     };
-    product(dst, onto, lhs, rhs, alpha, Part::Lower, false);
+    product(dst, onto, lhs, rhs, alpha, Part::Lower, Rhs::General);
+}
+
+/// Which entries of `rhs` a product reads.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Rhs {
+    /// Every entry.
+    General,
+    /// A symmetric matrix by its lower triangle ([`matmul_symmetric_rhs`]).
+    SymmetricLower,
+    /// An upper-triangular matrix, zeros below the diagonal ([`matmul_upper_rhs`]).
+    UpperTriangular,
 }
 
 /// What a product is added onto.
@@ -122,8 +173,8 @@ enum Onto<'a> {
     PackedLower { src: &'a [f64], beta: f64 },
 }
 
-/// The product behind [`matmul`], [`matmul_symmetric_rhs`] (`rhs_symmetric`: read `rhs` by its
-/// lower triangle) and [`matmul_lower_onto_packed`] (`onto`).
+/// The product behind [`matmul`], [`matmul_symmetric_rhs`] and [`matmul_upper_rhs`] (`shape`:
+/// which entries of `rhs` to read) and [`matmul_lower_onto_packed`] (`onto`).
 fn product(
     mut dst: MatMut<'_, f64>,
     onto: Onto<'_>,
@@ -131,7 +182,7 @@ fn product(
     rhs: MatRef<'_, f64>,
     alpha: f64,
     part: Part,
-    rhs_symmetric: bool,
+    shape: Rhs,
 ) {
     let (m, n, k) = (dst.nrows(), dst.ncols(), lhs.ncols());
     assert!(
@@ -162,7 +213,8 @@ fn product(
             b: rhs.as_ptr(),
             rsb: rhs.row_stride(),
             csb: rhs.col_stride(),
-            b_symmetric: rhs_symmetric,
+            b_symmetric: shape == Rhs::SymmetricLower,
+            b_upper: shape == Rhs::UpperTriangular,
             c: dst.as_ptr_mut(),
             ldc: dst.col_stride(),
             alpha,
@@ -174,7 +226,7 @@ fn product(
         // SAFETY: `Level::current` is supported by the CPU. The pointers and strides come from
         // faer views of the stated shapes, so every `a + i + p·lda` (i < m, p < k), `b + p·rsb +
         // j·csb` (p < k, j < n; with `b_symmetric` also the swapped `(j, p)`, in bounds since
-        // `rhs` is square) and `c + i + j·ldc` (i < m, j < n) is in bounds, with unit row
+        // `rhs` is square; with `b_upper` only `p ≤ j`) and `c + i + j·ldc` (i < m, j < n) is in bounds, with unit row
         // strides for `a` and `c` as checked; `dst` is a unique mutable view, so `c` aliases
         // neither `a` nor `b`. A packed source holds `m(m+1)/2` entries (checked by
         // `matmul_lower_onto_packed`), of which only those of the lower triangle are read.
@@ -213,13 +265,15 @@ fn product(
             Par::Seq,
         )
     };
-    if rhs_symmetric {
-        // lhs·tril(rhs) + lhs·(strict tril(rhs))ᵀ, each reading only the lower triangle.
-        faer_product(dst.as_mut(), accum, rhs, BlockStructure::TriangularLower);
-        let strict_upper = BlockStructure::StrictTriangularUpper;
-        faer_product(dst, Accum::Add, rhs.transpose(), strict_upper);
-    } else {
-        faer_product(dst, accum, rhs, BlockStructure::Rectangular);
+    match shape {
+        Rhs::SymmetricLower => {
+            // lhs·tril(rhs) + lhs·(strict tril(rhs))ᵀ, each reading only the lower triangle.
+            faer_product(dst.as_mut(), accum, rhs, BlockStructure::TriangularLower);
+            let strict_upper = BlockStructure::StrictTriangularUpper;
+            faer_product(dst, Accum::Add, rhs.transpose(), strict_upper);
+        }
+        Rhs::UpperTriangular => faer_product(dst, accum, rhs, BlockStructure::TriangularUpper),
+        Rhs::General => faer_product(dst, accum, rhs, BlockStructure::Rectangular),
     }
     clear_upper_simd_state();
 }
@@ -232,7 +286,8 @@ mod kernel {
     /// `C (m×n, column stride ldc, unit row stride) ← [C +] α A B` with `A` `m×k` (column stride
     /// `lda`, unit row stride) and `B` `k×n` (strides `rsb`, `csb`); with `lower`, only the
     /// blocks that meet the lower triangle are computed and only its entries stored; with
-    /// `b_symmetric`, `B`'s entry `(p, j)` is read at `(max(p, j), min(p, j))`.
+    /// `b_symmetric`, `B`'s entry `(p, j)` is read at `(max(p, j), min(p, j))`; with `b_upper`,
+    /// only `B`'s entries `p ≤ j` are read, the others being zeros.
     pub(crate) struct Operands {
         pub(crate) m: usize,
         pub(crate) n: usize,
@@ -244,6 +299,8 @@ mod kernel {
         pub(crate) csb: isize,
         /// `B` is symmetric and read by its lower triangle only (`k = n`).
         pub(crate) b_symmetric: bool,
+        /// `B` is upper triangular and read on and above its diagonal only (`k = n`).
+        pub(crate) b_upper: bool,
         pub(crate) c: *mut f64,
         pub(crate) ldc: isize,
         pub(crate) alpha: f64,
@@ -266,22 +323,26 @@ mod kernel {
     pub(crate) unsafe fn gemm<I: Isa>(isa: I, op: &Operands) {
         // SAFETY: as this function's.
         unsafe {
-            match (op.b_symmetric, !op.src.is_null()) {
-                (true, _) => sweep::<I, true, false>(isa, op),
-                (false, true) => sweep::<I, false, true>(isa, op),
-                (false, false) => sweep::<I, false, false>(isa, op),
+            match (op.b_symmetric, op.b_upper, !op.src.is_null()) {
+                (true, _, _) => sweep::<I, true, false, false>(isa, op),
+                (false, true, _) => sweep::<I, false, true, false>(isa, op),
+                (false, false, true) => sweep::<I, false, false, true>(isa, op),
+                (false, false, false) => sweep::<I, false, false, false>(isa, op),
             }
         }
     }
 
-    /// [`gemm`] for `op.b_symmetric == SYM` and a packed source (`!op.src.is_null()`) `== ONTO`
-    /// (separate bodies, so that the general product's loops carry nothing of either; a symmetric
-    /// `B` never comes with a packed source).
+    /// [`gemm`] for `op.b_symmetric == SYM`, `op.b_upper == UPPER` and a packed source
+    /// (`!op.src.is_null()`) `== ONTO` (separate bodies, so that the general product's loops carry
+    /// nothing of the others; a symmetric or triangular `B` never comes with a packed source).
     ///
     /// # Safety
     /// As [`gemm`].
     #[inline(always)]
-    unsafe fn sweep<I: Isa, const SYM: bool, const ONTO: bool>(isa: I, op: &Operands) {
+    unsafe fn sweep<I: Isa, const SYM: bool, const UPPER: bool, const ONTO: bool>(
+        isa: I,
+        op: &Operands,
+    ) {
         let mr_max = I::ROWS * I::LANES;
         let mut j0 = 0;
         while j0 < op.n {
@@ -304,9 +365,9 @@ mod kernel {
                 // `A` and its columns inside `B`; the caller guarantees the rest.
                 unsafe {
                     if tail < I::LANES {
-                        block_of::<I, SYM, ONTO, true>(isa, op, i0, j0, vectors, nr, tail);
+                        block_of::<I, SYM, UPPER, ONTO, true>(isa, op, i0, j0, vectors, nr, tail);
                     } else {
-                        block_of::<I, SYM, ONTO, false>(isa, op, i0, j0, vectors, nr, tail);
+                        block_of::<I, SYM, UPPER, ONTO, false>(isa, op, i0, j0, vectors, nr, tail);
                     }
                 }
                 i0 += mr;
@@ -321,7 +382,13 @@ mod kernel {
     /// # Safety
     /// As [`block`].
     #[inline(always)]
-    unsafe fn block_of<I: Isa, const SYM: bool, const ONTO: bool, const MASKED: bool>(
+    unsafe fn block_of<
+        I: Isa,
+        const SYM: bool,
+        const UPPER: bool,
+        const ONTO: bool,
+        const MASKED: bool,
+    >(
         isa: I,
         op: &Operands,
         i0: usize,
@@ -333,20 +400,20 @@ mod kernel {
         // SAFETY: as this function's.
         unsafe {
             match (vectors, nr) {
-                (3, 8) => block::<I, 3, 8, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (2, 6) => block::<I, 2, 6, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (1, 6) => block::<I, 1, 6, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (3, 4) => block::<I, 3, 4, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (3, 2) => block::<I, 3, 2, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (3, _) => block::<I, 3, 1, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (2, 8) => block::<I, 2, 8, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (2, 4) => block::<I, 2, 4, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (2, 2) => block::<I, 2, 2, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (2, _) => block::<I, 2, 1, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (_, 8) => block::<I, 1, 8, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (_, 4) => block::<I, 1, 4, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (_, 2) => block::<I, 1, 2, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
-                (_, _) => block::<I, 1, 1, SYM, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, 8) => block::<I, 3, 8, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 6) => block::<I, 2, 6, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (1, 6) => block::<I, 1, 6, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, 4) => block::<I, 3, 4, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, 2) => block::<I, 3, 2, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (3, _) => block::<I, 3, 1, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 8) => block::<I, 2, 8, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 4) => block::<I, 2, 4, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, 2) => block::<I, 2, 2, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (2, _) => block::<I, 2, 1, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, 8) => block::<I, 1, 8, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, 4) => block::<I, 1, 4, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, 2) => block::<I, 1, 2, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
+                (_, _) => block::<I, 1, 1, SYM, UPPER, ONTO, MASKED>(isa, op, i0, j0, tail),
             }
         }
     }
@@ -364,6 +431,7 @@ mod kernel {
         const V: usize,
         const C: usize,
         const SYM: bool,
+        const UPPER: bool,
         const ONTO: bool,
         const MASKED: bool,
     >(
@@ -426,9 +494,20 @@ mod kernel {
                 }
                 p0 = j0s + C as isize;
             }
-            for p in p0..k {
+            // An upper-triangular `B` has zeros in the block's columns from row `j0 + C` on, and
+            // its `C × C` diagonal square is taken after the rows above it.
+            let p_end = if UPPER { j0s } else { k };
+            for p in p0..p_end {
                 let bp = op.b.offset(p * rs + j0s * cs);
                 rank_one!(p, j => *bp.offset(j as isize * cs));
+            }
+            if UPPER {
+                // Row `j0 + q` of the square holds entries `j ≥ q` on or above the diagonal.
+                for q in 0..C {
+                    let p = j0s + q as isize;
+                    let bp = op.b.offset(p * rs + j0s * cs);
+                    rank_one!(p, j => if j >= q { *bp.offset(j as isize * cs) } else { 0.0 });
+                }
             }
             // The stores below index the block by loop counters the compiler need not unroll: a
             // copy for them keeps `acc` itself in registers through the inner loops (indexed

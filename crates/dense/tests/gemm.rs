@@ -3,10 +3,11 @@
 //! 1 … 24, column chunks 8/4/2/1), strided views inside
 //! larger matrices (whose surroundings, and with `Part::Lower` the upper triangle, must stay
 //! untouched), transposed operands (faer's path), both accumulation modes, both parts, and
-//! `matmul_symmetric_rhs` with NaN above the symmetric operand's diagonal (never to be read),
-//! and `matmul_lower_onto_packed` against scaling the packed triangle into `dst` first.
+//! `matmul_symmetric_rhs` with NaN above the symmetric operand's diagonal and `matmul_upper_rhs`
+//! with NaN below the triangular operand's (never to be read), and `matmul_lower_onto_packed`
+//! against scaling the packed triangle into `dst` first.
 
-use dense::gemm::{matmul, matmul_lower_onto_packed, matmul_symmetric_rhs, Part};
+use dense::gemm::{matmul, matmul_lower_onto_packed, matmul_symmetric_rhs, matmul_upper_rhs, Part};
 use dense::{with_level, Level};
 use faer::{Accum, Mat};
 use proptest::prelude::*;
@@ -31,6 +32,28 @@ fn filled(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
     })
 }
 
+/// The shape of a product's `rhs`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum RhsKind {
+    /// Every entry ([`matmul`]).
+    General,
+    /// Symmetric, given by its lower triangle ([`matmul_symmetric_rhs`]).
+    Symmetric,
+    /// Upper triangular ([`matmul_upper_rhs`]).
+    Upper,
+}
+
+impl RhsKind {
+    /// Whether the product reads `rhs`'s entry `(p, j)`.
+    fn reads(self, p: usize, j: usize) -> bool {
+        match self {
+            RhsKind::General => true,
+            RhsKind::Symmetric => p >= j,
+            RhsKind::Upper => p <= j,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Case {
     m: usize,
@@ -42,8 +65,8 @@ struct Case {
     rhs_transposed: bool,
     add: bool,
     lower: bool,
-    /// `rhs` is symmetric (`k = n`) and given by its lower triangle.
-    symmetric: bool,
+    /// Which entries of `rhs` (square unless `General`) the product reads.
+    rhs: RhsKind,
     alpha: f64,
     seed: u64,
 }
@@ -54,30 +77,33 @@ fn case() -> impl Strategy<Value = Case> {
         0usize..45,
         0usize..50,
         (0usize..3, 0usize..3),
-        any::<(bool, bool, bool, bool, bool)>(),
+        any::<(bool, bool, bool, bool)>(),
+        prop_oneof![
+            Just(RhsKind::General),
+            Just(RhsKind::Symmetric),
+            Just(RhsKind::Upper)
+        ],
         prop_oneof![Just(1.0), Just(-1.0), -3.0..3.0f64],
         any::<u64>(),
     )
-        .prop_map(
-            |(m, n, k, off, (lt, rt, add, lower, symmetric), alpha, seed)| {
-                // A symmetric rhs is square (`k = n`); a lower-triangle dst is square (`n = m`).
-                let n = if lower { m } else { n };
-                let k = if symmetric { n } else { k };
-                Case {
-                    m,
-                    n,
-                    k,
-                    off,
-                    lhs_transposed: lt,
-                    rhs_transposed: rt,
-                    add,
-                    lower,
-                    symmetric,
-                    alpha,
-                    seed,
-                }
-            },
-        )
+        .prop_map(|(m, n, k, off, (lt, rt, add, lower), rhs, alpha, seed)| {
+            // A structured rhs is square (`k = n`); a lower-triangle dst is square (`n = m`).
+            let n = if lower { m } else { n };
+            let k = if rhs == RhsKind::General { k } else { n };
+            Case {
+                m,
+                n,
+                k,
+                off,
+                lhs_transposed: lt,
+                rhs_transposed: rt,
+                add,
+                lower,
+                rhs,
+                alpha,
+                seed,
+            }
+        })
 }
 
 proptest! {
@@ -98,10 +124,10 @@ proptest! {
         } else {
             filled(k + r0 + 1, n + c0 + 1, c.seed ^ 1)
         };
-        if c.symmetric {
-            // NaN above the view's diagonal: any read of it poisons the result.
-            for p in 0..k {
-                for j in p + 1..n {
+        // NaN where a structured rhs must not be read: any read of it poisons the result.
+        for p in 0..k {
+            for j in 0..n {
+                if !c.rhs.reads(p, j) {
                     let (i, jj) = if c.rhs_transposed { (j, p) } else { (p, j) };
                     rhs_parent[(i + r0, jj + c0)] = f64::NAN;
                 }
@@ -118,7 +144,11 @@ proptest! {
             rhs_parent.submatrix(r0, c0, k, n)
         };
         let before = filled(m + r0 + 1, n + c0 + 1, c.seed ^ 2);
-        let product = if c.symmetric { matmul_symmetric_rhs } else { matmul };
+        let product = match c.rhs {
+            RhsKind::General => matmul,
+            RhsKind::Symmetric => matmul_symmetric_rhs,
+            RhsKind::Upper => matmul_upper_rhs,
+        };
         // The product at every level this CPU supports: the same bits on each.
         let at_levels: Vec<Mat<f64>> = Level::supported()
             .into_iter()
@@ -145,12 +175,11 @@ proptest! {
             }
         }
         let dst_parent = &at_levels[0];
-        let rhs_at = |p: usize, j: usize| {
-            if c.symmetric {
-                rhs[(p.max(j), p.min(j))]
-            } else {
-                rhs[(p, j)]
-            }
+        let rhs_at = |p: usize, j: usize| match c.rhs {
+            RhsKind::General => rhs[(p, j)],
+            RhsKind::Symmetric => rhs[(p.max(j), p.min(j))],
+            RhsKind::Upper if p <= j => rhs[(p, j)],
+            RhsKind::Upper => 0.0,
         };
         for j in 0..n + c0 + 1 {
             for i in 0..m + r0 + 1 {
@@ -201,16 +230,27 @@ fn replace_ignores_nan_in_the_destination() {
     }
 }
 
-/// On the kernel's path (contiguous columns), at every level, the symmetric-operand product is bit for bit the
-/// product with the mirrored operand: the same sums in the same order.
+/// On the kernel's path (contiguous columns), at every level, the symmetric-operand product is
+/// bit for bit the product with the mirrored operand: the same sums in the same order.
 #[test]
 fn symmetric_rhs_is_bit_identical_to_the_mirrored_product() {
     for level in Level::supported() {
-        with_level(level, || symmetric_rhs_at_level(level));
+        with_level(level, || structured_rhs_at_level(level, RhsKind::Symmetric));
     }
 }
 
-fn symmetric_rhs_at_level(level: Level) {
+/// On the kernel's path, at every level, the upper-triangular product is bit for bit the product
+/// with the strict lower triangle zeroed (the terms it skips are exact zeros).
+#[test]
+fn upper_rhs_is_bit_identical_to_the_zero_filled_product() {
+    for level in Level::supported() {
+        with_level(level, || structured_rhs_at_level(level, RhsKind::Upper));
+    }
+}
+
+/// `kind`'s product (NaN in the entries it must not read) against [`matmul`] on the whole
+/// operand it stands for, at shapes around the kernel's block edges.
+fn structured_rhs_at_level(level: Level, kind: RhsKind) {
     for (m, n, part) in [
         (40, 36, Part::Full),
         (42, 38, Part::Full),
@@ -218,26 +258,42 @@ fn symmetric_rhs_at_level(level: Level) {
         (36, 36, Part::Lower),
         (17, 17, Part::Lower),
         (1, 1, Part::Full),
+        (104, 76, Part::Full),
     ] {
         let a = filled(m, n, 5);
-        let full = filled(n, n, 6);
-        let sym = Mat::<f64>::from_fn(n, n, |i, j| full[(i.max(j), i.min(j))]);
-        let lower = Mat::<f64>::from_fn(n, n, |i, j| if i >= j { sym[(i, j)] } else { f64::NAN });
+        let raw = filled(n, n, 6);
+        let whole = Mat::<f64>::from_fn(n, n, |p, j| match kind {
+            RhsKind::Symmetric => raw[(p.max(j), p.min(j))],
+            RhsKind::Upper if p > j => 0.0,
+            _ => raw[(p, j)],
+        });
+        let given = Mat::<f64>::from_fn(n, n, |p, j| {
+            if kind.reads(p, j) {
+                whole[(p, j)]
+            } else {
+                f64::NAN
+            }
+        });
+        let product = match kind {
+            RhsKind::General => matmul,
+            RhsKind::Symmetric => matmul_symmetric_rhs,
+            RhsKind::Upper => matmul_upper_rhs,
+        };
         let mut want = Mat::<f64>::zeros(m, n);
         let mut got = Mat::<f64>::zeros(m, n);
         matmul(
             want.as_mut(),
             Accum::Replace,
             a.as_ref(),
-            sym.as_ref(),
+            whole.as_ref(),
             0.5,
             part,
         );
-        matmul_symmetric_rhs(
+        product(
             got.as_mut(),
             Accum::Replace,
             a.as_ref(),
-            lower.as_ref(),
+            given.as_ref(),
             0.5,
             part,
         );

@@ -5,7 +5,7 @@
 //! Data are `Npts × D` (one point per row). The E-step and M-step run as large faer kernels:
 //!
 //! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ` and the explicit inverse `L_k⁻¹` (`D³/3` flops,
-//!   once per iteration); then, per block of `LOG_OBS_BLOCK` (256) points (so the block's copies stay
+//!   once per iteration); then, per block of `min(256, 8192 / D)` points (so the block's copies stay
 //!   in L2 across the clusters), `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` as one product with an upper-triangular
 //!   right factor (faer's triangular matmul runs at GEMM speed; the equivalent triangular solve
 //!   with `Npts` right-hand sides did not); `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² +
@@ -42,6 +42,7 @@ use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{EmParams, EmStop};
 use dense::clear_upper_simd_state;
+use dense::gemm::{matmul_upper_rhs, Part, KERNEL_MAX_LHS};
 use lingauss::linalg::mirror_lower;
 
 use crate::util::{check_finite, check_shape, chol_buffer, chol_in_place, exp_or_zero, logsumexp};
@@ -66,9 +67,10 @@ pub const LOGMASS_FLOOR: f64 = f64::MIN;
 /// (≈ 90 % of the `(n, k)` pairs at the pusher size), which makes the M-step Gram products that
 /// much cheaper.
 const WEIGHT_CUTOFF: f64 = 1e-30;
-/// Rows per block of the E-step: the block's centred and whitened copies (2 × 256 × D doubles)
-/// stay in L2 across the `K` clusters.
-pub(crate) const LOG_OBS_BLOCK: usize = 256;
+/// Most rows per block of the E-step. A block's centred copy is the left factor of
+/// `dense::gemm`'s kernel, so it holds at most `KERNEL_MAX_LHS / D` rows (107 at `D = 76`), and it
+/// stays in cache across the `K` clusters.
+const LOG_OBS_BLOCK: usize = 256;
 /// Random initial assignments are redrawn (from the same seeded stream) at most this many times
 /// when a cluster comes out empty.
 pub const MAX_INIT_DRAWS: usize = 1000;
@@ -154,11 +156,34 @@ impl Factors {
     }
 }
 
+/// Scratch of [`Gmm::log_obs`]: one block of `B` points, centred (`zc`) and whitened (`z`), and
+/// their squared norms.
+pub(crate) struct Whitening {
+    zc: Mat<f64>,
+    z: Mat<f64>,
+    sq: Vec<f64>,
+}
+
+impl Whitening {
+    /// Scratch for `npts` points of dimension `d`, in blocks of
+    /// `min(npts, KERNEL_MAX_LHS / d, LOG_OBS_BLOCK)` rows (at least one).
+    pub(crate) fn new(npts: usize, d: usize) -> Self {
+        let rows = (KERNEL_MAX_LHS / d.max(1))
+            .min(LOG_OBS_BLOCK)
+            .min(npts)
+            .max(1);
+        Self {
+            zc: Mat::zeros(rows, d),
+            z: Mat::zeros(rows, d),
+            sq: vec![0.0; rows],
+        }
+    }
+}
+
 /// Scratch of the EM loop for `Npts` points, `K` clusters, dimension `D`; made once per run.
 struct EmWorkspace {
-    /// E-step row blocks (`LOG_OBS_BLOCK × D`): centred and whitened points.
-    Zc: Mat<f64>,
-    Zw: Mat<f64>,
+    /// E-step blocks.
+    whitening: Whitening,
     /// M-step gathered weighted points (`Npts × D`).
     Z: Mat<f64>,
     /// Indices of the points a cluster's covariance is accumulated over (capacity `Npts`).
@@ -166,7 +191,6 @@ struct EmWorkspace {
     logobs: Mat<f64>,
     W: Mat<f64>,
     lse: Vec<f64>,
-    sq: Vec<f64>,
     sw: Vec<f64>,
     lmass: Vec<f64>,
     Mu: Mat<f64>,
@@ -393,14 +417,12 @@ impl Gmm {
     ) -> Result<EmInfo> {
         let (npts, d, k) = (data.nrows(), self.dim(), self.num_clusters());
         let mut ws = EmWorkspace {
-            Zc: Mat::zeros(npts.min(LOG_OBS_BLOCK), d),
-            Zw: Mat::zeros(npts.min(LOG_OBS_BLOCK), d),
+            whitening: Whitening::new(npts, d),
             Z: Mat::zeros(npts, d),
             active: Vec::with_capacity(npts),
             logobs: Mat::zeros(npts, k),
             W: Mat::zeros(npts, k),
             lse: vec![0.0; npts],
-            sq: vec![0.0; npts],
             sw: vec![0.0; npts],
             lmass: vec![0.0; k],
             Mu: Mat::zeros(k, d),
@@ -413,14 +435,7 @@ impl Gmm {
         for itr in 0..params.max_iterations {
             // E-step.
             self.factor(&mut ws.factors, Some(itr))?;
-            self.log_obs(
-                &ws.factors,
-                data,
-                &mut ws.Zc,
-                &mut ws.Zw,
-                ws.logobs.as_mut(),
-                &mut ws.sq,
-            );
+            self.log_obs(&ws.factors, data, &mut ws.whitening, ws.logobs.as_mut());
             let mut ll = 0.0;
             for n in 0..npts {
                 let l = row_logsumexp(ws.logobs.as_ref(), n);
@@ -488,25 +503,23 @@ impl Gmm {
         Ok(())
     }
 
-    /// `logobs[n, k] = log N(y_n; μ_k, Σ_k) + log π_k` for every row of `data` (`Npts × D`);
-    /// `Zc`, `Z` (`B × D`) and `sq` (`≥ B`) are scratch, `B` (their row count, usually
-    /// `min(Npts, LOG_OBS_BLOCK)`) being the block size. Per block of `B` points and per cluster,
-    /// the whitening `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` is one product with an upper-triangular right factor
-    /// (faer's triangular matmul, GEMM-speed blocks; faster than the equivalent triangular solve
-    /// with `B` right-hand sides).
+    /// `logobs[n, k] = log N(y_n; μ_k, Σ_k) + log π_k` for every row of `data` (`Npts × D`), in
+    /// blocks of `w`'s row count. Per block of `B` points and per cluster, the whitening
+    /// `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` is one product with an upper-triangular right factor
+    /// (`dense::gemm::matmul_upper_rhs`: half the multiply-adds of a square one, and faster than
+    /// the equivalent triangular solve with `B` right-hand sides).
     pub(crate) fn log_obs(
         &self,
         f: &Factors,
         data: &Mat<f64>,
-        Zc: &mut Mat<f64>,
-        Z: &mut Mat<f64>,
+        w: &mut Whitening,
         mut logobs: MatMut<'_, f64>,
-        sq: &mut [f64],
     ) {
         let (npts, d) = (data.nrows(), self.dim());
         let c0 = -0.5 * d as f64 * (2.0 * core::f64::consts::PI).ln();
         let arch = Arch::new();
-        let block = Zc.nrows().min(Z.nrows()).min(sq.len()).max(1);
+        let Whitening { zc: Zc, z: Z, sq } = w;
+        let block = Zc.nrows();
         let mut r0 = 0;
         while r0 < npts {
             let m = block.min(npts - r0);
@@ -519,18 +532,14 @@ impl Gmm {
                     zc: Zc,
                 });
                 let Linv = MatRef::from_column_major_slice(f.Linv.col_as_slice(c), d, d);
-                triangular::matmul(
+                matmul_upper_rhs(
                     Z.as_mut().subrows_mut(0, m),
-                    BlockStructure::Rectangular,
                     Accum::Replace,
                     Zc.as_ref().subrows(0, m),
-                    BlockStructure::Rectangular,
                     Linv.transpose(),
-                    BlockStructure::TriangularUpper,
                     1.0,
-                    Par::Seq,
+                    Part::Full,
                 );
-                clear_upper_simd_state();
                 arch.dispatch(SquaredNorms { z: Z, m, sq });
                 let base = c0 - f.half_logdet[c] + self.logmass[c];
                 let mut col = logobs.rb_mut().col_mut(c);
@@ -635,11 +644,8 @@ impl Gmm {
         let data = pts.to_owned();
         let mut f = Factors::new(k, d);
         self.factor(&mut f, None)?;
-        let mut Zc = Mat::zeros(n.min(LOG_OBS_BLOCK), d);
-        let mut Z = Mat::zeros(n.min(LOG_OBS_BLOCK), d);
         let mut logobs = Mat::zeros(n, k);
-        let mut sq = vec![0.0; n];
-        self.log_obs(&f, &data, &mut Zc, &mut Z, logobs.as_mut(), &mut sq);
+        self.log_obs(&f, &data, &mut Whitening::new(n, d), logobs.as_mut());
         let mut out = NiwPrior::vanishing(d);
         let mut scratch = MomentScratch::new(n, k, d);
         self.moments_into(logobs.as_ref(), 0, n, &mut scratch, &mut out);

@@ -7,7 +7,7 @@ use lingauss::{DynamicsBuilder, LinGaussDynamics, TrajectorySamples};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DynFitError, Result};
-use crate::gmm::{ClusterInit, EmInfo, Factors, Gmm, MomentScratch, LOG_OBS_BLOCK};
+use crate::gmm::{ClusterInit, EmInfo, Factors, Gmm, MomentScratch, Whitening};
 use crate::niw::NiwPrior;
 use crate::params::{FitParams, GmmPriorParams};
 use crate::regress::{check_samples, finish, initial_state, StepWorkspace};
@@ -203,11 +203,9 @@ impl DynamicsPriorGmm {
         let k = g.num_clusters();
         let mut fac = Factors::new(k, d);
         g.factor(&mut fac, None)?;
-        let mut Zc = Mat::zeros((n * steps).min(LOG_OBS_BLOCK), d);
-        let mut Z = Mat::zeros((n * steps).min(LOG_OBS_BLOCK), d);
         let mut logobs = Mat::zeros(n * steps, k);
-        let mut sq = vec![0.0; n * steps];
-        g.log_obs(&fac, &pts, &mut Zc, &mut Z, logobs.as_mut(), &mut sq);
+        let mut whitening = Whitening::new(n * steps, d);
+        g.log_obs(&fac, &pts, &mut whitening, logobs.as_mut());
         let mut scratch = MomentScratch::new(n, k, d);
         let mut p = NiwPrior::vanishing(d);
         for t in 0..steps {
