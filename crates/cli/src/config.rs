@@ -322,7 +322,7 @@ pub struct RunConfig {
     pub samples: usize,
     /// Seed of every random draw (sampling noise, EM initialisation).
     pub seed: u64,
-    /// Rayon threads for the rollouts (0 = one per core).
+    /// Rayon threads for the rollouts and the update's GMM (0 = one per core).
     pub threads: usize,
     /// Evaluation episodes of the final controller per condition (noise as in training).
     pub eval_samples: usize,
@@ -612,7 +612,7 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "iterations" => "iterations of the algorithm",
         "samples" => "rollouts per condition and iteration (pusher 20, reacher 3 in the paper)",
         "seed" => "seeds every random draw: noise stream per (iteration, condition, sample), EM initialisation",
-        "threads" => "rayon threads for the rollouts; 0 = one per core (results do not depend on it)",
+        "threads" => "rayon threads for the rollouts and the GMM prior's EM; 0 = one per core (results do not depend on it)",
         "eval_samples" => "rollouts of the final controller per condition, for the final metric",
         "fidelity" => "fixed (the reference's bugs fixed) | reference (every compatibility switch as the reference; sets the defaults of the switches below)",
         "reacher.targets" => "disk (Gym since 2019) | square (Gym <= 2018)",

@@ -474,12 +474,13 @@ impl Run {
                     derivs: &derivs,
                 };
                 let t2 = Instant::now();
-                let report = self.optimizers[i]
-                    .driver()
-                    .iterate(
-                        &batch,
-                        &ClusterInit::Seeded(em_seed(self.config.seed, it, c)),
-                    )
+                // On the run's pool, so that the update's parallel parts (the GMM's EM) use
+                // `threads` too; their results do not depend on it.
+                let init = ClusterInit::Seeded(em_seed(self.config.seed, it, c));
+                let optimizer = &mut self.optimizers[i];
+                let report = self
+                    .pool
+                    .install(|| optimizer.driver().iterate(&batch, &init))
                     .with_context(|| format!("iteration {it}, condition {c}"))?;
                 let elapsed = t2.elapsed().as_secs_f64();
                 self.timing.dynamics_fit += report.fit_seconds;
@@ -624,5 +625,5 @@ pub fn pool(threads: usize) -> Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .context("cannot start the rollout threads")
+        .context("cannot start the worker threads")
 }

@@ -2,24 +2,34 @@
 //! `utility/gmm.py`), with the reference's initialisation, warm start, frozen `N_gmm`, reboot of
 //! tiny clusters, and a switchable stop rule (§13 rows 7 and 9).
 //!
-//! Data are `Npts × D` (one point per row). The E-step and M-step run as large faer kernels:
+//! Data are `Npts × D` (one point per row). The E-step and M-step run on `dense::gemm`'s kernel
+//! and faer:
 //!
-//! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ` and the explicit inverse `L_k⁻¹` (`D³/3` flops,
-//!   once per iteration); then, per block of `min(256, 8192 / D)` points (so the block's copies stay
-//!   in L2 across the clusters), `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` as one product with an upper-triangular
-//!   right factor (faer's triangular matmul runs at GEMM speed; the equivalent triangular solve
-//!   with `Npts` right-hand sides did not); `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² +
-//!   log π_k`; `ll = Σ_n logsumexp_k log p_nk`.
+//! * E-step, per cluster `k`: `Σ_k = L_k L_kᵀ` and the explicit inverse `L_k⁻¹` (`D³/3` flops
+//!   each, once per iteration; faer); then, per block of `min(256, 8192 / D)` points (the kernel's
+//!   largest left factor, which stays in cache across the clusters), `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` as
+//!   one product with an upper-triangular right factor (`dense::gemm::matmul_upper_rhs`; the
+//!   equivalent triangular solve with `Npts` right-hand sides was slower);
+//!   `log p_nk = −½D log 2π − Σ_j log L_k,jj − ½‖z_n‖² + log π_k`;
+//!   `ll = Σ_n logsumexp_k log p_nk`.
 //! * M-step: `r_nk = exp(log p_nk − lse_n)`; `w_nk = r_nk / Σ_n r_nk` (in log space);
 //!   `log π_k = log Σ_n r_nk` normalised; clusters with `π_k < 1e-4/K` get `w_nk = 1/Npts`;
-//!   `μ = Wᵀ Y` (one product for all clusters); `Σ_k = Σ_n w_nk (y_n−μ_k)(y_n−μ_k)ᵀ + 1e-6 I` as a
-//!   weighted Gram product (lower triangle, mirrored) over the points with `w_nk > 1e-30`
-//!   (`WEIGHT_CUTOFF`: the rest change `Σ_k` far below round-off). Centring first is the same as
-//!   the reference's `Σ w y yᵀ − μμᵀ` in exact arithmetic and loses fewer digits.
+//!   `μ = Wᵀ Y` (one faer product for all clusters); `Σ_k = Σ_n w_nk (y_n−μ_k)(y_n−μ_k)ᵀ + 1e-6 I`
+//!   as a weighted Gram product (lower triangle, mirrored; summed over chunks of `8192 / D`
+//!   points) over the points with `w_nk > 1e-30` (`WEIGHT_CUTOFF`: the rest change `Σ_k` far
+//!   below round-off). Centring first is the same as the reference's `Σ w y yᵀ − μμᵀ` in exact
+//!   arithmetic and loses fewer digits.
 //!
 //! FLOPs per EM iteration ≈ `2·K·Npts·D²` dense (triangular product `K·Npts·D²` + Gram
 //! `K·Npts·D²`), i.e. 0.44 GFLOP at `K = 20`, `Npts = 1881`, `D = 76`; the Gram part shrinks with
 //! the fraction of non-negligible responsibilities (≈ 10 % of the `(n, k)` pairs there).
+//!
+//! **Threads.** The factorisations and the M-step split the clusters, the E-step the blocks of
+//! points, into one contiguous group per thread of the current rayon pool (the one a caller
+//! entered with `ThreadPool::install`, else the global pool). Each cluster's and each point's
+//! numbers are computed by the same operations whatever the split, and the sums across them
+//! (`ll`, the total mass) run sequentially, so the results are bit for bit the same for any
+//! number of threads.
 //!
 //! Element-wise passes (centring, squared norms, weighting) run under pulp's run-time dispatch
 //! (AVX2 instead of baseline SSE2), and `clear_upper_simd_state` follows every faer kernel (see
@@ -45,7 +55,11 @@ use dense::clear_upper_simd_state;
 use dense::gemm::{matmul_upper_rhs, Part, KERNEL_MAX_LHS};
 use lingauss::linalg::mirror_lower;
 
-use crate::util::{check_finite, check_shape, chol_buffer, chol_in_place, exp_or_zero, logsumexp};
+use crate::util::{
+    check_finite, check_shape, chol_buffer, chol_in_place, col_slice, col_slice_mut, even_ranges,
+    exp_or_zero, logsumexp, workers,
+};
+use rayon::prelude::*;
 
 /// Diagonal added to every initial cluster covariance (the reference's `2e-6 I`).
 pub const INIT_SIGMA_REG: f64 = 2e-6;
@@ -137,27 +151,36 @@ pub struct Gmm {
 /// Inverse Cholesky factors `L_k⁻¹` of every cluster (lower triangles; stacked like
 /// [`Gmm::sigma`]), with `½ log det Σ_k`.
 pub(crate) struct Factors {
-    /// `D × D` scratch for one Cholesky factorisation.
-    L: Mat<f64>,
     /// `D² × K`: column `k` is `L_k⁻¹` in column-major order (lower triangle only).
     Linv: Mat<f64>,
     half_logdet: Vec<f64>,
+    /// One factorisation scratch per worker (at most one per cluster).
+    scratch: Vec<CholScratch>,
+}
+
+/// Scratch of one Cholesky factorisation of a `D × D` covariance.
+struct CholScratch {
+    L: Mat<f64>,
     buf: MemBuffer,
 }
 
 impl Factors {
     pub(crate) fn new(k: usize, d: usize) -> Self {
         Self {
-            L: Mat::zeros(d, d),
             Linv: Mat::zeros(d * d, k),
             half_logdet: vec![0.0; k],
-            buf: chol_buffer(d),
+            scratch: (0..workers().min(k).max(1))
+                .map(|_| CholScratch {
+                    L: Mat::zeros(d, d),
+                    buf: chol_buffer(d),
+                })
+                .collect(),
         }
     }
 }
 
-/// Scratch of [`Gmm::log_obs`]: one block of `B` points, centred (`zc`) and whitened (`z`), and
-/// their squared norms.
+/// Scratch of [`Gmm::log_obs`] for one worker: one block of `B` points, centred (`zc`) and
+/// whitened (`z`), and their squared norms.
 pub(crate) struct Whitening {
     zc: Mat<f64>,
     z: Mat<f64>,
@@ -165,33 +188,44 @@ pub(crate) struct Whitening {
 }
 
 impl Whitening {
-    /// Scratch for `npts` points of dimension `d`, in blocks of
-    /// `min(npts, KERNEL_MAX_LHS / d, LOG_OBS_BLOCK)` rows (at least one).
-    pub(crate) fn new(npts: usize, d: usize) -> Self {
+    /// One scratch per worker (at most one per block) for `npts` points of dimension `d`, in
+    /// blocks of `min(npts, KERNEL_MAX_LHS / d, LOG_OBS_BLOCK)` rows (at least one).
+    pub(crate) fn per_worker(npts: usize, d: usize) -> Vec<Self> {
         let rows = (KERNEL_MAX_LHS / d.max(1))
             .min(LOG_OBS_BLOCK)
             .min(npts)
             .max(1);
-        Self {
-            zc: Mat::zeros(rows, d),
-            z: Mat::zeros(rows, d),
-            sq: vec![0.0; rows],
-        }
+        (0..workers().min(npts.div_ceil(rows)).max(1))
+            .map(|_| Self {
+                zc: Mat::zeros(rows, d),
+                z: Mat::zeros(rows, d),
+                sq: vec![0.0; rows],
+            })
+            .collect()
     }
+}
+
+/// Scratch of one worker of the M-step's covariances.
+struct GramScratch {
+    /// Indices of the points a cluster's covariance is accumulated over (capacity `Npts`).
+    active: Vec<usize>,
+    /// Gathered weighted points (`D × Npts`, the first columns used).
+    zt: Mat<f64>,
+    /// One cluster's mean, contiguous (`D`).
+    mu_c: Vec<f64>,
 }
 
 /// Scratch of the EM loop for `Npts` points, `K` clusters, dimension `D`; made once per run.
 struct EmWorkspace {
-    /// E-step blocks.
-    whitening: Whitening,
-    /// M-step gathered weighted points (`Npts × D`).
-    Z: Mat<f64>,
-    /// Indices of the points a cluster's covariance is accumulated over (capacity `Npts`).
-    active: Vec<usize>,
+    /// E-step blocks, one per worker.
+    whitening: Vec<Whitening>,
+    /// The data transposed (`D × Npts`: one point per column, contiguous).
+    data_t: Mat<f64>,
+    /// M-step covariance scratch, one per worker (at most one per cluster).
+    gram: Vec<GramScratch>,
     logobs: Mat<f64>,
     W: Mat<f64>,
     lse: Vec<f64>,
-    sw: Vec<f64>,
     lmass: Vec<f64>,
     Mu: Mat<f64>,
     factors: Factors,
@@ -417,13 +451,18 @@ impl Gmm {
     ) -> Result<EmInfo> {
         let (npts, d, k) = (data.nrows(), self.dim(), self.num_clusters());
         let mut ws = EmWorkspace {
-            whitening: Whitening::new(npts, d),
-            Z: Mat::zeros(npts, d),
-            active: Vec::with_capacity(npts),
+            whitening: Whitening::per_worker(npts, d),
+            data_t: data.transpose().to_owned(),
+            gram: (0..workers().min(k).max(1))
+                .map(|_| GramScratch {
+                    active: Vec::with_capacity(npts),
+                    zt: Mat::zeros(d, npts),
+                    mu_c: vec![0.0; d],
+                })
+                .collect(),
             logobs: Mat::zeros(npts, k),
             W: Mat::zeros(npts, k),
             lse: vec![0.0; npts],
-            sw: vec![0.0; npts],
             lmass: vec![0.0; k],
             Mu: Mat::zeros(k, d),
             factors: Factors::new(k, d),
@@ -481,52 +520,98 @@ impl Gmm {
         })
     }
 
-    /// Inverse Cholesky factors and half log-determinants of every cluster.
+    /// Inverse Cholesky factors and half log-determinants of every cluster, the clusters split
+    /// into one contiguous group per scratch of `f` (run in parallel on the current rayon pool;
+    /// the first failing cluster in index order is reported).
     pub(crate) fn factor(&self, f: &mut Factors, iteration: Option<usize>) -> Result<()> {
-        let d = self.dim();
-        for c in 0..self.num_clusters() {
-            let mut L = f.L.as_mut();
-            L.copy_from(self.sigma(c));
-            chol_in_place(
-                || match iteration {
-                    Some(i) => format!("gmm.sigma[{c}] (EM iteration {i})"),
-                    None => format!("gmm.sigma[{c}]"),
-                },
-                L.rb_mut(),
-                &mut f.buf,
-                None,
-            )?;
-            f.half_logdet[c] = (0..d).map(|j| L[(j, j)].ln()).sum();
-            invert_lower_triangular(sigma_view_mut(&mut f.Linv, c, d), L.rb(), Par::Seq);
-            clear_upper_simd_state();
+        let (d, k) = (self.dim(), self.num_clusters());
+        let groups = even_ranges(k, f.scratch.len());
+        let mut jobs = Vec::with_capacity(groups.len());
+        let (mut linv, mut half_logdet) = (f.Linv.as_mut(), &mut f.half_logdet[..]);
+        for (range, scratch) in groups.into_iter().zip(&mut f.scratch) {
+            let (here, rest) = linv.split_at_col_mut(range.len());
+            let (hl, hl_rest) = half_logdet.split_at_mut(range.len());
+            jobs.push((range, here, hl, scratch));
+            (linv, half_logdet) = (rest, hl_rest);
         }
-        Ok(())
+        let results: Vec<Result<()>> = jobs
+            .into_par_iter()
+            .map(|(range, mut linv, half_logdet, s)| {
+                for (i, c) in range.enumerate() {
+                    let mut L = s.L.as_mut();
+                    L.copy_from(self.sigma(c));
+                    chol_in_place(
+                        || match iteration {
+                            Some(i) => format!("gmm.sigma[{c}] (EM iteration {i})"),
+                            None => format!("gmm.sigma[{c}]"),
+                        },
+                        L.rb_mut(),
+                        &mut s.buf,
+                        None,
+                    )?;
+                    half_logdet[i] = (0..d).map(|j| L[(j, j)].ln()).sum();
+                    let dst =
+                        MatMut::from_column_major_slice_mut(col_slice_mut(linv.rb_mut(), i), d, d);
+                    invert_lower_triangular(dst, L.rb(), Par::Seq);
+                    clear_upper_simd_state();
+                }
+                Ok(())
+            })
+            .collect();
+        results.into_iter().collect()
     }
 
-    /// `logobs[n, k] = log N(y_n; μ_k, Σ_k) + log π_k` for every row of `data` (`Npts × D`), in
-    /// blocks of `w`'s row count. Per block of `B` points and per cluster, the whitening
-    /// `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` is one product with an upper-triangular right factor
-    /// (`dense::gemm::matmul_upper_rhs`: half the multiply-adds of a square one, and faster than
-    /// the equivalent triangular solve with `B` right-hand sides).
+    /// `logobs[n, k] = log N(y_n; μ_k, Σ_k) + log π_k` for every row of `data` (`Npts × D`): the
+    /// rows split into one contiguous group of whole blocks per scratch of `w`, run in parallel
+    /// on the current rayon pool (each row's result does not depend on the split).
     pub(crate) fn log_obs(
         &self,
         f: &Factors,
         data: &Mat<f64>,
+        w: &mut [Whitening],
+        logobs: MatMut<'_, f64>,
+    ) {
+        let npts = data.nrows();
+        let block = w[0].zc.nrows();
+        let groups = even_ranges(npts.div_ceil(block), w.len());
+        let mut jobs = Vec::with_capacity(groups.len());
+        let mut rest = logobs;
+        for (blocks, w) in groups.into_iter().zip(w.iter_mut()) {
+            let r0 = blocks.start * block;
+            let rows = (blocks.end * block).min(npts) - r0;
+            let (here, tail) = rest.split_at_row_mut(rows);
+            jobs.push((r0, here, w));
+            rest = tail;
+        }
+        jobs.into_par_iter()
+            .for_each(|(r0, rows, w)| self.log_obs_rows(f, data, r0, w, rows));
+    }
+
+    /// [`Gmm::log_obs`] for the rows `r0 .. r0 + logobs.nrows()`, in blocks of `w`'s row count.
+    /// Per block of `B` points and per cluster, the whitening `Z = (Y − 1μ_kᵀ) L_k⁻ᵀ` is one
+    /// product with an upper-triangular right factor (`dense::gemm::matmul_upper_rhs`: half the
+    /// multiply-adds of a square one, and faster than the equivalent triangular solve with `B`
+    /// right-hand sides).
+    fn log_obs_rows(
+        &self,
+        f: &Factors,
+        data: &Mat<f64>,
+        r0: usize,
         w: &mut Whitening,
         mut logobs: MatMut<'_, f64>,
     ) {
-        let (npts, d) = (data.nrows(), self.dim());
+        let d = self.dim();
         let c0 = -0.5 * d as f64 * (2.0 * core::f64::consts::PI).ln();
         let arch = Arch::new();
         let Whitening { zc: Zc, z: Z, sq } = w;
-        let block = Zc.nrows();
-        let mut r0 = 0;
-        while r0 < npts {
-            let m = block.min(npts - r0);
+        let (block, rows) = (Zc.nrows(), logobs.nrows());
+        let mut at = 0;
+        while at < rows {
+            let m = block.min(rows - at);
             for c in 0..self.num_clusters() {
                 arch.dispatch(Centre {
                     data,
-                    r0,
+                    r0: r0 + at,
                     m,
                     mu: self.mu.row(c),
                     zc: Zc,
@@ -544,28 +629,40 @@ impl Gmm {
                 let base = c0 - f.half_logdet[c] + self.logmass[c];
                 let mut col = logobs.rb_mut().col_mut(c);
                 for (r, &s) in sq[..m].iter().enumerate() {
-                    col[r0 + r] = base - 0.5 * s;
+                    col[at + r] = base - 0.5 * s;
                 }
             }
-            r0 += m;
+            at += m;
         }
     }
 
     fn m_step(&mut self, data: &Mat<f64>, ws: &mut EmWorkspace) {
         let (npts, d, k) = (data.nrows(), self.dim(), self.num_clusters());
-        // log responsibilities, per-cluster log mass, normalised weights.
-        for c in 0..k {
-            let logobs = ws.logobs.col_as_slice(c);
-            let w = ws.W.col_as_slice_mut(c);
-            for n in 0..npts {
-                w[n] = logobs[n] - ws.lse[n];
-            }
-            let l = logsumexp(w);
-            ws.lmass[c] = l;
-            for v in w.iter_mut() {
-                *v = exp_or_zero(*v - l);
-            }
+        // Log responsibilities, per-cluster log mass, normalised weights; clusters in groups.
+        let groups = even_ranges(k, ws.gram.len());
+        let mut jobs = Vec::with_capacity(groups.len());
+        let (mut wrest, mut lrest) = (ws.W.as_mut(), &mut ws.lmass[..]);
+        for range in &groups {
+            let (w, wtail) = wrest.split_at_col_mut(range.len());
+            let (l, ltail) = lrest.split_at_mut(range.len());
+            jobs.push((range.clone(), w, l));
+            (wrest, lrest) = (wtail, ltail);
         }
+        let (logobs, lse) = (ws.logobs.as_ref(), &ws.lse[..]);
+        jobs.into_par_iter().for_each(|(range, mut W, lmass)| {
+            for (i, c) in range.enumerate() {
+                let logobs = col_slice(logobs, c);
+                let w = col_slice_mut(W.rb_mut(), i);
+                for n in 0..npts {
+                    w[n] = logobs[n] - lse[n];
+                }
+                let l = logsumexp(w);
+                lmass[i] = l;
+                for v in w.iter_mut() {
+                    *v = exp_or_zero(*v - l);
+                }
+            }
+        });
         let total = logsumexp(&ws.lmass);
         let kf = k as f64;
         for c in 0..k {
@@ -588,41 +685,55 @@ impl Gmm {
         clear_upper_simd_state();
         self.mu.copy_from(&ws.Mu);
         // Covariances: weighted Gram of the centred points, over the points whose weight is not
-        // negligible (see `WEIGHT_CUTOFF`), gathered into the first rows of `Z`.
-        let arch = Arch::new();
-        for c in 0..k {
-            let w = ws.W.col_as_slice(c);
-            ws.active.clear();
-            ws.active
-                .extend((0..npts).filter(|&n| w[n] > WEIGHT_CUTOFF));
-            let na = ws.active.len();
-            arch.dispatch(WeightedGather {
-                data,
-                w,
-                active: &ws.active,
-                mu: self.mu.row(c),
-                sw: &mut ws.sw,
-                z: &mut ws.Z,
-            });
-            let Zs = ws.Z.as_ref().subrows(0, na);
-            let mut S = sigma_view_mut(&mut self.sigma, c, d);
-            triangular::matmul(
-                S.rb_mut(),
-                BlockStructure::TriangularLower,
-                Accum::Replace,
-                Zs.transpose(),
-                BlockStructure::Rectangular,
-                Zs,
-                BlockStructure::Rectangular,
-                1.0,
-                Par::Seq,
-            );
-            clear_upper_simd_state();
-            mirror_lower(S.rb_mut());
-            for j in 0..d {
-                S[(j, j)] += MSTEP_SIGMA_REG;
-            }
+        // negligible (see `WEIGHT_CUTOFF`), gathered into the first columns of `Zt`, as a sum of
+        // products over chunks of `chunk` points (each chunk's `D × chunk` block being the left
+        // factor of `dense::gemm`'s kernel); clusters in groups as above.
+        let chunk = (KERNEL_MAX_LHS / d.max(1)).max(1);
+        let mut jobs = Vec::with_capacity(groups.len());
+        let mut srest = self.sigma.as_mut();
+        for (range, scratch) in groups.into_iter().zip(&mut ws.gram) {
+            let (s, tail) = srest.split_at_col_mut(range.len());
+            jobs.push((range, s, scratch));
+            srest = tail;
         }
+        let (mu, W, data_t) = (self.mu.as_ref(), ws.W.as_ref(), &ws.data_t);
+        jobs.into_par_iter().for_each(|(range, mut sigma, g)| {
+            let arch = Arch::new();
+            for (i, c) in range.enumerate() {
+                let w = col_slice(W, c);
+                g.active.clear();
+                g.active.extend((0..npts).filter(|&n| w[n] > WEIGHT_CUTOFF));
+                let na = g.active.len();
+                for (m, &v) in g.mu_c.iter_mut().zip(mu.row(c).iter()) {
+                    *m = v;
+                }
+                arch.dispatch(WeightedGather {
+                    data_t,
+                    w,
+                    active: &g.active,
+                    mu: &g.mu_c,
+                    zt: &mut g.zt,
+                });
+                let mut S =
+                    MatMut::from_column_major_slice_mut(col_slice_mut(sigma.rb_mut(), i), d, d);
+                S.fill(0.0);
+                for start in (0..na).step_by(chunk) {
+                    let Zs = g.zt.as_ref().subcols(start, chunk.min(na - start));
+                    dense::gemm::matmul(
+                        S.rb_mut(),
+                        Accum::Add,
+                        Zs,
+                        Zs.transpose(),
+                        1.0,
+                        Part::Lower,
+                    );
+                }
+                mirror_lower(S.rb_mut());
+                for j in 0..d {
+                    S[(j, j)] += MSTEP_SIGMA_REG;
+                }
+            }
+        });
     }
 
     /// The prior moments for a set of query points (`N × D`), REFERENCE.md §2.2 "Inference":
@@ -645,7 +756,7 @@ impl Gmm {
         let mut f = Factors::new(k, d);
         self.factor(&mut f, None)?;
         let mut logobs = Mat::zeros(n, k);
-        self.log_obs(&f, &data, &mut Whitening::new(n, d), logobs.as_mut());
+        self.log_obs(&f, &data, &mut Whitening::per_worker(n, d), logobs.as_mut());
         let mut out = NiwPrior::vanishing(d);
         let mut scratch = MomentScratch::new(n, k, d);
         self.moments_into(logobs.as_ref(), 0, n, &mut scratch, &mut out);
@@ -761,45 +872,25 @@ impl WithSimd for Centre<'_> {
     }
 }
 
-/// `Z[r, j] = √w_n (Y[n, j] − μ_j)` for the active points `n = active[r]` (all points, without
-/// the gather, when every point is active); `sw` is scratch. Dispatched like [`Centre`].
+/// `Zt[j, r] = √w_n (Y[n, j] − μ_j)` for the active points `n = active[r]`, read from the
+/// transposed data (`Yᵀ`, one point per contiguous column). Dispatched like [`Centre`].
 struct WeightedGather<'a> {
-    data: &'a Mat<f64>,
+    data_t: &'a Mat<f64>,
     w: &'a [f64],
     active: &'a [usize],
-    mu: RowRef<'a, f64>,
-    sw: &'a mut [f64],
-    z: &'a mut Mat<f64>,
+    mu: &'a [f64],
+    zt: &'a mut Mat<f64>,
 }
 
 impl WithSimd for WeightedGather<'_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: Simd>(self, _simd: S) {
-        let na = self.active.len();
-        let dense = na == self.w.len();
-        let sw = &mut self.sw[..na];
-        if dense {
-            for (s, &w) in sw.iter_mut().zip(self.w) {
-                *s = w.sqrt();
-            }
-        } else {
-            for (s, &n) in sw.iter_mut().zip(self.active) {
-                *s = self.w[n].sqrt();
-            }
-        }
-        for j in 0..self.data.ncols() {
-            let m = self.mu[j];
-            let y = self.data.col_as_slice(j);
-            let z = &mut self.z.col_as_slice_mut(j)[..na];
-            if dense {
-                for ((z, &y), &s) in z.iter_mut().zip(y).zip(&*sw) {
-                    *z = (y - m) * s;
-                }
-            } else {
-                for ((z, &n), &s) in z.iter_mut().zip(self.active).zip(&*sw) {
-                    *z = (y[n] - m) * s;
-                }
+        for (r, &n) in self.active.iter().enumerate() {
+            let s = self.w[n].sqrt();
+            let y = self.data_t.col_as_slice(n);
+            for ((z, &y), &m) in self.zt.col_as_slice_mut(r).iter_mut().zip(y).zip(self.mu) {
+                *z = (y - m) * s;
             }
         }
     }

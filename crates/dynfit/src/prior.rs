@@ -204,7 +204,7 @@ impl DynamicsPriorGmm {
         let mut fac = Factors::new(k, d);
         g.factor(&mut fac, None)?;
         let mut logobs = Mat::zeros(n * steps, k);
-        let mut whitening = Whitening::new(n * steps, d);
+        let mut whitening = Whitening::per_worker(n * steps, d);
         g.log_obs(&fac, &pts, &mut whitening, logobs.as_mut());
         let mut scratch = MomentScratch::new(n, k, d);
         let mut p = NiwPrior::vanishing(d);

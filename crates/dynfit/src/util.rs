@@ -185,3 +185,42 @@ pub(crate) fn check_psd_scaled(
         None,
     )
 }
+
+/// Workers of the parallel parts: the current rayon pool's threads (the pool a caller entered
+/// with `ThreadPool::install`, else the global one). Results never depend on it.
+pub(crate) fn workers() -> usize {
+    rayon::current_num_threads()
+}
+
+/// `0..n` split into `min(parts, n)` contiguous ranges (at least one) whose lengths differ by at
+/// most one, in order.
+pub(crate) fn even_ranges(n: usize, parts: usize) -> Vec<core::ops::Range<usize>> {
+    let parts = parts.min(n).max(1);
+    let (base, extra) = (n / parts, n % parts);
+    let mut start = 0;
+    (0..parts)
+        .map(|i| {
+            let len = base + usize::from(i < extra);
+            let range = start..start + len;
+            start += len;
+            range
+        })
+        .collect()
+}
+
+/// Column `j` of `m` as a slice. Every view this crate splits for its workers comes from an
+/// owned `Mat`, whose columns are contiguous, so the conversion cannot fail.
+pub(crate) fn col_slice(m: MatRef<'_, f64>, j: usize) -> &[f64] {
+    m.col(j)
+        .try_as_col_major()
+        .expect("a column of an owned Mat is contiguous")
+        .as_slice()
+}
+
+/// [`col_slice`] of a mutable view.
+pub(crate) fn col_slice_mut(m: MatMut<'_, f64>, j: usize) -> &mut [f64] {
+    m.col_mut(j)
+        .try_as_col_major_mut()
+        .expect("a column of an owned Mat is contiguous")
+        .as_slice_mut()
+}

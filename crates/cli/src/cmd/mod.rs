@@ -54,7 +54,8 @@ pub struct RunFlags {
     /// Seed of every random draw [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Rollout threads, 0 = one per core [default: 0]. Results do not depend on it.
+    /// Threads for the rollouts and the update (the GMM prior's EM), 0 = one per core
+    /// [default: 0]. Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
 }

@@ -8,3 +8,4 @@ mod common;
 mod golden_gmm;
 mod golden_lr;
 mod properties;
+mod threads;
