@@ -17,7 +17,10 @@
 //!   value is the raw cost-to-go of the *new* policy (not the optimum shortcut):
 //!   `V = Q_xx + KᵀQ_uuK + Q_xuK + KᵀQ_ux`, `v = q_x + Kᵀq_u + KᵀQ_uu k + Q_xu k`.
 //!
-//! In both, the new policy is `N(Kx + k, M⁻¹)`: `inv_pol_covar = M`, `pol_covar = M⁻¹` and its
+//! * **Unconstrained** ([`Dual::Unconstrained`]): `C̃ = Cm`, `M = Q_uu`, then as at trajectory
+//!   level (plain LQR; p̄ is not read).
+//!
+//! In all, the new policy is `N(Kx + k, M⁻¹)`: `inv_pol_covar = M`, `pol_covar = M⁻¹` and its
 //! upper Cholesky factor, as the reference stores them. `Q` and `V` are exactly symmetric: each is
 //! built and read on its lower triangle only (`Fmᵀ V` reads `V` as a symmetric operand,
 //! [`gemm::matmul_symmetric_rhs`]), where the reference symmetrises them after each step.
@@ -35,7 +38,10 @@ use dense::gemm::{self, Part};
 use dense::small::{chol_lower_packed, inverse_from_chol_lower_packed, solve_chol_lower_rows};
 use dense::{clear_upper_simd_state, matmul};
 use faer::{unzip, zip, Accum, Col, Mat, MatMut, MatRef};
-use lingauss::{ForwardWorkspace, KlWorkspace, LinGaussPolicy, TrajDistribution};
+use lingauss::{
+    ForwardWorkspace, KlWorkspace, LinGaussDynamics, LinGaussPolicy, QuadraticCost,
+    TrajDistribution,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{KlLqrError, Result};
@@ -44,6 +50,10 @@ use crate::problem::LqrProblem;
 /// The constraint a backward pass is run for, with its dual variable(s).
 #[derive(Clone, Copy, Debug)]
 pub enum Dual<'a> {
+    /// No constraint: plain LQR on the cost, `C̃ = Cm`, `M = Q_uu` (the trajectory-level pass
+    /// at `η = 0`, `ν = 1`, without reading p̄): the policy minimising the expected cost, with
+    /// the maximum-entropy covariance `Q_uu⁻¹` ([`crate::unconstrained_lqr`]).
+    Unconstrained,
     /// Trajectory-level KL: one `η` for the whole horizon and the max-entropy weight `ν`
     /// (`max_ent_traj`, 0 by default).
     Trajectory {
@@ -452,6 +462,7 @@ impl<'a> KlLqrSolver<'a> {
             .into())
         };
         match dual {
+            Dual::Unconstrained => {}
             Dual::Trajectory { eta, max_ent } => {
                 if !(eta > 0.0 && eta.is_finite()) {
                     return bad("eta", eta);
@@ -562,6 +573,7 @@ impl<'a> KlLqrSolver<'a> {
                 what: "value function V, v",
                 t,
                 eta: match dual {
+                    Dual::Unconstrained => 0.0,
                     Dual::Trajectory { eta, .. } => eta,
                     Dual::PerStep { eta } => eta[t],
                 },
@@ -589,7 +601,7 @@ impl<'a> KlLqrSolver<'a> {
         let (q, v_next) = slots(&mut self.ws.q, n, t);
         let a = match dual {
             Dual::Trajectory { eta, max_ent } => 1.0 / (eta + max_ent),
-            Dual::PerStep { .. } => 1.0,
+            Dual::PerStep { .. } | Dual::Unconstrained => 1.0,
         };
         let has_value = t + 1 < t_len;
         // The inner range of Q's product: `Fm_tᵀV`'s columns, then `b·E_t`'s.
@@ -608,7 +620,7 @@ impl<'a> KlLqrSolver<'a> {
                 }
                 (if has_value { 0 } else { dx }, n)
             }
-            Dual::PerStep { .. } => {
+            Dual::PerStep { .. } | Dual::Unconstrained => {
                 q.copy_from_slice(cv);
                 (0, if has_value { dx } else { 0 })
             }
@@ -662,7 +674,7 @@ impl<'a> KlLqrSolver<'a> {
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let (n, m) = (dx + du, dx + 1);
         let (r, shift) = match dual {
-            Dual::Trajectory { .. } => (1.0, false),
+            Dual::Trajectory { .. } | Dual::Unconstrained => (1.0, false),
             Dual::PerStep { eta } => (1.0 / eta[t], true),
         };
         // M_t = r Q_uu (+ P̄), and the row-major [G g] = r [Q_ux q_u] (− [P̄K̄ P̄k̄]), from the
@@ -772,7 +784,8 @@ impl<'a> KlLqrSolver<'a> {
             let w = self.ws.w.as_ref().as_mat();
             gemm::matmul(v.as_mut(), Accum::Add, Kt, w, 1.0, Part::Full);
         }
-        // Trajectory level: V = Q_xx + Q_xu K (symmetric at the optimum), v = q_x + Q_xu k.
+        // Trajectory level and unconstrained: V = Q_xx + Q_xu K (symmetric at the optimum),
+        // v = q_x + Q_xu k.
         gemm::matmul(V, Accum::Add, Qxu, K, 1.0, Part::Lower);
         gemm::matmul(v, Accum::Add, Qxu, k.as_mat(), 1.0, Part::Full);
     }
@@ -783,11 +796,10 @@ impl<'a> KlLqrSolver<'a> {
         let (dx, du) = (self.problem.dx(), self.problem.du());
         let n = dx + du;
         let Q = view(slot(&self.ws.Q, n * n, t), n, n);
+        let quu = || Mat::from_fn(du, du, |i, j| Q[(dx + i.max(j), dx + i.min(j))]);
         let (m, eta) = match dual {
-            Dual::Trajectory { eta, .. } => (
-                Mat::from_fn(du, du, |i, j| Q[(dx + i.max(j), dx + i.min(j))]),
-                eta,
-            ),
+            Dual::Unconstrained => (quu(), 0.0),
+            Dual::Trajectory { eta, .. } => (quu(), eta),
             Dual::PerStep { eta } => {
                 let P = self.problem.prev.precision(t);
                 let r = 1.0 / eta[t];
@@ -806,6 +818,27 @@ impl<'a> KlLqrSolver<'a> {
             min_eigenvalue: smallest_eigenvalue(m.as_ref()),
         }
     }
+}
+
+/// Plain LQR on `dynamics` and `cost` (no reference policy, no KL bound): one backward pass with
+/// [`Dual::Unconstrained`], giving `N(K_t x + k_t, Q_uu,t⁻¹)`. Fails as
+/// [`KlLqrSolver::backward_pass`] does (a step whose `Q_uu` is not positive definite, overflow)
+/// and if the two do not share `T`, `dX`, `dU`.
+pub fn unconstrained_lqr(
+    dynamics: &LinGaussDynamics,
+    cost: &QuadraticCost,
+) -> Result<LinGaussPolicy> {
+    let (t_len, dx, du) = (dynamics.horizon(), dynamics.dx(), dynamics.du());
+    // The problem needs a p̄ of these sizes; an unconstrained pass never reads it.
+    let unread = LinGaussPolicy::from_precision(
+        vec![Mat::zeros(du, dx); t_len],
+        vec![Col::zeros(du); t_len],
+        vec![Mat::identity(du, du); t_len],
+    )?;
+    let problem = LqrProblem::new(dynamics, cost, &unread)?;
+    let mut solver = KlLqrSolver::new(problem);
+    solver.backward_pass(Dual::Unconstrained)?;
+    Ok(solver.policy)
 }
 
 /// Smallest eigenvalue of a small symmetric matrix (NaN if it has non-finite entries).

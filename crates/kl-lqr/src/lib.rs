@@ -26,6 +26,9 @@
 //! [`lingauss::traj_distr_kl`] under the new policy's state marginal (or
 //! [`lingauss::traj_distr_kl_alt`] under `p̄`'s, `use_prev_distr`).
 //!
+//! With no bound at all ([`Dual::Unconstrained`], [`unconstrained_lqr`]) the same pass is plain
+//! LQR, `C̃ = C`, `M = Q_uu`: the initial controllers of [`init`] (`init_lqr`) run on it.
+//!
 //! ## Use
 //! Build an [`LqrProblem`] (checks that shapes agree), bind it to a [`KlLqrWorkspace`] (every
 //! buffer for one `(T, dX, dU)`, made once and reused across iterations through
@@ -58,14 +61,18 @@
 
 pub mod backward;
 pub mod error;
+pub mod init;
 pub mod per_step;
 pub mod problem;
 mod search;
 pub mod solution;
 pub mod traj;
 
-pub use backward::{Dual, KlLqrSolver, KlLqrWorkspace, PdRetry, PdRetryParams, PdT0};
+pub use backward::{
+    unconstrained_lqr, Dual, KlLqrSolver, KlLqrWorkspace, PdRetry, PdRetryParams, PdT0,
+};
 pub use error::{KlLqrError, Result};
+pub use init::{guess_dynamics, init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams};
 pub use per_step::{AdamParams, StepKlParams, StepSearch};
 pub use problem::LqrProblem;
 pub use solution::{KlLqrSolution, StepKlSolution, TraceEntry, TrajKlSolution};

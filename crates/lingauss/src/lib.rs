@@ -23,7 +23,6 @@
 //! | [`kl`] | `traj_distr_kl` (quadratic forms M, v, c under the new marginal) and `traj_distr_kl_alt` (closed form under any state marginal), nats, clamped at 0 per step (REFERENCE.md §3) | marginal, new, prev → [`KlDivergence`] `per_t[T]`, total |
 //! | [`cost_estimate`] | Laplace cost `cc + ½tr(ΣCm) + ½μᵀCmμ + μᵀcv`; the PILQR model ĉ by noise replay through the mean dynamics from `x0mu` (or each sample's `x0`, [`CHatStart`]) (REFERENCE.md §3, §13 row 22) | marginal, cost → `[T]`; samples, policy, dynamics, cost → `mu_all[N][T×(dX+dU)]`, `ĉ[N×T]` |
 //! | [`expansion`] | the cost model `cc, cv, Cm` re-expanded about the origin from per-sample derivatives, averaged over samples, and `cs` (REFERENCE.md §1) | samples, `N` [`CostDerivatives`] → [`QuadraticCost`], `cs[N×T]` |
-//! | [`init`] | initial controllers `init_lqr` (guessed dynamics + LQR) and `init_pd`, on explicit actuated position/velocity indices (REFERENCE.md §9, §13 row 18) | params, `x0[dX]`, `dU`, `T` → [`LinGaussPolicy`] |
 //! | `strategies` | (feature `proptest-strategies`) proptest strategies for SPD matrices, policies, dynamics, samples and costs | sizes → strategies |
 //!
 //! The per-step products and factorisations run on the `dense` crate's kernels. The per-step
@@ -43,7 +42,6 @@
 //! | quadratic cost | `cc[T]`, `cv[T][dX+dU]`, `Cm[T][dX+dU][dX+dU]` |
 //! | stacked cost derivatives | `l[N][T]`, `lx[N][T][dX]`, … (as the golden files store them) |
 //! | trajectory distribution | `dX`, `mu[T][dX+dU]`, `sigma[T][dX+dU][dX+dU]` |
-//! | initialiser params | `init_var`, `stiffness`, …, optional `indices {positions, velocities}` (reference defaults when absent) |
 //!
 //! Unknown fields are rejected; every validation failure names the field and its index. Read
 //! files with [`json::from_str`] / [`json::from_reader`]: their errors also carry the path of a
@@ -57,7 +55,6 @@ pub mod error;
 pub mod expansion;
 pub mod fidelity;
 pub mod forward;
-pub mod init;
 pub mod json;
 pub mod kl;
 pub mod linalg;
@@ -78,7 +75,6 @@ pub use error::{LinGaussError, Result};
 pub use expansion::{expand_cost, CostExpansion, StackedCostDerivativesJson};
 pub use fidelity::Fidelity;
 pub use forward::{forward, forward_in_place, ForwardWorkspace, TrajDistribution};
-pub use init::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams};
 pub use kl::{
     traj_distr_kl, traj_distr_kl_alt, traj_distr_kl_alt_in_place, traj_distr_kl_alt_step,
     traj_distr_kl_in_place, traj_distr_kl_step, KlDivergence, KlWorkspace,

@@ -205,7 +205,7 @@ pub struct Pilqr {
 }
 
 impl Pilqr {
-    /// A driver starting from `initial` (e.g. `lingauss::init_lqr`).
+    /// A driver starting from `initial` (e.g. `kl_lqr::init_lqr`).
     pub fn new(initial: LinGaussPolicy, dynamics: DynamicsModel, config: PilqrConfig) -> Self {
         let t_len = initial.horizon();
         Self {

@@ -36,6 +36,10 @@ pub enum TaskError {
     /// A linear-Gaussian type rejected its input (policy, samples).
     #[error(transparent)]
     LinGauss(#[from] lingauss::LinGaussError),
+    /// The initial controller could not be built (`init_lqr`: a bad layout or parameter, or
+    /// an LQR step without a positive-definite action block).
+    #[error(transparent)]
+    InitialController(#[from] kl_lqr::KlLqrError),
 }
 
 /// Result alias of the crate.

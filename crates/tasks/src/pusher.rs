@@ -29,7 +29,7 @@
 use std::sync::Arc;
 
 use cost::{CostConfig, CostState, LogHessian, Loss, Ramp};
-use lingauss::{ActuatedIndices, InitLqrParams};
+use kl_lqr::{ActuatedIndices, InitLqrParams};
 use nalgebra::{Isometry3, Point3, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, Shape, Site};
 

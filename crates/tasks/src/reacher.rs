@@ -21,7 +21,7 @@ use std::f64::consts::PI;
 use std::sync::Arc;
 
 use cost::{CostAction, CostConfig, Loss};
-use lingauss::{ActuatedIndices, InitLqrParams};
+use kl_lqr::{ActuatedIndices, InitLqrParams};
 use nalgebra::{Isometry3, Point3, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, Shape, Site};
 use rand::{Rng, SeedableRng};

@@ -4,7 +4,8 @@
 use std::sync::Arc;
 
 use cost::{CostFunction, WeightedSum};
-use lingauss::{init_lqr, CostDerivatives, InitLqrParams, LinGaussPolicy, TrajectorySamples};
+use kl_lqr::{init_lqr, InitLqrParams};
+use lingauss::{CostDerivatives, LinGaussPolicy, TrajectorySamples};
 use nalgebra::Vector3;
 use physics::{JointState, Model};
 

@@ -1,7 +1,7 @@
 //! The analytic limit of KL-constrained LQR: with an effectively unbounded KL step the new
 //! policy's mean (`K_t`, `k_t`) is the finite-horizon discrete-time LQR (Riccati) solution of the
 //! raw cost on the mean dynamics, computed here independently (own recursion, own Cholesky).
-//! Also the exact identities behind it: at any η the trajectory-level pass is the LQR of the
+//! The unconstrained pass is that solution exactly. Also the exact identities behind it: at any η the trajectory-level pass is the LQR of the
 //! augmented cost `C/η + PKL` with `Σ_t = (Q_uu^{aug})⁻¹`, and the per-step pass is the
 //! appendix-8.1 recursion written out by hand.
 
@@ -78,6 +78,44 @@ fn trajectory_pass_is_the_lqr_of_the_augmented_cost_at_any_eta() {
                 assert!(e < TOL, "{what}: precision[{t}] vs Q_uu^aug: {e:e}");
                 let e = rel_err(policy.covar(t), spd_inverse(&lqr.Quu[t]).as_ref());
                 assert!(e < TOL, "{what}: Σ[{t}] vs (Q_uu^aug)⁻¹: {e:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn unconstrained_pass_is_the_riccati_solution_of_the_raw_cost() {
+    // No KL term at all: K, k are the raw cost's LQR gains and Σ_t = Q_uu⁻¹ exactly (not in a
+    // limit), whether through `unconstrained_lqr` or a solver bound to a problem with a p̄
+    // (which the pass must not read: the two give the same bits).
+    for (seed, t_len, dx, du) in cases() {
+        let what = format!("seed {seed} (T {t_len}, dX {dx}, dU {du})");
+        let p = random_problem(seed, t_len, dx, du);
+        let (cm, cv) = raw_cost(&p.cost);
+        let lqr = riccati(&p.dynamics, &cm, &cv);
+        let policy = kl_lqr::unconstrained_lqr(&p.dynamics, &p.cost)
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_mean_matches(&what, &policy, &lqr, TOL);
+        for t in 0..t_len {
+            let e = rel_err(policy.precision(t), lqr.Quu[t].as_ref());
+            assert!(e < TOL, "{what}: precision[{t}] vs Q_uu: {e:e}");
+            let e = rel_err(policy.covar(t), spd_inverse(&lqr.Quu[t]).as_ref());
+            assert!(e < TOL, "{what}: Σ[{t}] vs Q_uu⁻¹: {e:e}");
+        }
+        let mut solver = p.solver();
+        let bound = solver
+            .backward_pass(Dual::Unconstrained)
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        for t in 0..t_len {
+            for (a, b) in [
+                (bound.gain(t), policy.gain(t)),
+                (bound.covar(t), policy.covar(t)),
+            ] {
+                assert!(
+                    (0..a.nrows()).all(|i| (0..a.ncols())
+                        .all(|j| a[(i, j)].to_bits() == b[(i, j)].to_bits())),
+                    "{what}: the bound solver's pass differs at t = {t}"
+                );
             }
         }
     }

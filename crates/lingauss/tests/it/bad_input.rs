@@ -1,14 +1,13 @@
 //! Bad input gives typed errors naming the field and the index: mismatched sizes between
 //! policy, dynamics, samples and cost; replay without stored noise; malformed JSON (truncated,
-//! unknown field, ragged arrays, NaN written as null); bad initialiser layouts.
+//! unknown field, ragged arrays, NaN written as null).
 
 use faer::{Col, Mat};
 use lingauss::strategies;
 use lingauss::{
     approximated_cost, estimate_cost, expand_cost, forward, replay_controls, traj_distr_kl,
-    traj_distr_kl_alt, ActuatedIndices, CHatStart, DynamicsBuilder, InitLqrParams, InitPdParams,
-    LinGaussError, LinGaussPolicy, QuadraticCost, StackedCostDerivativesJson, TrajDistribution,
-    TrajectorySamples,
+    traj_distr_kl_alt, CHatStart, DynamicsBuilder, LinGaussError, LinGaussPolicy,
+    StackedCostDerivativesJson, TrajDistribution, TrajectorySamples,
 };
 use proptest::strategy::{Strategy, ValueTree};
 use proptest::test_runner::TestRunner;
@@ -193,74 +192,6 @@ fn trajectory_distribution_json_round_trips() {
     assert_eq!(back.sigma_flat(), m.sigma_flat());
     assert_eq!(back.horizon(), 3);
     assert_eq!(back.dx(), 2);
-}
-
-#[test]
-fn initialisers_reject_bad_layouts_and_parameters() {
-    let x0 = [0.1, 0.2, 0.3, 0.4];
-    let dup = InitPdParams {
-        indices: Some(ActuatedIndices {
-            positions: vec![0, 1],
-            velocities: vec![1, 3],
-        }),
-        ..InitPdParams::default()
-    };
-    let e = lingauss::init_pd(&dup, &x0, 2, 3).unwrap_err();
-    assert!(
-        matches!(&e, LinGaussError::Invalid { what, .. } if what == "indices.velocities[0]"),
-        "{e}"
-    );
-    let out = InitLqrParams {
-        indices: Some(ActuatedIndices {
-            positions: vec![0, 4],
-            velocities: vec![2, 3],
-        }),
-        ..InitLqrParams::default()
-    };
-    let e = lingauss::init_lqr(&out, &x0, 2, 0.05, 3).unwrap_err();
-    assert!(
-        matches!(&e, LinGaussError::Invalid { what, .. } if what == "indices.positions[1]"),
-        "{e}"
-    );
-    // The contiguous default needs dX ≥ 2 dU.
-    let e = lingauss::init_pd(&InitPdParams::default(), &x0, 3, 3).unwrap_err();
-    assert!(what_of(&e).contains("indices.velocities"), "{e}");
-    let e = lingauss::init_lqr(
-        &InitLqrParams {
-            init_var: 0.0,
-            ..InitLqrParams::default()
-        },
-        &x0,
-        2,
-        0.05,
-        3,
-    )
-    .unwrap_err();
-    assert!(what_of(&e).contains("init_lqr.init_var"), "{e}");
-    let e = lingauss::init_lqr(
-        &InitLqrParams {
-            init_gains: vec![1.0],
-            ..InitLqrParams::default()
-        },
-        &x0,
-        2,
-        0.05,
-        3,
-    )
-    .unwrap_err();
-    assert!(what_of(&e).contains("init_lqr.init_gains"), "{e}");
-    let e =
-        lingauss::init_pd(&InitPdParams::default(), &[0.0, f64::NAN, 0.0, 0.0], 2, 3).unwrap_err();
-    assert!(
-        matches!(&e, LinGaussError::NonFinite { what, .. } if what == "x0[1]"),
-        "{e}"
-    );
-    let e = lingauss::init_pd(&InitPdParams::default(), &x0, 2, 0).unwrap_err();
-    assert!(what_of(&e).starts_with("T:"), "{e}");
-    let _ = (
-        Col::<f64>::zeros(1),
-        QuadraticCost::new(vec![0.0], vec![Col::zeros(1)], vec![Mat::identity(1, 1)]).unwrap(),
-    );
 }
 
 /// Regression (found by the `parse_policy` fuzz target): a subnormal covariance passed the

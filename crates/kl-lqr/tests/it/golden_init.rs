@@ -2,7 +2,8 @@
 //! REFERENCE.md §9): all five policy fields at relative 1e-6.
 
 use golden::{assert_close, get, Value};
-use lingauss::{init_lqr, init_pd, InitLqrParams, InitPdParams, LinGaussPolicy};
+use kl_lqr::{init_lqr, init_pd, InitLqrParams, InitPdParams};
+use lingauss::LinGaussPolicy;
 
 const REL: f64 = 1e-6;
 const ABS: f64 = 1e-9;
@@ -93,7 +94,7 @@ fn init_lqr_and_init_pd_match_reference() {
                 init_var: f(h, "init_var"),
                 pos_gains: f(h, "pos_gains"),
                 vel_gains_mult: f(h, "vel_gains_mult"),
-                indices: Some(lingauss::ActuatedIndices::reference_pd(
+                indices: Some(kl_lqr::ActuatedIndices::reference_pd(
                     u(h, "dU"),
                     u(h, "dQ"),
                 )),

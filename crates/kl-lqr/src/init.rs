@@ -16,12 +16,13 @@
 //! with gains `g = init_gains` (default ones) and accelerations `a = init_acc` (default zeros).
 //! Cost `½ yᵀ L y + lᵀ y` with `L = diag(stiffness at p_i, stiffness·stiffness_vel at v_i, 0 at
 //! other states, 1 at every action) / init_var`, `l = −L [x0; 0]`, both times `final_weight` at
-//! `t = T−1`. Backward pass (`V_T = 0`, `v_T = 0`):
+//! `t = T−1`. The backward pass is this crate's, unconstrained ([`unconstrained_lqr`];
+//! `V_T = 0`, `v_T = 0`):
 //!
 //! ```text
 //! Q = L_t + Fdᵀ V Fd,  q = l_t + Fdᵀ (v + V fc),
 //! K_t = −Q_uu⁻¹ Q_ux,  k_t = −Q_uu⁻¹ q_u,  Σ_t = Q_uu⁻¹,
-//! V = sym(Q_xx + Q_xu K_t),  v = q_x + Q_xu k_t.
+//! V = Q_xx + Q_xu K_t,  v = q_x + Q_xu k_t.
 //! ```
 //!
 //! **[`init_pd`]** — a PD controller around `x0`: `K_t[i, p_i] = −pos_gains`,
@@ -32,14 +33,12 @@
 //!
 //! Output: a [`LinGaussPolicy`] of `T` steps, `K[T][dU×dX]`.
 
-use dense::matmul;
-use faer::linalg::solvers::Solve;
-use faer::{Accum, Col, Mat, Side};
+use faer::{Col, Mat};
+use lingauss::{LinGaussDynamics, LinGaussError, LinGaussPolicy, QuadraticCost};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{LinGaussError, Result};
-use crate::linalg::symmetrize_in_place;
-use crate::policy::LinGaussPolicy;
+use crate::backward::unconstrained_lqr;
+use crate::error::Result;
 
 /// Which state entries are the actuated positions and velocities: `positions[i]` and
 /// `velocities[i]` belong to action `i` (both of length `dU`, all indices distinct and `< dX`).
@@ -78,8 +77,8 @@ impl ActuatedIndices {
 
     /// Checks the lengths (`dU`), the range (`< dX`) and that no index repeats.
     pub fn validate(&self, dx: usize, du: usize) -> Result<()> {
-        crate::linalg::check_len("indices.positions", self.positions.len(), du)?;
-        crate::linalg::check_len("indices.velocities", self.velocities.len(), du)?;
+        lingauss::linalg::check_len("indices.positions", self.positions.len(), du)?;
+        lingauss::linalg::check_len("indices.velocities", self.velocities.len(), du)?;
         let mut seen = vec![None::<String>; dx];
         for (name, list) in [
             ("positions", &self.positions),
@@ -91,13 +90,15 @@ impl ActuatedIndices {
                     return Err(LinGaussError::Invalid {
                         what,
                         reason: format!("state index {s} is not below dX = {dx}"),
-                    });
+                    }
+                    .into());
                 }
                 if let Some(prev) = &seen[s] {
                     return Err(LinGaussError::Invalid {
                         what,
                         reason: format!("state index {s} is already used by {prev}"),
-                    });
+                    }
+                    .into());
                 }
                 seen[s] = Some(what);
             }
@@ -119,7 +120,8 @@ fn check_positive(what: &str, v: f64) -> Result<()> {
         return Err(LinGaussError::Invalid {
             what: what.to_owned(),
             reason: format!("must be finite and positive, found {v}"),
-        });
+        }
+        .into());
     }
     Ok(())
 }
@@ -131,7 +133,8 @@ fn check_finite_scalar(what: &str, v: f64) -> Result<()> {
             row: 0,
             col: 0,
             value: v,
-        });
+        }
+        .into());
     }
     Ok(())
 }
@@ -141,13 +144,15 @@ fn check_common(x0: &[f64], du: usize, horizon: usize) -> Result<usize> {
         return Err(LinGaussError::Invalid {
             what: "T".to_owned(),
             reason: "need at least one time step".to_owned(),
-        });
+        }
+        .into());
     }
     if du == 0 {
         return Err(LinGaussError::Invalid {
             what: "dU".to_owned(),
             reason: "need at least one action".to_owned(),
-        });
+        }
+        .into());
     }
     for (i, &v) in x0.iter().enumerate() {
         check_finite_scalar(&format!("x0[{i}]"), v)?;
@@ -225,7 +230,7 @@ pub fn guess_dynamics(
     indices: &ActuatedIndices,
 ) -> Result<(Mat<f64>, Col<f64>)> {
     let du = gains.len();
-    crate::linalg::check_len("init_acc", acc.len(), du)?;
+    lingauss::linalg::check_len("init_acc", acc.len(), du)?;
     indices.validate(dx, du)?;
     let mut Fd = Mat::zeros(dx, dx + du);
     let mut fc = Col::zeros(dx);
@@ -267,7 +272,7 @@ pub fn init_lqr(
     } else {
         params.init_acc.clone()
     };
-    crate::linalg::check_len("init_lqr.init_gains", gains.len(), du)?;
+    lingauss::linalg::check_len("init_lqr.init_gains", gains.len(), du)?;
     for (i, (&g, &a)) in gains.iter().zip(&acc).enumerate() {
         check_finite_scalar(&format!("init_lqr.init_gains[{i}]"), g)?;
         check_finite_scalar(&format!("init_lqr.init_acc[{i}]"), a)?;
@@ -285,95 +290,28 @@ pub fn init_lqr(
     for i in 0..dx {
         l[i] = -L[(i, i)] * x0[i];
     }
-    let mut V = Mat::<f64>::zeros(dx, dx);
-    let mut v = Col::<f64>::zeros(dx);
-    let mut Q = Mat::<f64>::zeros(n, n);
-    let mut q = Col::<f64>::zeros(n);
-    let mut FtV = Mat::<f64>::zeros(n, dx);
-    let mut vf = Col::<f64>::zeros(dx);
-    let mut K = vec![Mat::<f64>::zeros(du, dx); horizon];
-    let mut k = vec![Col::<f64>::zeros(du); horizon];
-    let mut prec = vec![Mat::<f64>::zeros(du, du); horizon];
-    for t in (0..horizon).rev() {
-        let w = if t + 1 == horizon {
+    // The cost, times `final_weight` at the last step; the guessed dynamics at every step (the
+    // pass never reads the last one, nor the noise and the initial state).
+    let weight = |t: usize| {
+        if t + 1 == horizon {
             params.final_weight
         } else {
             1.0
-        };
-        // Q = w L + Fdᵀ V Fd, q = w l + Fdᵀ (v + V fc).
-        matmul(
-            FtV.as_mut(),
-            Accum::Replace,
-            Fd.transpose(),
-            V.as_ref(),
-            1.0,
-        );
-        Q.copy_from(&L);
-        for j in 0..n {
-            for i in 0..n {
-                Q[(i, j)] *= w;
-            }
         }
-        matmul(Q.as_mut(), Accum::Add, FtV.as_ref(), Fd.as_ref(), 1.0);
-        vf.copy_from(&v);
-        matmul(
-            vf.as_mut().as_mat_mut(),
-            Accum::Add,
-            V.as_ref(),
-            fc.as_ref().as_mat(),
-            1.0,
-        );
-        for i in 0..n {
-            q[i] = w * l[i];
-        }
-        matmul(
-            q.as_mut().as_mat_mut(),
-            Accum::Add,
-            Fd.transpose(),
-            vf.as_ref().as_mat(),
-            1.0,
-        );
-        let Quu = Q.as_ref().submatrix(dx, dx, du, du).to_owned();
-        let llt = Quu.llt(Side::Lower).map_err(
-            |faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }| {
-                LinGaussError::NotPositiveDefinite {
-                    what: format!("init_lqr Q_uu[{t}]"),
-                    pivot: index,
-                }
-            },
-        )?;
-        let mut Kt = llt.solve(Q.as_ref().submatrix(dx, 0, du, dx));
-        for j in 0..dx {
-            for i in 0..du {
-                Kt[(i, j)] = -Kt[(i, j)];
-            }
-        }
-        let qu = q.as_ref().subrows(dx, du).as_mat().to_owned();
-        let kt = llt.solve(qu.as_ref());
-        let mut kt_col = Col::<f64>::zeros(du);
-        for i in 0..du {
-            kt_col[i] = -kt[(i, 0)];
-        }
-        // V = sym(Q_xx + Q_xu K), v = q_x + Q_xu k.
-        let Qxu = Q.as_ref().submatrix(0, dx, dx, du);
-        V.copy_from(Q.as_ref().submatrix(0, 0, dx, dx));
-        matmul(V.as_mut(), Accum::Add, Qxu, Kt.as_ref(), 1.0);
-        symmetrize_in_place(V.as_mut());
-        v.copy_from(q.as_ref().subrows(0, dx));
-        matmul(
-            v.as_mut().as_mat_mut(),
-            Accum::Add,
-            Qxu,
-            kt_col.as_ref().as_mat(),
-            1.0,
-        );
-        let mut P = Quu;
-        symmetrize_in_place(P.as_mut());
-        K[t] = Kt;
-        k[t] = kt_col;
-        prec[t] = P;
-    }
-    LinGaussPolicy::from_precision(K, k, prec)
+    };
+    let cost = QuadraticCost::new(
+        vec![0.0; horizon],
+        (0..horizon).map(|t| weight(t) * &l).collect(),
+        (0..horizon).map(|t| weight(t) * &L).collect(),
+    )?;
+    let dynamics = LinGaussDynamics::new(
+        vec![Fd; horizon],
+        vec![fc; horizon],
+        vec![Mat::zeros(dx, dx); horizon],
+        Col::from_fn(dx, |i| x0[i]),
+        Mat::zeros(dx, dx),
+    )?;
+    unconstrained_lqr(&dynamics, &cost)
 }
 
 /// PD initial controller around `x0[dX]` over `horizon` steps (module docs).
@@ -405,11 +343,11 @@ pub fn init_pd(
         du,
         |i, j| if i == j { 1.0 / params.init_var } else { 0.0 },
     );
-    LinGaussPolicy::from_parts(
+    Ok(LinGaussPolicy::from_parts(
         vec![K0; horizon],
         vec![k0; horizon],
         vec![covar; horizon],
         vec![chol; horizon],
         vec![inv; horizon],
-    )
+    )?)
 }

@@ -1,9 +1,23 @@
 #![allow(non_snake_case)]
 //! Properties of the initial controllers beyond the golden cases: the reference defaults, the
 //! analytic one-step limit of `init_lqr`, equivariance under a relabelling of the state, and
-//! the `init_pd` `dU < dQ` case the reference crashes on (REFERENCE.md §13 row 18).
+//! the `init_pd` `dU < dQ` case the reference crashes on (REFERENCE.md §13 row 18), and typed
+//! errors on bad layouts and parameters.
 
-use lingauss::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams};
+use kl_lqr::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams, KlLqrError};
+use lingauss::LinGaussError;
+
+/// The input error inside a kl-lqr error.
+fn input(e: &KlLqrError) -> &LinGaussError {
+    match e {
+        KlLqrError::Input(e) => e,
+        other => panic!("expected an input error, got {other}"),
+    }
+}
+
+fn what_of(e: &LinGaussError) -> String {
+    e.to_string()
+}
 
 #[test]
 fn defaults_are_the_reference_ones_and_serde_fills_them() {
@@ -200,4 +214,74 @@ fn init_pd_with_fewer_actions_than_joints_gains_the_first_positions_and_their_ve
         ActuatedIndices::reference_pd(2, 2),
         ActuatedIndices::contiguous(2)
     );
+}
+
+#[test]
+fn initialisers_reject_bad_layouts_and_parameters() {
+    let x0 = [0.1, 0.2, 0.3, 0.4];
+    let dup = InitPdParams {
+        indices: Some(ActuatedIndices {
+            positions: vec![0, 1],
+            velocities: vec![1, 3],
+        }),
+        ..InitPdParams::default()
+    };
+    let e = init_pd(&dup, &x0, 2, 3).unwrap_err();
+    let e = input(&e);
+    assert!(
+        matches!(&e, LinGaussError::Invalid { what, .. } if what == "indices.velocities[0]"),
+        "{e}"
+    );
+    let out = InitLqrParams {
+        indices: Some(ActuatedIndices {
+            positions: vec![0, 4],
+            velocities: vec![2, 3],
+        }),
+        ..InitLqrParams::default()
+    };
+    let e = init_lqr(&out, &x0, 2, 0.05, 3).unwrap_err();
+    let e = input(&e);
+    assert!(
+        matches!(&e, LinGaussError::Invalid { what, .. } if what == "indices.positions[1]"),
+        "{e}"
+    );
+    // The contiguous default needs dX ≥ 2 dU.
+    let e = init_pd(&InitPdParams::default(), &x0, 3, 3).unwrap_err();
+    let e = input(&e);
+    assert!(what_of(e).contains("indices.velocities"), "{e}");
+    let e = init_lqr(
+        &InitLqrParams {
+            init_var: 0.0,
+            ..InitLqrParams::default()
+        },
+        &x0,
+        2,
+        0.05,
+        3,
+    )
+    .unwrap_err();
+    let e = input(&e);
+    assert!(what_of(e).contains("init_lqr.init_var"), "{e}");
+    let e = init_lqr(
+        &InitLqrParams {
+            init_gains: vec![1.0],
+            ..InitLqrParams::default()
+        },
+        &x0,
+        2,
+        0.05,
+        3,
+    )
+    .unwrap_err();
+    let e = input(&e);
+    assert!(what_of(e).contains("init_lqr.init_gains"), "{e}");
+    let e = init_pd(&InitPdParams::default(), &[0.0, f64::NAN, 0.0, 0.0], 2, 3).unwrap_err();
+    let e = input(&e);
+    assert!(
+        matches!(&e, LinGaussError::NonFinite { what, .. } if what == "x0[1]"),
+        "{e}"
+    );
+    let e = init_pd(&InitPdParams::default(), &x0, 2, 0).unwrap_err();
+    let e = input(&e);
+    assert!(what_of(e).starts_with("T:"), "{e}");
 }
