@@ -33,6 +33,10 @@
 //!
 //! Before timing, every pair of results is checked to agree to `1e-9` relative.
 
+// This benchmark measures faer's kernels themselves (workspace code calls them through
+// dense::faer_kernels, clippy.toml).
+#![allow(clippy::disallowed_methods)]
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};

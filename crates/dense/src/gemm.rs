@@ -16,16 +16,18 @@
 //! No packing: `A` is read as contiguous columns, the row tail through masked loads (which never
 //! touch memory outside the masked lanes); `B` is broadcast entry by entry, so `B` may have any
 //! strides. A product whose `A` or `C` does not have contiguous columns, or whose `A` exceeds
-//! [`KERNEL_MAX_LHS`], goes to faer instead (followed by [`clear_upper_simd_state`]).
+//! [`KERNEL_MAX_LHS`], goes to faer instead (through [`crate::faer_kernels`], which clears the
+//! upper SIMD state after it).
 //!
 //! Each entry is one sequential sum over the inner dimension, `c_ij = β c_ij + α Σ_p a_ip b_pj`
 //! (fused multiply-adds, `p` ascending): **the same bits at every level**, and agreement with
 //! faer's results to round-off, not bit for bit.
 
-use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::linalg::matmul::triangular::BlockStructure;
 use faer::{Accum, MatMut, MatRef, Par};
 
-use crate::simd::{clear_upper_simd_state, Level};
+use crate::faer_kernels::triangular_matmul;
+use crate::simd::Level;
 
 /// Largest `lhs` (`m·k` entries, 64 KiB) the kernel takes: each block column of `C` reads all of
 /// `lhs` again, which pays only while `lhs` stays in cache; larger products go to faer's blocked
@@ -253,7 +255,7 @@ fn product(
     };
     // faer's product of `lhs` with the part `structure` of `rhs`, onto `dst`'s `part`.
     let faer_product = |dst: MatMut<'_, f64>, accum, rhs, structure| {
-        triangular::matmul(
+        triangular_matmul(
             dst,
             dst_structure,
             accum,
@@ -275,7 +277,6 @@ fn product(
         Rhs::UpperTriangular => faer_product(dst, accum, rhs, BlockStructure::TriangularUpper),
         Rhs::General => faer_product(dst, accum, rhs, BlockStructure::Rectangular),
     }
-    clear_upper_simd_state();
 }
 
 /// The register-blocked kernel, written once over the vector width ([`isa::Isa`]) and

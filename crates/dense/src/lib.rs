@@ -12,6 +12,7 @@
 //! | --- | --- |
 //! | [`gemm`] | `C ← βC + αAB` on the full matrix or its lower triangle, with a symmetric `B` read by its lower triangle, or onto a packed triangle `β·S`: one register-blocked kernel written over the vector width, faer for the rest |
 //! | [`small`] | unblocked Cholesky factor, solves and inverse on packed column-major slices, for the `dU × dU` systems of policy updates and the `N × N` Gram matrices of the sample form of ridge regression |
+//! | [`faer_kernels`] | faer's products, triangular solves and inverse, and Cholesky factor, each followed by [`clear_upper_simd_state`]; the workspace's `clippy.toml` disallows calling them any other way |
 //! | [`simd`] | the run-time [`Level`] (AVX-512F, AVX2 + FMA, scalar), the `PILQR_SIMD` switch, [`with_wide_simd`] for per-step bodies, and [`clear_upper_simd_state`] after faer kernels |
 //!
 //! Every level gives the same bits (the product kernel does the same fused multiply-adds in the
@@ -31,6 +32,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod faer_kernels;
 pub mod gemm;
 pub mod simd;
 pub mod small;

@@ -32,14 +32,13 @@
 //! number of threads.
 //!
 //! Element-wise passes (centring, squared norms, weighting) run under pulp's run-time dispatch
-//! (AVX2 instead of baseline SSE2), and `clear_upper_simd_state` follows every faer kernel (see
-//! there: without it the scalar code after faer's AVX-512 kernels, `exp` included, ran ≈ 20×
-//! slower).
+//! (AVX2 instead of baseline SSE2). faer's kernels are called through `dense::faer_kernels`,
+//! which clears the upper SIMD state after each (without that the scalar code after faer's
+//! AVX-512 kernels, `exp` included, ran ≈ 20× slower).
 
+use dense::faer_kernels::{invert_lower_triangular, matmul, triangular_matmul};
 use faer::dyn_stack::MemBuffer;
-use faer::linalg::matmul::matmul;
-use faer::linalg::matmul::triangular::{self, BlockStructure};
-use faer::linalg::triangular_inverse::invert_lower_triangular;
+use faer::linalg::matmul::triangular::BlockStructure;
 use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::traits::pulp::{Arch, Simd, WithSimd};
 use faer::{Accum, Mat, MatMut, MatRef, Par, RowRef};
@@ -51,7 +50,6 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{EmParams, EmStop};
-use dense::clear_upper_simd_state;
 use dense::gemm::{matmul_upper_rhs, Part, KERNEL_MAX_LHS};
 use lingauss::linalg::mirror_lower;
 
@@ -372,7 +370,7 @@ impl Gmm {
                 }
             }
             let mut s = sigma_view_mut(&mut sigma, c, d);
-            triangular::matmul(
+            triangular_matmul(
                 s.rb_mut(),
                 BlockStructure::TriangularLower,
                 Accum::Replace,
@@ -383,7 +381,6 @@ impl Gmm {
                 1.0 / kf,
                 Par::Seq,
             );
-            clear_upper_simd_state();
             mirror_lower(s.rb_mut());
             for j in 0..d {
                 s[(j, j)] += INIT_SIGMA_REG;
@@ -553,7 +550,6 @@ impl Gmm {
                     let dst =
                         MatMut::from_column_major_slice_mut(col_slice_mut(linv.rb_mut(), i), d, d);
                     invert_lower_triangular(dst, L.rb(), Par::Seq);
-                    clear_upper_simd_state();
                 }
                 Ok(())
             })
@@ -682,7 +678,6 @@ impl Gmm {
             1.0,
             Par::Seq,
         );
-        clear_upper_simd_state();
         self.mu.copy_from(&ws.Mu);
         // Covariances: weighted Gram of the centred points, over the points whose weight is not
         // negligible (see `WEIGHT_CUTOFF`), gathered into the first columns of `Zt`, as a sum of
@@ -797,7 +792,6 @@ impl Gmm {
             1.0,
             Par::Seq,
         );
-        clear_upper_simd_state();
         out.Phi
             .copy_from(MatRef::from_column_major_slice(&s.phi, d, d));
         // + Σ_k w_k d_k d_kᵀ, d_k = μ_k − μ0, as a Gram product of sqrt(w_k)·d_k.
@@ -807,7 +801,7 @@ impl Gmm {
                 s.dk[(c, j)] = sw * (self.mu[(c, j)] - out.mu0[j]);
             }
         }
-        triangular::matmul(
+        triangular_matmul(
             out.Phi.as_mut(),
             BlockStructure::TriangularLower,
             Accum::Add,
@@ -818,7 +812,6 @@ impl Gmm {
             1.0,
             Par::Seq,
         );
-        clear_upper_simd_state();
         mirror_lower(out.Phi.as_mut());
         let ng = self.n_init as f64;
         out.m = 1.0;

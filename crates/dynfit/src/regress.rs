@@ -21,11 +21,11 @@
 //! semi-definite by construction, so no definiteness check follows). At the pusher size
 //! (`N = 20`, `dX+dU = 40`) that is ≈ 77 k multiply-adds per step instead of ≈ 160 k.
 
-use faer::dyn_stack::MemBuffer;
-use faer::linalg::matmul::triangular::{self, BlockStructure};
-use faer::linalg::triangular_solve::{
-    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+use dense::faer_kernels::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place, triangular_matmul,
 };
+use faer::dyn_stack::MemBuffer;
+use faer::linalg::matmul::triangular::BlockStructure;
 use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, Col, Mat, MatMut, MatRef, Par};
 use lingauss::{DynamicsBuilder, LinGaussDynamics, TrajectorySamples};
@@ -33,7 +33,6 @@ use lingauss::{DynamicsBuilder, LinGaussDynamics, TrajectorySamples};
 use crate::error::{DynFitError, Result};
 use crate::niw::NiwPrior;
 use crate::params::{FitParams, RegressionForm, Regularization, X0Prior};
-use dense::clear_upper_simd_state;
 use dense::gemm::{self, Part};
 use lingauss::linalg::mirror_lower;
 
@@ -159,7 +158,7 @@ impl StepWorkspace {
             }
         }
         // Ŝ = YcᵀYc / N, lower triangle, then mirrored.
-        triangular::matmul(
+        triangular_matmul(
             self.Sigma.as_mut(),
             BlockStructure::TriangularLower,
             Accum::Replace,
@@ -170,7 +169,6 @@ impl StepWorkspace {
             1.0 / nf,
             Par::Seq,
         );
-        clear_upper_simd_state();
         mirror_lower(self.Sigma.as_mut());
         // 2. NIW posterior.
         if let Some(p) = prior {
@@ -216,9 +214,8 @@ impl StepWorkspace {
         )?;
         self.V.copy_from(self.Sigma.submatrix(0, dxu, dxu, dx));
         solve_lower_triangular_in_place(self.Lyy.as_ref(), self.V.as_mut(), Par::Seq);
-        clear_upper_simd_state();
         S.copy_from(self.Sigma.submatrix(dxu, dxu, dx, dx));
-        triangular::matmul(
+        triangular_matmul(
             S.rb_mut(),
             BlockStructure::TriangularLower,
             Accum::Add,
@@ -229,7 +226,6 @@ impl StepWorkspace {
             -1.0,
             Par::Seq,
         );
-        clear_upper_simd_state();
         let scale = (dxu..d).fold(0.0_f64, |m, i| m.max(self.Sigma[(i, i)]));
         check_psd_scaled(
             || format!("dyn_covar at t = {t}"),
@@ -240,7 +236,6 @@ impl StepWorkspace {
         )?;
         self.Z.copy_from(&self.V);
         solve_upper_triangular_in_place(self.Lyy.transpose(), self.Z.as_mut(), Par::Seq);
-        clear_upper_simd_state();
         Fm.copy_from(self.Z.transpose());
         self.offset(Fm.rb(), fv);
         Ok(())

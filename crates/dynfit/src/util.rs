@@ -1,14 +1,11 @@
 //! Small numerical helpers: checks mapped to [`DynFitError`], the in-place Cholesky used by every
 //! kernel, log-sum-exp, and triangle mirroring.
 
+use dense::faer_kernels::cholesky_in_place;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{
-    cholesky_in_place, cholesky_in_place_scratch, LltError, LltRegularization,
-};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place_scratch, LltError, LltRegularization};
 use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef, Par};
-
-use dense::clear_upper_simd_state;
 
 use crate::error::{DynFitError, Result};
 
@@ -48,14 +45,7 @@ pub(crate) fn chol_in_place(
         }
     }
     let stack = MemStack::new(buf);
-    let res = cholesky_in_place(
-        a.rb_mut(),
-        LltRegularization::default(),
-        Par::Seq,
-        stack,
-        Default::default(),
-    );
-    clear_upper_simd_state();
+    let res = cholesky_in_place(a.rb_mut(), LltRegularization::default(), Par::Seq, stack);
     match res {
         Ok(_) => {}
         Err(LltError::NonPositivePivot { index }) => {

@@ -35,8 +35,8 @@
 //! react by raising η there ([`PdRetryParams`]).
 
 use dense::gemm::{self, Part};
+use dense::matmul;
 use dense::small::{chol_lower_packed, inverse_from_chol_lower_packed, solve_chol_lower_rows};
-use dense::{clear_upper_simd_state, matmul};
 use faer::{unzip, zip, Accum, Col, Mat, MatMut, MatRef};
 use lingauss::{
     ForwardWorkspace, KlWorkspace, LinGaussDynamics, LinGaussPolicy, QuadraticCost,
@@ -526,7 +526,6 @@ impl<'a> KlLqrSolver<'a> {
                 v[dx + i] = -pkv[i];
             }
         }
-        clear_upper_simd_state();
         terms.pkl_ready = true;
     }
 

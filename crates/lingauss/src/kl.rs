@@ -30,10 +30,8 @@
 //! `T` steps of `dX+dU`. The `_in_place` forms write `per_t[T]` with a reusable
 //! [`KlWorkspace`] and do not allocate.
 
+use dense::faer_kernels::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
 use dense::matmul;
-use faer::linalg::triangular_solve::{
-    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
-};
 use faer::prelude::ReborrowMut;
 use faer::{Accum, Col, ColRef, Mat, MatMut, MatRef, Par};
 
@@ -65,7 +63,6 @@ pub fn precision_from_chol_into(chol: MatRef<'_, f64>, mut out: MatMut<'_, f64>)
     }
     solve_lower_triangular_in_place(chol.transpose(), out.rb_mut(), Par::Seq);
     solve_upper_triangular_in_place(chol, out.rb_mut(), Par::Seq);
-    dense::clear_upper_simd_state();
 }
 
 /// Scratch space of the KL formulas for one `(dX, dU)`.
