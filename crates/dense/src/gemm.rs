@@ -76,21 +76,8 @@ pub fn matmul_symmetric_rhs(
     alpha: f64,
     part: Part,
 ) {
-    assert!(
-        rhs_lower.nrows() == rhs_lower.ncols(),
-        "gemm::matmul_symmetric_rhs: rhs {}×{} is not square",
-        rhs_lower.nrows(),
-        rhs_lower.ncols()
-    );
-    product(
-        dst,
-        Onto::Accum(accum),
-        lhs,
-        rhs_lower,
-        alpha,
-        part,
-        Rhs::SymmetricLower,
-    );
+    let shape = Rhs::SymmetricLower;
+    square_rhs_product(dst, accum, lhs, rhs_lower, alpha, part, shape);
 }
 
 /// [`matmul`] with an upper-triangular `rhs`: its entries below the diagonal are never read and
@@ -108,21 +95,27 @@ pub fn matmul_upper_rhs(
     alpha: f64,
     part: Part,
 ) {
+    let shape = Rhs::UpperTriangular;
+    square_rhs_product(dst, accum, lhs, rhs_upper, alpha, part, shape);
+}
+
+/// The product of [`matmul_symmetric_rhs`] and [`matmul_upper_rhs`]: `rhs` must be square.
+fn square_rhs_product(
+    dst: MatMut<'_, f64>,
+    accum: Accum,
+    lhs: MatRef<'_, f64>,
+    rhs: MatRef<'_, f64>,
+    alpha: f64,
+    part: Part,
+    shape: Rhs,
+) {
     assert!(
-        rhs_upper.nrows() == rhs_upper.ncols(),
-        "gemm::matmul_upper_rhs: rhs {}×{} is not square",
-        rhs_upper.nrows(),
-        rhs_upper.ncols()
+        rhs.nrows() == rhs.ncols(),
+        "gemm: a {shape:?} rhs must be square, got {}×{}",
+        rhs.nrows(),
+        rhs.ncols()
     );
-    product(
-        dst,
-        Onto::Accum(accum),
-        lhs,
-        rhs_upper,
-        alpha,
-        part,
-        Rhs::UpperTriangular,
-    );
+    product(dst, Onto::Accum(accum), lhs, rhs, alpha, part, shape);
 }
 
 /// `dst ← β·S + α·lhs·rhs` on the lower triangle of the square `dst` (the entries above its
@@ -156,7 +149,7 @@ pub fn matmul_lower_onto_packed(
 }
 
 /// Which entries of `rhs` a product reads.
-#[derive(Clone, Copy, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Rhs {
     /// Every entry.
     General,
