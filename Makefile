@@ -10,8 +10,8 @@ FUZZ_SECONDS ?= 30
 
 help:
 	@echo "make demo   - run the main job on built-in defaults"
-	@echo "make test   - formatting, clippy and the whole test suite, numeric crates again without AVX-512 and without SIMD (what CI runs)"
-	@echo "make lint   - formatting and clippy only"
+	@echo "make test   - formatting, clippy, rustdoc without warnings and the whole test suite, numeric crates again without AVX-512 and without SIMD (what CI runs)"
+	@echo "make lint   - formatting, clippy and rustdoc only"
 	@echo "make bench  - criterion benchmarks (benches/)"
 	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
 	@echo "make valgrind - leak check: 1,000 ODE worlds created, stepped and dropped under valgrind"
@@ -38,6 +38,8 @@ demo: deps toolchain
 lint: toolchain
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
+	# The API documentation builds without a warning (broken or ambiguous links included).
+	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 
 # Crates whose results go through the dense kernels: tested again with the AVX-512 paths off
 # (PILQR_SIMD=portable), so that an AVX-512 machine tests both, and with no explicit SIMD

@@ -1,5 +1,5 @@
 //! The run configuration: one typed, serialisable value resolved from the defaults of the task
-//! and algorithm (TASKS.md §0.5, §1.4, §2.4–2.6), an optional TOML file and the command-line
+//! and algorithm (docs/tasks.md §0.5, §1.4, §2.4–2.6), an optional TOML file and the command-line
 //! flags, before any work starts. Unknown keys are errors.
 
 use anyhow::{bail, Context, Result};
@@ -18,9 +18,9 @@ use tasks::Task;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum TaskName {
-    /// Gymnasium's 2-DoF reacher (TASKS.md §1).
+    /// Gymnasium's 2-DoF reacher (docs/tasks.md §1).
     Reacher,
-    /// The gripper pusher (TASKS.md §2).
+    /// The gripper pusher (docs/tasks.md §2).
     Pusher,
 }
 
@@ -78,7 +78,7 @@ impl Linspace {
     }
 }
 
-/// Reacher settings (TASKS.md §1.4).
+/// Reacher settings (docs/tasks.md §1.4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReacherOptions {
@@ -137,7 +137,7 @@ impl ReacherOptions {
     }
 }
 
-/// Pusher settings (TASKS.md §2.4–2.5).
+/// Pusher settings (docs/tasks.md §2.4–2.5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PusherOptions {
@@ -209,7 +209,7 @@ impl PusherOptions {
     }
 }
 
-/// How the model-based algorithms fit the dynamics (TASKS.md §0.5).
+/// How the model-based algorithms fit the dynamics (docs/tasks.md §0.5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DynamicsOptions {
@@ -246,7 +246,7 @@ impl Default for DynamicsOptions {
     }
 }
 
-/// Per-step KL bounds and their multipliers (TASKS.md §0.5).
+/// Per-step KL bounds and their multipliers (docs/tasks.md §0.5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StepBounds {
@@ -347,7 +347,7 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
-    /// The defaults for `task` and `algo`: the reference hyper-parameters (TASKS.md).
+    /// The defaults for `task` and `algo`: the reference hyper-parameters (docs/tasks.md).
     pub fn defaults(task: TaskName, algo: AlgoName) -> Self {
         let pi2 = task_pi2();
         Self {
@@ -599,7 +599,7 @@ fn parse_enum<E: clap::ValueEnum>(s: &str, key: &str) -> Result<E> {
 
 const HEADER: &str = "\
 # pilqr run configuration. Every key is shown with its default; delete what you do not change.
-# Defaults are the reference hyper-parameters (TASKS.md §0.5 and the task's section).
+# Defaults are the reference hyper-parameters (docs/tasks.md §0.5 and the task's section).
 ";
 
 /// Comments of the documented keys (dotted paths).

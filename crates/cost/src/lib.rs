@@ -3,9 +3,9 @@
 //! Costs `Σ_t ℓ_t(x_t, u_t)` with analytic first and second derivatives per time step, as
 //! the trajectory optimisers of pilqr (LQR-FLM, PI², PILQR) consume them through
 //! [`lingauss::CostDerivatives`]. This restates the reference's `algorithm/cost/`
-//! (REFERENCE.md §1) and the PILQR paper's appendix 8.3 (Chebotar et al., ICML 2017).
+//! (docs/reference.md §1) and the PILQR paper's appendix 8.3 (Chebotar et al., ICML 2017).
 //!
-//! ## Loss shapes ([`loss`], REFERENCE.md §1, paper Eq. 8)
+//! ## Loss shapes ([`loss`], docs/reference.md §1, paper Eq. 8)
 //! On a residual `d ∈ ℝ^Dd` with weights `wp ∈ ℝ^Dd` (≥ 0), `q = alpha + Σ_i (wp_i d_i)²`:
 //!
 //! * sqrt ([`LossShape::L1L2`], the reference's `evall1l2term`):
@@ -13,14 +13,14 @@
 //! * log ([`LossShape::LogL2`], `evallogl2term`): `ℓ = ½ l2 Σ_i wp_i d_i² + ½ l1 log q`.
 //!
 //! `wp` appears linearly in the l2 part and squared in the l1 part: that is the reference's
-//! definition and is reproduced (REFERENCE.md §13 row 3). Paper Eq. 8,
+//! definition and is reproduced (docs/reference.md §13 row 3). Paper Eq. 8,
 //! `ℓ(z) = ½ α ‖z‖² + β √(γ + ‖z‖²)`, is the sqrt shape with `wp = 1` and
 //! `l2 ↔ α`, `l1 ↔ β`, `alpha ↔ γ`.
 //!
 //! With `s = wp ⊙ wp ⊙ d`: `∂ℓ/∂d = l2 wp ⊙ d + l1 g s` and
 //! `∂²ℓ/∂d² = diag(l2 wp + l1 g wp²) − l1 c s sᵀ`, where `g = q^{-1/2}`, `c = q^{-3/2}` (sqrt)
 //! and `g = 1/q`, `c = 2/q²` (log). The reference's log Hessian has `c = 1/q²`
-//! (REFERENCE.md §13 row 4); [`LogHessian::Exact`] is the default and
+//! (docs/reference.md §13 row 4); [`LogHessian::Exact`] is the default and
 //! [`LogHessian::Reference`] reproduces the reference. Through a residual `d(x)` with
 //! Jacobian `Jd` (`Dd × Dx`) and second derivatives `Jdd` (`Dd × Dx × Dx`):
 //! `lx = Jdᵀ ∂ℓ/∂d`, `lxx = Jdᵀ (∂²ℓ/∂d²) Jd + ½ Σ_i (∂ℓ/∂d_i)(Jdd_i + Jdd_iᵀ)`.

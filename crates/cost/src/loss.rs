@@ -1,5 +1,5 @@
 //! Loss shapes on a weighted residual and their chain rule through residual Jacobians
-//! (the reference's `evall1l2term` / `evallogl2term`, REFERENCE.md §1, paper Eq. 8).
+//! (the reference's `evall1l2term` / `evallogl2term`, docs/reference.md §1, paper Eq. 8).
 //!
 //! For one time step with residual `d ∈ ℝ^Dd`, per-dimension weights `wp ∈ ℝ^Dd` (≥ 0) and
 //! `q = alpha + Σ_i (wp_i d_i)²`:
@@ -7,14 +7,14 @@
 //! * sqrt shape ([`LossShape::L1L2`]): `ℓ = ½ l2 Σ_i wp_i d_i² + l1 √q`;
 //! * log shape ([`LossShape::LogL2`]): `ℓ = ½ l2 Σ_i wp_i d_i² + ½ l1 log q`.
 //!
-//! `wp` enters the l2 part linearly and the l1 part squared (REFERENCE.md §13 row 3: that is
+//! `wp` enters the l2 part linearly and the l1 part squared (docs/reference.md §13 row 3: that is
 //! the definition). With `s_i = wp_i² d_i` the residual-space derivatives are
 //!
 //! * `∂ℓ/∂d_i = l2 wp_i d_i + l1 g s_i`,
 //! * `∂²ℓ/∂d_i∂d_j = δ_ij (l2 wp_i + l1 g wp_i²) − l1 c s_i s_j`,
 //!
 //! with `g = q^{-1/2}`, `c = q^{-3/2}` (sqrt) and `g = 1/q`, `c = 2/q²` (log). The reference's
-//! log Hessian uses `c = 1/q²` (the factor 2 is missing, REFERENCE.md §13 row 4); select it
+//! log Hessian uses `c = 1/q²` (the factor 2 is missing, docs/reference.md §13 row 4); select it
 //! with [`LogHessian::Reference`]. The state-space derivatives for `d = d(x)` with Jacobian
 //! `Jd = ∂d/∂x` (`Dd × Dx`) and second derivatives `Jdd_i = ∂²d_i/∂x²` (`Dx × Dx` each) are
 //!
@@ -54,7 +54,7 @@ pub enum LogHessian {
     #[default]
     Exact,
     /// The reference's Hessian, whose outer-product term lacks a factor 2
-    /// (REFERENCE.md §13 row 4; `golden/costs.json` stores it).
+    /// (docs/reference.md §13 row 4; `golden/costs.json` stores it).
     Reference,
 }
 

@@ -1,4 +1,4 @@
-//! Time-varying weight multipliers (the reference's `get_ramp_multiplier`, REFERENCE.md §1).
+//! Time-varying weight multipliers (the reference's `get_ramp_multiplier`, docs/reference.md §1).
 //!
 //! For a horizon `T` and `t = 0, …, T−1` the base multiplier `r_t` is
 //!
@@ -11,7 +11,7 @@
 //!
 //! and the last entry is then multiplied by `wp_final_multiplier`. Computed in f64; the
 //! reference computes the linear and quadratic ramps in float32, which differs by ≤ 2e-7
-//! relative (REFERENCE.md §13 row 5).
+//! relative (docs/reference.md §13 row 5).
 
 use serde::{Deserialize, Serialize};
 

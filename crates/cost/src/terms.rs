@@ -1,6 +1,6 @@
 //! Cost terms evaluated along one trajectory (`X`: `T × dX`, `U`: `T × dU`), producing
 //! per-step derivatives `l[T]`, `lx[T][dX]`, `lu[T][dU]`, `lxx[T][dX×dX]`, `luu[T][dU×dU]`,
-//! `lux[T][dU×dX]` (REFERENCE.md §1, the reference's `algorithm/cost/`).
+//! `lux[T][dU×dX]` (docs/reference.md §1, the reference's `algorithm/cost/`).
 //!
 //! Every term is at the same time its configuration (serde, unknown fields rejected) and a
 //! [`CostFunction`]. [`CostConfig`] is the tagged union (`"type" = "action" | "state" |
@@ -976,7 +976,7 @@ impl From<CostBinaryRegion> for CostConfig {
 // The golden synthetic cost
 // ---------------------------------------------------------------------------------------------
 
-/// The `cost_params` object of the golden files (`golden/README.md`, "Synthetic problem"):
+/// The `cost_params` object of the golden files (`crates/golden/README.md`, "Synthetic problem"):
 /// `tgt[dX]`, `wdiag[dX]`, `wu[dU]`, `S[T][dU][dX]`, `l1`, `l2`, `alpha`, `ramp`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -52,7 +52,7 @@ pub enum DynFitError {
     /// below [`crate::SINGULAR_RATIO`] times the diagonal entry `A_jj` it came from.
     ///
     /// Plain regression hits this with `N ≤ dX + dU` samples under the reference's rank-one
-    /// regulariser (REFERENCE.md §2.1, §13 row 6): use the GMM prior or
+    /// regulariser (docs/reference.md §2.1, §13 row 6): use the GMM prior or
     /// [`crate::Regularization::Diagonal`].
     #[error(
         "{what}: numerically singular (pivot {pivot}: L_jj²/A_jj = {ratio:e}); with N ≤ dX+dU \

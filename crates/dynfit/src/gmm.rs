@@ -1,4 +1,4 @@
-//! Gaussian mixture model over `D`-vectors fitted by EM (REFERENCE.md §2.2 "EM" and "Inference";
+//! Gaussian mixture model over `D`-vectors fitted by EM (docs/reference.md §2.2 "EM" and "Inference";
 //! `utility/gmm.py`), with the reference's initialisation, warm start, frozen `N_gmm`, reboot of
 //! tiny clusters, and a switchable stop rule (§13 rows 7 and 9).
 //!
@@ -286,7 +286,7 @@ impl Gmm {
     }
 
     /// Initialises a `K`-cluster GMM on `data` (`Npts × D`) from a cluster assignment
-    /// (REFERENCE.md §2.2 "Initialisation"): `μ_k` = mean of its points,
+    /// (docs/reference.md §2.2 "Initialisation"): `μ_k` = mean of its points,
     /// `Σ_k = (1/K) Σ (y−μ_k)(y−μ_k)ᵀ + 2e-6 I` (note `1/K`, not `1/n_k`), `π_k = 1/K`,
     /// `N_gmm = Npts`.
     pub fn initialize(data: MatRef<'_, f64>, k: usize, init: &ClusterInit) -> Result<Self> {
@@ -731,7 +731,7 @@ impl Gmm {
         });
     }
 
-    /// The prior moments for a set of query points (`N × D`), REFERENCE.md §2.2 "Inference":
+    /// The prior moments for a set of query points (`N × D`), docs/reference.md §2.2 "Inference":
     /// cluster weights `w_k` = responsibilities averaged over the points (in probability space),
     /// `μ0 = Σ w_k μ_k`, `Φ = Σ w_k (Σ_k + (μ_k−μ0)(μ_k−μ0)ᵀ)`, `m = 1`,
     /// `n0 = (N_gmm − 2 − D)/N_gmm`. No strength scaling (see

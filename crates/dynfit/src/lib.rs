@@ -1,6 +1,6 @@
 //! # dynfit — fitting time-varying linear-Gaussian dynamics `p(x_{t+1} | x_t, u_t)`
 //!
-//! Implements REFERENCE.md §2 (the cbfinn/gps `DynamicsLR`, `DynamicsLRPrior`,
+//! Implements docs/reference.md §2 (the cbfinn/gps `DynamicsLR`, `DynamicsLRPrior`,
 //! `DynamicsPriorGMM`, `utility/gmm.GMM`, `gauss_fit_joint_prior`, and the initial-state part of
 //! `Algorithm._update_dynamics`), with the switches of §13 rows 6–10. The PILQR paper
 //! (Chebotar et al. 2017, §4.1) fits "time-varying linear-Gaussian dynamics … with a GMM prior"

@@ -1,4 +1,4 @@
-//! The normal-inverse-Wishart prior handed to the per-step posterior (REFERENCE.md §2.2
+//! The normal-inverse-Wishart prior handed to the per-step posterior (docs/reference.md §2.2
 //! "Posterior"; `algorithm_utils.gauss_fit_joint_prior`).
 
 use faer::{Col, Mat};

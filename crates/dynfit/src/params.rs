@@ -1,13 +1,13 @@
 //! Hyperparameters of every routine, with the reference's defaults (`algorithm/dynamics/config.py`,
 //! `algorithm/config.py`, the experiments' `regularization = 1e-6`) and the switches of
-//! REFERENCE.md §13 rows 6–10.
+//! docs/reference.md §13 rows 6–10.
 
 use lingauss::Fidelity;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DynFitError, Result};
 
-/// How `regularization` enters the joint covariance before conditioning (REFERENCE.md §2.1 step 3,
+/// How `regularization` enters the joint covariance before conditioning (docs/reference.md §2.1 step 3,
 /// §13 row 6).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Regularization {
@@ -34,7 +34,7 @@ pub enum RegressionForm {
     Covariance,
 }
 
-/// How the initial-state prior enters `x0sigma` (REFERENCE.md §2.2 "Initial state", §13 row 10).
+/// How the initial-state prior enters `x0sigma` (docs/reference.md §2.2 "Initial state", §13 row 10).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum X0Prior {
     /// The reference: `x0sigma = diag(max(var, initial_state_var)) + Φ0 + (N m0/(N+m0)) d dᵀ/(N+n0)`
@@ -95,7 +95,7 @@ impl FitParams {
     }
 }
 
-/// When EM stops (REFERENCE.md §2.2 "EM", §13 row 9). Every rule is checked after the E-step, so
+/// When EM stops (docs/reference.md §2.2 "EM", §13 row 9). Every rule is checked after the E-step, so
 /// the final parameters come from the last M-step; the first iteration always runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum EmStop {
@@ -156,7 +156,7 @@ impl EmParams {
     }
 }
 
-/// How many trajectories the prior's data window keeps (REFERENCE.md §2.2 "Prior data window",
+/// How many trajectories the prior's data window keeps (docs/reference.md §2.2 "Prior data window",
 /// §13 row 8).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Window {

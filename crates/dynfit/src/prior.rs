@@ -1,4 +1,4 @@
-//! The GMM dynamics prior over `[x_t; u_t; x_{t+1}]` (REFERENCE.md §2.2; `DynamicsPriorGMM`,
+//! The GMM dynamics prior over `[x_t; u_t; x_{t+1}]` (docs/reference.md §2.2; `DynamicsPriorGMM`,
 //! `DynamicsLRPrior`), carried across iterations (serde-serialisable state).
 
 use faer::{Col, Mat, MatRef};

@@ -1,4 +1,4 @@
-//! Per-step linear-Gaussian fits: plain regression (REFERENCE.md §2.1, `DynamicsLR.fit`) and the
+//! Per-step linear-Gaussian fits: plain regression (docs/reference.md §2.1, `DynamicsLR.fit`) and the
 //! NIW posterior (§2.2 "Posterior", `gauss_fit_joint_prior`), plus the initial-state estimate
 //! (§2.2 "Initial state", `Algorithm._update_dynamics`).
 //!
@@ -457,7 +457,7 @@ pub(crate) fn finish(
     Ok(out.finish_psd_unchecked(x0mu, x0sigma)?)
 }
 
-/// Plain per-step regression (REFERENCE.md §2.1) plus the initial state without prior.
+/// Plain per-step regression (docs/reference.md §2.1) plus the initial state without prior.
 ///
 /// Input: `N ≥ 2` samples of `T` steps (`X[N][T×dX]`, `U[N][T×dU]`). Output: `Fm[T][dX×(dX+dU)]`,
 /// `fv[T][dX]`, `dyn_covar[T][dX×dX]` with the slice `t = T−1` left at zero, `x0mu[dX]`,
@@ -478,7 +478,7 @@ pub fn fit_lr(samples: &TrajectorySamples, params: &FitParams) -> Result<LinGaus
     finish(out, dx, du, initial_state(samples, None, params)?)
 }
 
-/// The NIW posterior fit given one prior per step (REFERENCE.md §2.2 "Posterior"), usable on its
+/// The NIW posterior fit given one prior per step (docs/reference.md §2.2 "Posterior"), usable on its
 /// own (e.g. with the golden files' `prior_eval_per_t`).
 ///
 /// `priors[t]` (`t < T−1`) has dimension `D = 2dX+dU` over `[x_t; u_t; x_{t+1}]`; `x0_prior`, if
@@ -514,7 +514,7 @@ pub fn fit_posterior(
     finish(out, dx, du, initial_state(samples, x0_prior, params)?)
 }
 
-/// Initial-state distribution (REFERENCE.md §2.2 "Initial state"): `x0mu = mean_n X[n,0]`,
+/// Initial-state distribution (docs/reference.md §2.2 "Initial state"): `x0mu = mean_n X[n,0]`,
 /// `x0sigma = diag(max(var_n X[n,0], initial_state_var))` (ddof 0), then with a prior
 /// `(μ0, Φ0, m0, n0)` of dimension `dX` and `d = x0mu − μ0`, `c = N m0/(N+m0)`:
 ///

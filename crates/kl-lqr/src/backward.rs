@@ -1,4 +1,4 @@
-//! The backward pass of KL-constrained LQR (paper appendix 8.1; REFERENCE.md §4–5) and the
+//! The backward pass of KL-constrained LQR (paper appendix 8.1; docs/reference.md §4–5) and the
 //! solver state that owns every buffer it needs.
 //!
 //! For `t = T−1 … 0`, with `V_T = 0`, `v_T = 0`:
@@ -69,7 +69,7 @@ pub enum Dual<'a> {
     },
 }
 
-/// How a Cholesky failure of `M_t` raises `η` (REFERENCE.md §4–5, §13 row 13).
+/// How a Cholesky failure of `M_t` raises `η` (docs/reference.md §4–5, §13 row 13).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PdRetry {
     /// `η ← η_base + δ`, `η_base` the value the pass was called with and `δ` doubling from
@@ -81,7 +81,7 @@ pub enum PdRetry {
     ReferenceAccumulate,
 }
 
-/// What the per-step pass does on a Cholesky failure at `t = 0` (REFERENCE.md §13 row 14).
+/// What the per-step pass does on a Cholesky failure at `t = 0` (docs/reference.md §13 row 14).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PdT0 {
     /// Retry like any other step (the fix).

@@ -10,7 +10,7 @@ pub enum KlLqrError {
     Input(#[from] LinGaussError),
     /// No dual variable within the bounds makes the action block of the Q-function positive
     /// definite at step `t`: the retry schedule `η ← η_base + δ`, `δ` doubling, reached
-    /// `eta_limit`. The cost expansion or the dynamics are badly conditioned (REFERENCE.md §4–5).
+    /// `eta_limit`. The cost expansion or the dynamics are badly conditioned (docs/reference.md §4–5).
     #[error(
         "no positive-definite solution at time step {t}: the action block of the Q-function still \
          has smallest eigenvalue {min_eigenvalue:e} at eta = {eta:e} (limit {eta_limit:e}); check that the \
@@ -46,7 +46,7 @@ pub enum KlLqrError {
         t: usize,
     },
     /// The reference's per-step treatment of a Cholesky failure at `t = 0` (it is taken as
-    /// success and leaves the step-0 policy undefined, REFERENCE.md §13 row 14), requested with
+    /// success and leaves the step-0 policy undefined, docs/reference.md §13 row 14), requested with
     /// [`PdT0::Reference`](crate::PdT0::Reference): reported instead of returning NaNs.
     #[error("reference mode: Cholesky failure at t = 0 treated as success (the reference leaves NaN policy terms at t = 0)")]
     ReferenceT0Failure,

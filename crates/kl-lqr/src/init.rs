@@ -1,4 +1,4 @@
-//! Initial TVLG controllers (REFERENCE.md §9, `policy/lin_gauss_init.py`,
+//! Initial TVLG controllers (docs/reference.md §9, `policy/lin_gauss_init.py`,
 //! `dynamics_utils.guess_dynamics`; §13 row 18).
 //!
 //! Both take the initial state `x0[dX]`, `dU`, `T` and the actuated state entries: one position

@@ -46,7 +46,7 @@
 //! fails with [`KlLqrError::NoPositiveDefiniteSolution`] naming the step and the smallest
 //! eigenvalue; overflow gives [`KlLqrError::NonFinite`]. No NaN policy is ever returned.
 //!
-//! ## Reference quirks (REFERENCE.md §13)
+//! ## Reference quirks (docs/reference.md §13)
 //! | row | reference | here |
 //! |---|---|---|
 //! | 11 | trajectory-level bracket, 10 % tolerance, returned η one step ahead on exhaustion | reproduced; `eta_of_returned_policy` exposed |

@@ -1,4 +1,4 @@
-//! The per-time-step constraint (the PILQR paper's Eq. 1 and appendix 8.1; REFERENCE.md §5):
+//! The per-time-step constraint (the PILQR paper's Eq. 1 and appendix 8.1; docs/reference.md §5):
 //!
 //! ```text
 //! min_p E_p[Σ_t c(x_t, u_t)]   s.t.   E_{x_t ~ p}[KL(p(u_t|x_t) ‖ p̄(u_t|x_t))] ≤ ε_t   ∀t,

@@ -141,7 +141,7 @@ impl KlLqrSolver<'_> {
     /// The KL the search constrains, per step into `self.ws.kl_per_t`; returns the total: under
     /// the new policy's state marginal (after a forward pass) or, with `use_prev_distr`, under
     /// p̄'s. Both use the closed form of `traj_distr_kl_alt`, which under the new marginal is the
-    /// reference's `traj_distr_kl` (the same expectation, REFERENCE.md §3) at a fraction of the
+    /// reference's `traj_distr_kl` (the same expectation, docs/reference.md §3) at a fraction of the
     /// cost: it never forms the `(dX+dU)²` quadratic forms.
     pub(crate) fn constrained_kl(&mut self, use_prev_distr: bool) -> Result<f64> {
         let prev = self.problem.prev;

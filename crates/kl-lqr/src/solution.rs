@@ -12,7 +12,7 @@ pub struct KlLqrSolution<E> {
     pub policy: LinGaussPolicy,
     /// The dual variable to warm-start the next iteration with. In reference mode this is the
     /// reference's return value: after an exhausted search it is the *next* trial value, one
-    /// update ahead of [`policy`](Self::policy) (REFERENCE.md §4–5, §13 rows 11–12).
+    /// update ahead of [`policy`](Self::policy) (docs/reference.md §4–5, §13 rows 11–12).
     pub eta: E,
     /// The dual variable `policy` was built with (after any positive-definiteness increase).
     pub eta_of_returned_policy: E,

@@ -1,4 +1,4 @@
-//! The trajectory-level constraint (Levine & Abbeel 2014; REFERENCE.md §4):
+//! The trajectory-level constraint (Levine & Abbeel 2014; docs/reference.md §4):
 //!
 //! ```text
 //! min_p E_p[Σ_t c(x_t, u_t)]   s.t.   Σ_t E_{x_t ~ p}[KL(p(u_t|x_t) ‖ p̄(u_t|x_t))] ≤ ε,

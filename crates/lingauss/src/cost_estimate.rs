@@ -1,5 +1,5 @@
 //! Cost estimates of a TVLG policy under a quadratic cost model `c_t(y) ≈ cc_t + cv_tᵀ y +
-//! ½ yᵀ Cm_t y`, `y = [x; u]` (REFERENCE.md §3).
+//! ½ yᵀ Cm_t y`, `y = [x; u]` (docs/reference.md §3).
 //!
 //! * **Laplace estimate** ([`estimate_cost`], `TrajOptLQRPython.estimate_cost`): the expected
 //!   cost under the forward-pass marginal `y_t ~ N(μ_t, Σ_t)`,
@@ -10,7 +10,7 @@
 //!   `u_t = K_t x_t + k_t + cholᵀ ε_it`, `x_{t+1} = Fm_t y_t + fv_t`,
 //!   `ĉ_it = cc_t + ½ y_tᵀ Cm_t y_t + y_tᵀ cv_t` (no trace term). The replay starts at `x0mu`
 //!   ([`CHatStart::X0Mu`], the reference, default) or at the sample's own `x_0`
-//!   ([`CHatStart::SampleX0`], REFERENCE.md §13 row 22). Outputs `mu_all[N][T×(dX+dU)]` and
+//!   ([`CHatStart::SampleX0`], docs/reference.md §13 row 22). Outputs `mu_all[N][T×(dX+dU)]` and
 //!   `predicted_cost[N×T]`.
 //!
 //! Both preallocate once per call; nothing allocates per time step.
@@ -86,7 +86,7 @@ pub fn estimate_cost_of(
     estimate_cost(&m, cost)
 }
 
-/// Where the noise replay of [`approximated_cost`] starts (REFERENCE.md §13 row 22).
+/// Where the noise replay of [`approximated_cost`] starts (docs/reference.md §13 row 22).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CHatStart {

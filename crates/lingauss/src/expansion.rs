@@ -1,5 +1,5 @@
 //! The quadratic cost model from per-sample cost derivatives, re-expanded around the origin
-//! exactly as the reference does (REFERENCE.md §1, `Algorithm._eval_cost`; §13 row 2).
+//! exactly as the reference does (docs/reference.md §1, `Algorithm._eval_cost`; §13 row 2).
 //!
 //! For each sample `n` and step `t`, with the sample point `ŷ = [x_t; u_t]` and the derivatives
 //! `l, lx, lu, lxx, luu, lux` taken there:

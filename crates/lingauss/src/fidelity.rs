@@ -1,4 +1,4 @@
-//! Which side of the compatibility switches to take (REFERENCE.md §13): the workspace reproduces
+//! Which side of the compatibility switches to take (docs/reference.md §13): the workspace reproduces
 //! the reference implementation's design choices, fixes its bugs by default, and gives every fix
 //! a switch that restores the reference. [`Fidelity`] turns all of them at once: each parameter
 //! type with such switches has a `with_fidelity` method (`cost::LogHessian::for_fidelity`,

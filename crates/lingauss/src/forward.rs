@@ -1,5 +1,5 @@
 //! Forward pass: the state–action marginals of a TVLG policy under linear-Gaussian dynamics
-//! (REFERENCE.md §3, `TrajOptLQRPython.forward`).
+//! (docs/reference.md §3, `TrajOptLQRPython.forward`).
 //!
 //! With `y_t = [x_t; u_t]` (`dX+dU`), starting from `μ_x,0 = x0mu`, `Σ_x,0 = x0sigma`, for
 //! `t = 0 … T−1`:

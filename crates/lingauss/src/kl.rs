@@ -1,4 +1,4 @@
-//! KL divergence between two TVLG policies, per time step, in nats (REFERENCE.md §3,
+//! KL divergence between two TVLG policies, per time step, in nats (docs/reference.md §3,
 //! `traj_opt_utils.traj_distr_kl` / `traj_distr_kl_alt`; paper Eq. 1 / §3.1).
 //!
 //! Both give, per step `t`, `KL_t = E_{x_t ~ ρ}[ KL(p_new(u|x_t) ‖ p_prev(u|x_t)) ]`, clamped at 0;

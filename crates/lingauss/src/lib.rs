@@ -18,11 +18,11 @@
 //!
 //! | module | implements | inputs → outputs |
 //! |---|---|---|
-//! | [`replay`] | paper Eq. 7 with stored noise: `u_t = K_t x_t + k_t + cholᵀ ε_t` at the samples' own states, and the feedforward replay `k_t + cholᵀ ε_t` (REFERENCE.md §0, §6) | samples, policy → `N × [T×dU]` |
-//! | [`forward`](mod@forward) | forward pass `μ_t`, `Σ_t` of the state–action marginal (REFERENCE.md §3) | policy, dynamics → [`TrajDistribution`] `mu[T][dX+dU]`, `sigma[T][(dX+dU)²]` |
-//! | [`kl`] | `traj_distr_kl` (quadratic forms M, v, c under the new marginal) and `traj_distr_kl_alt` (closed form under any state marginal), nats, clamped at 0 per step (REFERENCE.md §3) | marginal, new, prev → [`KlDivergence`] `per_t[T]`, total |
-//! | [`cost_estimate`] | Laplace cost `cc + ½tr(ΣCm) + ½μᵀCmμ + μᵀcv`; the PILQR model ĉ by noise replay through the mean dynamics from `x0mu` (or each sample's `x0`, [`CHatStart`]) (REFERENCE.md §3, §13 row 22) | marginal, cost → `[T]`; samples, policy, dynamics, cost → `mu_all[N][T×(dX+dU)]`, `ĉ[N×T]` |
-//! | [`expansion`] | the cost model `cc, cv, Cm` re-expanded about the origin from per-sample derivatives, averaged over samples, and `cs` (REFERENCE.md §1) | samples, `N` [`CostDerivatives`] → [`QuadraticCost`], `cs[N×T]` |
+//! | [`replay`] | paper Eq. 7 with stored noise: `u_t = K_t x_t + k_t + cholᵀ ε_t` at the samples' own states, and the feedforward replay `k_t + cholᵀ ε_t` (docs/reference.md §0, §6) | samples, policy → `N × [T×dU]` |
+//! | [`forward`](mod@forward) | forward pass `μ_t`, `Σ_t` of the state–action marginal (docs/reference.md §3) | policy, dynamics → [`TrajDistribution`] `mu[T][dX+dU]`, `sigma[T][(dX+dU)²]` |
+//! | [`kl`] | `traj_distr_kl` (quadratic forms M, v, c under the new marginal) and `traj_distr_kl_alt` (closed form under any state marginal), nats, clamped at 0 per step (docs/reference.md §3) | marginal, new, prev → [`KlDivergence`] `per_t[T]`, total |
+//! | [`cost_estimate`] | Laplace cost `cc + ½tr(ΣCm) + ½μᵀCmμ + μᵀcv`; the PILQR model ĉ by noise replay through the mean dynamics from `x0mu` (or each sample's `x0`, [`CHatStart`]) (docs/reference.md §3, §13 row 22) | marginal, cost → `[T]`; samples, policy, dynamics, cost → `mu_all[N][T×(dX+dU)]`, `ĉ[N×T]` |
+//! | [`expansion`] | the cost model `cc, cv, Cm` re-expanded about the origin from per-sample derivatives, averaged over samples, and `cs` (docs/reference.md §1) | samples, `N` [`CostDerivatives`] → [`QuadraticCost`], `cs[N×T]` |
 //! | `strategies` | (feature `proptest-strategies`) proptest strategies for SPD matrices, policies, dynamics, samples and costs | sizes → strategies |
 //!
 //! The per-step products and factorisations run on the `dense` crate's kernels. The per-step

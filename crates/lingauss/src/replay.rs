@@ -1,4 +1,4 @@
-//! Re-evaluating recorded samples under a policy with their stored noise (REFERENCE.md §0, §13
+//! Re-evaluating recorded samples under a policy with their stored noise (docs/reference.md §0, §13
 //! row 1; paper Eq. 7).
 //!
 //! A sample's actions were drawn as `u_t = K_t x_t + k_t + cholᵀ ε_t` with the upper Cholesky
@@ -8,7 +8,7 @@
 //!   own states*, `u_t = K_t x_t + k_t + cholᵀ ε_t` (for the policy that drew the sample this
 //!   reproduces `U`);
 //! * [`feedforward_controls`] gives the "feedforward replay" `k_t + cholᵀ ε_t` that PI² and
-//!   PILQR treat as their samples (REFERENCE.md §6, §7, §13 row 21).
+//!   PILQR treat as their samples (docs/reference.md §6, §7, §13 row 21).
 //!
 //! Shapes: samples `X[N][T×dX]`, `ε[N][T×dU]`; outputs `N` matrices `T × dU` (row `t` = `u_t`).
 

@@ -24,7 +24,7 @@ pub(crate) struct Collider {
 }
 
 impl Collider {
-    /// The contact surface of TASKS.md §0.6-4: soft ERP `contact.erp(h)` and CFM
+    /// The contact surface of docs/tasks.md §0.6-4: soft ERP `contact.erp(h)` and CFM
     /// `params.contact_cfm`; frictionless (`mu = 0`: a single normal row) unless the scene
     /// gives a friction coefficient, which then bounds the friction force by `mu · normal
     /// force` (`dContactApprox1`; without it ODE would read `mu` as a force limit in N);

@@ -5,7 +5,7 @@
 //! [`physics::World`]. This is the only crate outside `vendor-sys` with `unsafe` code; every
 //! ODE handle has one Rust owner, and inputs are validated before ODE sees them, because ODE
 //! answers bad input with an internal assertion that aborts the process
-//! (`../shared/ENGINES.md` §1).
+//! (`docs/engines.md` §1).
 //!
 //! ## Mapping
 //!
@@ -28,7 +28,7 @@
 //!   rate implies (`|q⁺ − q − h q̇⁺| > π/2`), the joint turned by more than π in one step and
 //!   the step fails with [`physics::PhysicsError::Diverged`]. A reset keeps the reference
 //!   pose, so after it `dJointGetHingeAngle ≡ q (mod 2π)` (checked).
-//! * **Armature** exactly (ENGINES.md §3.3): per joint with armature `J_a > 0` or implicit
+//! * **Armature** exactly (docs/engines.md §3.3): per joint with armature `J_a > 0` or implicit
 //!   damping `c_i > 0` a motor row, an `AMotor` (user mode, one axis anchored to the child,
 //!   the hinge axis) for a hinge or an `LMotor` (one axis anchored to the child) for a
 //!   slide, with `FMax = ∞`. Before every `dWorldStep`, with `q̇` the joint rate at the start
@@ -49,7 +49,7 @@
 //!   user-mode AMotor whose angle is set to the unwrapped `q` before every step, with the
 //!   stops and `FMax = 0`. Slides use the slider's stops. Stops never share a row with the
 //!   armature motor (at a stop ODE would apply `±FMax·fudge = ∞` as a torque and abort).
-//! * **Contacts** (TASKS.md §0.6-4). ODE's category/collide bits test
+//! * **Contacts** (docs/tasks.md §0.6-4). ODE's category/collide bits test
 //!   `(cat₁ & col₂) ∨ (cat₂ & col₁)`, exactly MuJoCo's contype/conaffinity rule, so
 //!   category = contype and collide = conaffinity. Pairs on one body or on bodies connected
 //!   by a joint are skipped (`dAreConnectedExcluding`); a body jointed to the world still

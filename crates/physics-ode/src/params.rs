@@ -2,13 +2,13 @@
 
 use physics::{PhysicsError, Result};
 
-/// How joint damping `τ = −c q̇` enters the step (ENGINES.md §3.3): its implicit share `c_i`
+/// How joint damping `τ = −c q̇` enters the step (docs/engines.md §3.3): its implicit share `c_i`
 /// goes into the joint's armature row, the rest `(c − c_i) q̇` is an explicit torque.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum DampingScheme {
     /// `c_i = c`: the step solves `(M + A + h C)(q̇⁺ − q̇) = h (τ − C q̇ − bias)`, i.e.
     /// `q̇⁺` damped implicitly; stable for any `h c / J` and what MuJoCo's own Euler
-    /// integrator does (ENGINES.md §3.6). The default.
+    /// integrator does (docs/engines.md §3.6). The default.
     #[default]
     Implicit,
     /// `c_i = 0`: damping is the explicit torque `−c q̇` evaluated at the start of each physics
@@ -49,7 +49,7 @@ pub struct OdeParams {
     /// at rest a contact force `λ` leaves a depth of `h cfm λ / erp` (≈ 4e-7 m for 10 N at
     /// `h = 0.002` and the default ERP 0.048), and the term `cfm / h` (5e-4 at `h = 0.002`)
     /// is small against `J M⁻¹ Jᵀ` (≥ 1e-2 for bodies up to 100 kg). The softness of MuJoCo's
-    /// contact is reproduced by the ERP (`contact.erp(h)`, TASKS.md §0.6-4), not by CFM.
+    /// contact is reproduced by the ERP (`contact.erp(h)`, docs/tasks.md §0.6-4), not by CFM.
     pub contact_cfm: f64,
     /// Minimum incoming normal speed for restitution (`bounce_vel`), m/s. Default `0.01`:
     /// slower impacts are plastic, so resting contacts do not jitter. Only used when the

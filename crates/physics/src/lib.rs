@@ -1,7 +1,7 @@
 //! # physics — the engine-neutral scene model and the `Engine` / `World` traits
 //!
-//! A [`Scene`] describes a robot task as any rigid-body engine can build it (DESIGN.md,
-//! TASKS.md §0.6): a tree of [`Body`]s, each with explicit mass, centre of mass and inertia,
+//! A [`Scene`] describes a robot task as any rigid-body engine can build it (see
+//! docs/tasks.md §0.6): a tree of [`Body`]s, each with explicit mass, centre of mass and inertia,
 //! attached to its parent by at most one [`Joint`] (hinge or slide, with limits, viscous
 //! damping and **armature**), collision [`Geom`]s (box, sphere, capsule, cylinder, static
 //! plane) filtered by MuJoCo-style bitmasks, torque [`Actuator`]s (gear, control range),
@@ -17,8 +17,8 @@
 //!   (`x ↦ c + R (x − c)`) for a hinge and a translation `a q` for a slide;
 //! * point and site Jacobians `∂p/∂q`: column `j` is `a_j × (p − c_j)` for a hinge `j` among
 //!   the point's ancestors, `a_j` for a slide, zero otherwise (the FK-cost derivatives of
-//!   TASKS.md §0.2, and how a maximal-coordinate engine is reset to an exact `(q, q̇)`);
-//! * the joint-space mass matrix with armature (ENGINES.md §3.1),
+//!   docs/tasks.md §0.2, and how a maximal-coordinate engine is reset to an exact `(q, q̇)`);
+//! * the joint-space mass matrix with armature (docs/engines.md §3.1),
 //!   `M(q) + A = Σ_b m_b J_v,bᵀ J_v,b + J_ω,bᵀ R_b I_b R_bᵀ J_ω,b + diag(J_a)`,
 //!   the target every backend's dynamics must reproduce: MuJoCo's step is
 //!   `(M(q) + A)(q̇⁺ − q̇) = h (τ − c ⊙ q̇ − bias)`;

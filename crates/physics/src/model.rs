@@ -283,7 +283,7 @@ impl Model {
 
     /// The joint-space mass matrix `M(q) + diag(J_a)` (nq × nq):
     /// `Σ_b m_b J_v(com_b)ᵀ J_v(com_b) + J_ω,bᵀ R_b I_b R_bᵀ J_ω,b`, plus each joint's armature
-    /// on the diagonal (MuJoCo's definition, ENGINES.md §3.1).
+    /// on the diagonal (MuJoCo's definition, docs/engines.md §3.1).
     pub fn mass_matrix(&self, q: &[f64]) -> Result<DMatrix<f64>> {
         let mut poses = Vec::new();
         self.body_poses(q, &mut poses)?;

@@ -1,6 +1,6 @@
 //! The scene description: plain data that any engine can build.
 //!
-//! Frames follow MuJoCo's model semantics, so the reference models (TASKS.md) transcribe
+//! Frames follow MuJoCo's model semantics, so the reference models (docs/tasks.md) transcribe
 //! directly: a body's `pose` places its frame in its parent's frame **at q = 0**; its joint
 //! (at most one; none = welded to the parent) lives in the body's own frame and moves the body
 //! relative to that placement; inertial properties, geoms and sites are in the body frame.
@@ -78,7 +78,7 @@ pub struct Body {
     pub parent: Option<usize>,
     /// The body frame in the parent frame at `q = 0`.
     pub pose: Isometry3<f64>,
-    /// Mass, centre of mass and inertia tensor, given explicitly (TASKS.md §0.6-7).
+    /// Mass, centre of mass and inertia tensor, given explicitly (docs/tasks.md §0.6-7).
     pub inertial: Inertial,
     /// The joint to the parent; `None` welds the body to its parent (which must then be a
     /// body: a body welded to the world is static geometry, see [`Scene::static_geoms`]).
@@ -323,7 +323,7 @@ pub struct Site {
 
 /// The contact model shared by every colliding pair: MuJoCo-style soft contacts given as a
 /// time constant and damping ratio (`solref`), per unit effective mass a spring
-/// `k = 1 / (τ² ζ²)` and a damper `c = 2 / τ` (TASKS.md §0.6-4).
+/// `k = 1 / (τ² ζ²)` and a damper `c = 2 / τ` (docs/tasks.md §0.6-4).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContactParams {
     /// Contact time constant τ, s (MuJoCo default 0.02).

@@ -21,7 +21,7 @@
 //! Everything is computed with the minimum cost-to-go subtracted (log-sum-exp), so costs of
 //! 1e6 and temperatures of 1e-3 neither overflow nor underflow to NaN.
 //!
-//! ## Reference quirks (REFERENCE.md §13)
+//! ## Reference quirks (docs/reference.md §13)
 //! | row | reference | here |
 //! |---|---|---|
 //! | 15 | singular-covariance retry loses the increment in dual mode, can spin | increment kept, bounded, typed error; [`RetryRule::Reference`] (still bounded) |

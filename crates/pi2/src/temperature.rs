@@ -1,4 +1,4 @@
-//! The per-step temperature of PI² (paper Eq. 2–4; REFERENCE.md §6).
+//! The per-step temperature of PI² (paper Eq. 2–4; docs/reference.md §6).
 //!
 //! With the cost-to-go `S_i` of `N` samples, the weights are the softmax
 //!

@@ -1,4 +1,4 @@
-//! The PI² policy update (paper §3.2; REFERENCE.md §6, §13 rows 15 and 21).
+//! The PI² policy update (paper §3.2; docs/reference.md §6, §13 rows 15 and 21).
 //!
 //! At every step `t`, with weights `p_i` from the temperature ([`crate::temperature`]):
 //!
@@ -89,7 +89,7 @@ pub enum Refit {
     },
 }
 
-/// How a singular new covariance raises the temperature (REFERENCE.md §13 row 15).
+/// How a singular new covariance raises the temperature (docs/reference.md §13 row 15).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum RetryRule {
     /// Keep the increment: `η_t ← η_t + δ_t` (the fix).

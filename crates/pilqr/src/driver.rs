@@ -1,4 +1,4 @@
-//! The iteration driver (paper Algorithm 1; REFERENCE.md §7.3): one trait,
+//! The iteration driver (paper Algorithm 1; docs/reference.md §7.3): one trait,
 //! [`TrajectoryOptimizer`], so the paper's comparison is one switch. An iteration takes the
 //! samples of the current controller from any source (a simulator, a file logged on a robot)
 //! with the cost derivatives along each of them, and:
@@ -361,7 +361,7 @@ impl TrajectoryOptimizer for Pilqr {
 
 /// Settings of the LQR-FLM driver: the per-step constraint of the paper's LQR-FLM baseline with
 /// the reference's step adjustment from predicted against actual improvement
-/// (`AlgorithmTrajOpt._stepadjust` + `_set_new_mult`, REFERENCE.md §4, §8).
+/// (`AlgorithmTrajOpt._stepadjust` + `_set_new_mult`, docs/reference.md §4, §8).
 #[derive(Clone, Debug)]
 pub struct LqrFlmConfig {
     /// Per-step base KL bounds.
@@ -400,7 +400,7 @@ impl LqrFlmConfig {
 }
 
 /// The multiplier of the improvement rule: `predicted / (2·max(1e-4, predicted − actual))`,
-/// clipped to `[0.1, 5]` (hard-coded in the reference, REFERENCE.md §13 row 23).
+/// clipped to `[0.1, 5]` (hard-coded in the reference, docs/reference.md §13 row 23).
 pub fn improvement_multiplier(predicted: f64, actual: f64) -> f64 {
     (predicted / (2.0 * (predicted - actual).max(1e-4))).clamp(0.1, 5.0)
 }

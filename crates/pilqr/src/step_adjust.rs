@@ -1,4 +1,4 @@
-//! The per-step KL-bound adjustment of PILQR (paper §4.4, Algorithm 1 line 5; REFERENCE.md §7.2,
+//! The per-step KL-bound adjustment of PILQR (paper §4.4, Algorithm 1 line 5; docs/reference.md §7.2,
 //! the reference's `res_percent` rule).
 //!
 //! With the sampled costs `cs[N×T]` of the current controller and its cost model `ĉ[N×T]`

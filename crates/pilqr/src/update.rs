@@ -1,4 +1,4 @@
-//! One PILQR update (paper §4, Algorithm 1 lines 6–8; REFERENCE.md §7.1, §13 rows 20–22).
+//! One PILQR update (paper §4, Algorithm 1 lines 6–8; docs/reference.md §7.1, §13 rows 20–22).
 //!
 //! Given samples `τ_i` of the controller `p̄` (with their stored noise `ε_i`), their per-step
 //! costs `cs[N×T]`, the fitted TVLG dynamics and the quadratic cost model:
@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{PilqrError, Result};
 
-/// Which cost-to-go the residual step's temperature comes from (REFERENCE.md §13 row 20).
+/// Which cost-to-go the residual step's temperature comes from (docs/reference.md §13 row 20).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ResidualTemperature {
     /// The dual on the full sampled cost-to-go (paper Algorithm 1, the reference).

@@ -1,6 +1,6 @@
 //! Forward-kinematics cost terms: a loss on a linear combination of site positions, chain-ruled
 //! to the joint angles through the site Jacobians (the reference's `CostFK` and `CostFKBlock`,
-//! REFERENCE.md §1; TASKS.md §0.2–0.3).
+//! docs/reference.md §1; docs/tasks.md §0.2–0.3).
 //!
 //! Residual at step t: `d_t = Σ_k c_k p_k(x_t) − target` (3-D), `p_k` the site positions stored
 //! in the state. With `J_t = Σ_k c_k ∂p_k/∂q` (3 × nq, from the model's kinematics at the

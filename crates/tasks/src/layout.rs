@@ -1,4 +1,4 @@
-//! The state vector of every task (TASKS.md §0.2):
+//! The state vector of every task (docs/tasks.md §0.2):
 //! `x = [q (nq) | q̇ (nq) | site positions (3·ns) | site velocities (3·ns)]`, sites in model
 //! order, site velocities the finite differences `(p_{t+1} − p_t) / dt` (zero at `t = 0`).
 

@@ -1,6 +1,6 @@
 //! # tasks — the PILQR tasks on any physics backend, and the rollout sampler
 //!
-//! A [`Task`] bundles what an experiment needs (TASKS.md §0): per-condition models (a
+//! A [`Task`] bundles what an experiment needs (docs/tasks.md §0): per-condition models (a
 //! [`physics::Scene`] validated into a [`physics::Model`]), initial joint states, costs, the
 //! horizon, the initial TVLG controller (`init_lqr`, §0.4) and a success [`Metric`]. Tasks are
 //! engine-neutral; a backend ([`physics::Engine`]) builds the worlds.
@@ -18,7 +18,7 @@
 //! angles through the site Jacobians, `lx[q] = Jᵀ ∂ℓ/∂d`, `lxx[q,q] = Jᵀ ∂²ℓ/∂d² J`
 //! (Gauss–Newton, the reference's `CostFK` / `CostFKBlock`).
 //!
-//! **Sampling** ([`rollout`]): `u_t = K_t x_t + k_t + U_tᵀ ε_t` with stored noise, the
+//! **Sampling** ([`rollout()`]): `u_t = K_t x_t + k_t + U_tᵀ ε_t` with stored noise, the
 //! unclamped action recorded and only the first `T − 1` executed (§0.1); [`sample_conditions`]
 //! runs all (condition, sample) pairs in parallel on rayon with a seeded stream per pair, so
 //! the result is bit-identical for any number of threads.

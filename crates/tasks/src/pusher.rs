@@ -1,4 +1,4 @@
-//! The gripper pusher (TASKS.md §2; the reference's `3link_gripper_pusher.xml` and
+//! The gripper pusher (docs/tasks.md §2; the reference's `3link_gripper_pusher.xml` and
 //! `mjc_gripper_pusher_pilqr/hyperparams.py`).
 //!
 //! Model (§2.1), all motion in the x–z plane, zero gravity: three capsule links of 0.4 m
@@ -66,7 +66,7 @@ pub enum PusherCostShape {
     Sqrt,
 }
 
-/// Which state entries `init_lqr` treats as actuated positions and velocities (TASKS.md §0.4).
+/// Which state entries `init_lqr` treats as actuated positions and velocities (docs/tasks.md §0.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum InitLayout {
     /// The arm angles `x[0..4]` and their velocities `x[6..10]`.
@@ -82,7 +82,7 @@ pub enum InitLayout {
 pub struct PusherConfig {
     /// Shape of the site terms.
     pub shape: PusherCostShape,
-    /// The log shape's Hessian: exact (default) or the reference's (REFERENCE.md §13 row 4).
+    /// The log shape's Hessian: exact (default) or the reference's (docs/reference.md §13 row 4).
     pub log_hessian: LogHessian,
     /// The initial controller's index layout.
     pub init_layout: InitLayout,

@@ -1,4 +1,4 @@
-//! The reacher (TASKS.md §1): Gymnasium's 2-DoF planar arm, armature-dominated, no contacts.
+//! The reacher (docs/tasks.md §1): Gymnasium's 2-DoF planar arm, armature-dominated, no contacts.
 //!
 //! Model (§1.1): two capsule links of 0.1 m (mass 0.035605 kg, COM at mid-link,
 //! `I_com = diag(1.738e-6, 3.918e-5, 3.918e-5)`), hinges about z with damping 1 and
@@ -33,12 +33,12 @@ use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
 
 /// Control period, s.
 pub const CONTROL_PERIOD: f64 = 0.02;
-/// Default physics steps per control step (h = 0.002 s, TASKS.md §0.6-1).
+/// Default physics steps per control step (h = 0.002 s, docs/tasks.md §0.6-1).
 pub const SUBSTEPS: usize = 10;
 /// Episode length.
 pub const HORIZON: usize = 50;
 
-/// How targets are drawn (TASKS.md §1.2).
+/// How targets are drawn (docs/tasks.md §1.2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum TargetDistribution {
     /// Uniform on the disk of radius 0.2 (Gym since 2019).
@@ -48,7 +48,7 @@ pub enum TargetDistribution {
     Square,
 }
 
-/// Reacher settings with the defaults of TASKS.md §1.4.
+/// Reacher settings with the defaults of docs/tasks.md §1.4.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReacherConfig {
     /// Target distribution. Default [`TargetDistribution::Disk`].

@@ -1,6 +1,6 @@
 //! Rollouts of TVLG policies with stored noise, and the seeded parallel sampler.
 //!
-//! The loop (TASKS.md §0.1): record `x₀`; for `t = 0…T−1` compute
+//! The loop (docs/tasks.md §0.1): record `x₀`; for `t = 0…T−1` compute
 //! `u_t = K_t x_t + k_t + U_tᵀ ε_t` (`U_t` the upper Cholesky factor of `Σ_t`, `ε_t ~ N(0, I)`),
 //! store the **unclamped** `u_t`, and only if `t < T−1` step the world with it (the actuators
 //! clamp it) and record `x_{t+1}`. Noise of sample `n` of condition `c` comes from its own

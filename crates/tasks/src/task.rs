@@ -66,7 +66,7 @@ pub struct Task {
     pub horizon: usize,
     /// The conditions, all with the same state and action layout.
     pub conditions: Vec<Condition>,
-    /// Settings of the initial controller (`init_lqr`, TASKS.md §0.4), with explicit actuated
+    /// Settings of the initial controller (`init_lqr`, docs/tasks.md §0.4), with explicit actuated
     /// indices.
     pub init: InitLqrParams,
     /// The success metric.

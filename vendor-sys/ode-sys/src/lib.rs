@@ -10,7 +10,7 @@
 //!
 //! Everything here is `unsafe` and raw: the safe layer (`crates/physics-ode`) owns the handles,
 //! calls `dInitODE2` once per process and never `dCloseODE`, allocates per-thread data and a
-//! threading implementation per world (`../shared/ENGINES.md` §1). Notes on the generated API:
+//! threading implementation per world (`docs/engines.md` §1). Notes on the generated API:
 //! enums are plain constants (`dJointTypeHinge`, `dParamVel`, …); `dInfinity` is a C cast macro
 //! that bindgen skips, so it is [`dInfinity`] here; the C parameter `box` is `box_`.
 #![allow(

@@ -1,6 +1,6 @@
 //! `pilqr eval`: success rate and metric distribution of a policy on seeded episodes — of the
 //! policy's own conditions (the stochastic controllers, noise as in training), or, for the
-//! reacher with `--test-set`, of the seeded test set (TASKS.md §1.4: draws from the reset
+//! reacher with `--test-set`, of the seeded test set (docs/tasks.md §1.4: draws from the reset
 //! distribution with the test seed), each test episode run by the controller of the training
 //! condition whose target is nearest. A TVLG controller is only meant for its own condition, so
 //! this measures how far the local controllers generalise; the paper's test-set figure is that

@@ -43,7 +43,7 @@ pub struct Args {
     /// The task condition (its cost, and the policy in a policy set) [default: 0].
     #[arg(long, default_value_t = 0)]
     pub condition: usize,
-    /// Hyper-parameters (TOML, see `pilqr config`) [default: the task's, else TASKS.md §0.5].
+    /// Hyper-parameters (TOML, see `pilqr config`) [default: the task's, else docs/tasks.md §0.5].
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Seed of the GMM prior's EM initialisation (mixed with the iteration count).

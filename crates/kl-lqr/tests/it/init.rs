@@ -1,7 +1,7 @@
 #![allow(non_snake_case)]
 //! Properties of the initial controllers beyond the golden cases: the reference defaults, the
 //! analytic one-step limit of `init_lqr`, equivariance under a relabelling of the state, and
-//! the `init_pd` `dU < dQ` case the reference crashes on (REFERENCE.md §13 row 18), and typed
+//! the `init_pd` `dU < dQ` case the reference crashes on (docs/reference.md §13 row 18), and typed
 //! errors on bad layouts and parameters.
 
 use kl_lqr::{init_lqr, init_pd, ActuatedIndices, InitLqrParams, InitPdParams, KlLqrError};

@@ -272,7 +272,7 @@ impl OdeWorld {
             // exists only when J_a > 0 or c_i > 0).
             unsafe {
                 if let Some(m) = jr.motor {
-                    // ENGINES.md §3.3: Vel = J_a q̇ / (J_a + c_i h), CFM = 1 / (J_a / h + c_i).
+                    // docs/engines.md §3.3: Vel = J_a q̇ / (J_a + c_i h), CFM = 1 / (J_a / h + c_i).
                     let vel = jr.armature * qd / (jr.armature + jr.c_implicit * h);
                     let cfm = 1.0 / (jr.armature / h + jr.c_implicit);
                     match jr.kind {

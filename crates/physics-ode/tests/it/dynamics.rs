@@ -1,5 +1,5 @@
 //! The dynamics ODE produces are the joint-space ones the model defines: the mass-matrix
-//! probe of ENGINES.md §3.1 (armature exactly on the diagonal, no coupling), the slide's
+//! probe of docs/engines.md §3.1 (armature exactly on the diagonal, no coupling), the slide's
 //! armature, and the implicit / explicit damping recursions.
 
 use crate::common::*;

@@ -1,4 +1,4 @@
-//! Integration tests of the `tasks` crate in one binary: the task definitions against TASKS.md,
+//! Integration tests of the `tasks` crate in one binary: the task definitions against docs/tasks.md,
 //! the tasks on the ODE backend, and a short LQR-FLM learning check on the reacher.
 
 mod learning;

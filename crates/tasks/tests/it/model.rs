@@ -1,4 +1,4 @@
-//! Engine-independent checks of the task definitions against TASKS.md: dimensions, the
+//! Engine-independent checks of the task definitions against docs/tasks.md: dimensions, the
 //! joint-space mass matrices quoted from MuJoCo ([MJ], within 2 %), initial site positions,
 //! the initial controllers' quoted gains, condition draws, metrics, and the forward-kinematics
 //! cost's gradient against finite differences through the kinematics.
@@ -29,7 +29,7 @@ fn assert_matrix_close(got: &nalgebra::DMatrix<f64>, want: &[&[f64]], rel: f64, 
 fn reacher_mass_matrix_matches_mujoco() {
     let task = reacher::task(&ReacherConfig::default()).unwrap();
     let m = task.conditions[0].model.mass_matrix(&[0.0, 0.0]).unwrap();
-    // ENGINES.md §3.1: M(0) + A = [[1.001153, 0.000403], [0.000403, 1.000179]].
+    // docs/engines.md §3.1: M(0) + A = [[1.001153, 0.000403], [0.000403, 1.000179]].
     assert_matrix_close(
         &m,
         &[&[1.001153, 0.000403], &[0.000403, 1.000179]],
@@ -128,7 +128,7 @@ fn policy_gain(task: &Task, t: usize, i: usize, j: usize) -> f64 {
 
 #[test]
 fn initial_controllers_have_the_quoted_gains() {
-    // TASKS.md §1.4: K_pos ≈ −0.45, K_vel ≈ −0.37, Σ₀ ≈ 0.26·I.
+    // docs/tasks.md §1.4: K_pos ≈ −0.45, K_vel ≈ −0.37, Σ₀ ≈ 0.26·I.
     let r = reacher::task(&ReacherConfig::default()).unwrap();
     let pol = r.init_policy(0).unwrap();
     assert!(

@@ -1,4 +1,4 @@
-//! The tasks on the ODE backend: the responses TASKS.md quotes from MuJoCo ([MJ], within 5 %),
+//! The tasks on the ODE backend: the responses docs/tasks.md quotes from MuJoCo ([MJ], within 5 %),
 //! rest under zero torque, sites read from the world against the kinematics, determinism of
 //! the sampler across thread counts and world reuse, and the reference's convention of storing
 //! unclamped actions.
@@ -41,7 +41,7 @@ fn within(got: f64, want: f64, rel: f64, what: &str) {
 
 #[test]
 fn reacher_one_step_response_matches_mujoco() {
-    // TASKS.md §1.1: from rest, u = (1, 0) for one control step → q₀ = 0.0397, q̇₀ = 3.956
+    // docs/tasks.md §1.1: from rest, u = (1, 0) for one control step → q₀ = 0.0397, q̇₀ = 3.956
     // (MuJoCo's RK4). The velocity is integrator-insensitive; the angle of a first-order
     // integrator after n substeps from rest is (n+1)/n times the exact one: 10 % high at the
     // default 10 substeps, within 5 % at 40.
@@ -69,7 +69,7 @@ fn reacher_one_step_response_matches_mujoco() {
 
 #[test]
 fn pusher_one_second_response_matches_mujoco() {
-    // TASKS.md §2.1: from rest, u = (2, 0, 0, 0) for 1 s → q ≈ (0.885, −1.019, −0.269, 0).
+    // docs/tasks.md §2.1: from rest, u = (2, 0, 0, 0) for 1 s → q ≈ (0.885, −1.019, −0.269, 0).
     let s = response(&pusher_task(), &[2.0, 0.0, 0.0, 0.0], 20);
     within(s.q[0], 0.885, 0.05, "q0");
     within(s.q[1], -1.019, 0.05, "q1");
@@ -182,7 +182,7 @@ fn unclamped_actions_are_recorded_and_the_last_is_never_executed() {
         .flat_map(|t| (0..4).map(move |i| (t, i)))
         .filter(|&(t, i)| u[(t, i)].abs() > 2.0)
         .count();
-    // Σ₀ ≈ 9.24·I against a ±2 N·m limit: many actions saturate (TASKS.md §2.5).
+    // Σ₀ ≈ 9.24·I against a ±2 N·m limit: many actions saturate (docs/tasks.md §2.5).
     assert!(beyond > 50, "only {beyond} of 400 actions beyond the limit");
     // Replaying the recorded actions (the simulator clamps them) reproduces the states.
     let cond = &task.conditions[0];
@@ -205,7 +205,7 @@ fn unclamped_actions_are_recorded_and_the_last_is_never_executed() {
     }
 }
 
-/// One step of joint-space semi-implicit Euler with implicit damping, the method ENGINES.md
+/// One step of joint-space semi-implicit Euler with implicit damping, the method docs/engines.md
 /// §3.3 shows ODE's armature rows realise exactly:
 /// `(M(q) + A + h C) q̇⁺ = (M(q) + A) q̇ + h (τ − b(q, q̇))`, `q⁺ = q + h q̇⁺`, with the Coriolis
 /// and centrifugal bias `b_i = Σ_jk (∂M_ij/∂q_k − ½ ∂M_jk/∂q_i) q̇_j q̇_k` from central

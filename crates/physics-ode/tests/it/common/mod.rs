@@ -93,7 +93,7 @@ pub fn planar_arm(armature: [f64; 2], damping: [f64; 2]) -> Scene {
     s
 }
 
-/// A 3-D chain like the door arm's wrist (ENGINES.md §3.1): hinge axes z → y → x, fixed
+/// A 3-D chain like the door arm's wrist (docs/engines.md §3.1): hinge axes z → y → x, fixed
 /// rotations of 0.8 and 0.2 rad about z between the links, masses 1.36, 0.0168 (tiny
 /// inertia) and 0.9 kg, armature 0.04, damping 1 / 0.1 / 1; the last link has a full
 /// (non-diagonal) inertia tensor.
@@ -346,7 +346,7 @@ pub fn build(scene: &Scene) -> OdeWorld {
     OdeEngine::new().build(scene).expect("scene builds")
 }
 
-/// Joint-space inertia probe (ENGINES.md §3.1): from rest at `q`, a torque `scale` on joint
+/// Joint-space inertia probe (docs/engines.md §3.1): from rest at `q`, a torque `scale` on joint
 /// `j` for one physics step gives `Δq̇ = h M_eff⁻¹ e_j scale`; returns `M_eff` (the inverse
 /// of the matrix of those columns).
 pub fn probe_inertia(world: &mut OdeWorld, q: &[f64], scale: f64) -> DMatrix<f64> {
