@@ -17,8 +17,8 @@ const SKIPPED_DIRS: &[&str] = &[
     "node_modules",
 ];
 
-/// Generated files that are not documentation.
-const SKIPPED_FILES: &[&str] = &["bindings.rs"];
+/// Generated files that are not documentation, and this file (its examples are not citations).
+const SKIPPED_FILES: &[&str] = &["bindings.rs", "doc_citations.rs"];
 
 /// Files the programs write (`pilqr compare`'s table, `make reproduce`'s results): cited as
 /// outputs, not documents of the repository.
