@@ -5,6 +5,59 @@
 //! [`lingauss::CostDerivatives`]. This restates the reference's `algorithm/cost/`
 //! (docs/reference.md §1) and the PILQR paper's appendix 8.3 (Chebotar et al., ICML 2017).
 //!
+//! ## Example
+//! A state term with the sqrt loss of paper Eq. 8 plus an action term, evaluated along one
+//! trajectory; its value, its action gradient and its state gradient (against a central
+//! difference) are checked:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use cost::{CostAction, CostFunction, CostState, CostSum, Loss, Ramp, WeightedCost};
+//! use faer::mat;
+//!
+//! // ℓ_t = ½‖x_t − (1, 0)‖² + √(0.01 + ‖x_t − (1, 0)‖²) + ½·0.1 u_t².
+//! let state = CostState {
+//!     indices: None,
+//!     target: vec![1.0, 0.0],
+//!     wp: vec![1.0, 1.0],
+//!     ramp: Ramp::Constant,
+//!     wp_final_multiplier: 1.0,
+//!     loss: Loss::l1l2(1.0, 1.0, 1e-2),
+//! };
+//! let action = CostAction { wu: vec![0.1] };
+//! let cost = CostSum {
+//!     terms: vec![
+//!         WeightedCost {
+//!             weight: 1.0,
+//!             cost: state.into(),
+//!         },
+//!         WeightedCost {
+//!             weight: 1.0,
+//!             cost: action.into(),
+//!         },
+//!     ],
+//! };
+//!
+//! let x = mat![[0.0, 0.0], [0.5, 0.2], [0.9, 0.1]]; // T = 3 states, dX = 2
+//! let u = mat![[1.0], [0.5], [0.1]]; // dU = 1
+//! let d = cost.eval(x.as_ref(), u.as_ref())?;
+//! // t = 0: residual (−1, 0), so ℓ_0 = ½ + √1.01 + 0.05, and ∂ℓ_0/∂u = 0.1·u_0.
+//! assert!((d.l()[0] - (0.5 + 1.01_f64.sqrt() + 0.05)).abs() < 1e-12);
+//! assert!((d.lu(0)[0] - 0.1).abs() < 1e-15);
+//! // ∂ℓ_1/∂x_1 against a central difference.
+//! let h = 1e-6;
+//! for j in 0..2 {
+//!     let (mut xp, mut xm) = (x.clone(), x.clone());
+//!     xp[(1, j)] += h;
+//!     xm[(1, j)] -= h;
+//!     let lp = cost.eval(xp.as_ref(), u.as_ref())?.l()[1];
+//!     let lm = cost.eval(xm.as_ref(), u.as_ref())?.l()[1];
+//!     assert!((d.lx(1)[j] - (lp - lm) / (2.0 * h)).abs() < 1e-6);
+//! }
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Loss shapes ([`loss`], docs/reference.md §1, paper Eq. 8)
 //! On a residual `d ∈ ℝ^Dd` with weights `wp ∈ ℝ^Dd` (≥ 0), `q = alpha + Σ_i (wp_i d_i)²`:
 //!

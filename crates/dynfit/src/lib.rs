@@ -6,6 +6,52 @@
 //! (Chebotar et al. 2017, §4.1) fits "time-varying linear-Gaussian dynamics … with a GMM prior"
 //! following Levine et al. 2016 (appendix A.3); this crate is that fit.
 //!
+//! ## Example
+//! Plain regression recovers a known linear system from a few noise-free rollouts:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use dynfit::{fit_lr, FitParams};
+//! use faer::{mat, Mat};
+//! use lingauss::TrajectorySamples;
+//! use rand::{Rng, SeedableRng};
+//!
+//! // x_{t+1} = A x_t + B u_t + c, dX = 2, dU = 1: Fm = [A B], fv = c.
+//! let fm = mat![[1.0, 0.1, 0.0], [0.0, 0.9, 0.1]];
+//! let c = [0.05, -0.02];
+//! let (n, t_len) = (10, 5);
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+//! let (mut xs, mut us) = (Vec::new(), Vec::new());
+//! for _ in 0..n {
+//!     let mut x = Mat::<f64>::zeros(t_len, 2);
+//!     let u = Mat::<f64>::from_fn(t_len, 1, |_, _| rng.random_range(-1.0..1.0));
+//!     x[(0, 0)] = rng.random_range(-1.0..1.0);
+//!     x[(0, 1)] = rng.random_range(-1.0..1.0);
+//!     for t in 0..t_len - 1 {
+//!         for i in 0..2 {
+//!             let y = [x[(t, 0)], x[(t, 1)], u[(t, 0)]];
+//!             x[(t + 1, i)] = (0..3).map(|j| fm[(i, j)] * y[j]).sum::<f64>() + c[i];
+//!         }
+//!     }
+//!     xs.push(x);
+//!     us.push(u);
+//! }
+//! let samples = TrajectorySamples::new(xs, us, None, None)?;
+//!
+//! let dynamics = fit_lr(&samples, &FitParams::default())?;
+//! // Exact but for the small bias of the default regulariser (1e-6).
+//! for t in 0..t_len - 1 {
+//!     for i in 0..2 {
+//!         assert!((dynamics.fv(t)[i] - c[i]).abs() < 1e-4);
+//!         for j in 0..3 {
+//!             assert!((dynamics.fm(t)[(i, j)] - fm[(i, j)]).abs() < 1e-4);
+//!         }
+//!     }
+//! }
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Shapes
 //! `T` steps, `N` samples, state `dX`, action `dU`, `y = [x; u]` (`dX+dU`), joint points
 //! `p = [x_t; u_t; x_{t+1}]` of dimension `D = 2dX + dU`.

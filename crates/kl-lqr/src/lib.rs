@@ -38,6 +38,52 @@
 //! `η` of the returned policy, the KL per step and in total, backward-pass counts, whether the
 //! constraint was met, and the expected cost under the fitted model. [`KlLqrSolver::backward_pass`] runs one pass for a given `η`.
 //!
+//! ## Example
+//! One LQR-FLM step on a scalar integrator with a quadratic cost, from a broad zero controller,
+//! with a per-step KL bound of 0.1 nats:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use faer::{col, mat, Col};
+//! use kl_lqr::{KlLqrSolver, LqrProblem, StepKlParams};
+//! use lingauss::{estimate_cost, forward, LinGaussDynamics, LinGaussPolicy, QuadraticCost};
+//!
+//! // x_{t+1} = x_t + u_t + N(0, 0.01), x_0 ~ N(1, 0.01); c_t = ½ x² + 0.05 u²; p̄ = N(0, 1).
+//! let t_len = 4;
+//! let dynamics = LinGaussDynamics::new(
+//!     vec![mat![[1.0, 1.0]]; t_len],
+//!     vec![Col::zeros(1); t_len],
+//!     vec![mat![[0.01]]; t_len],
+//!     col![1.0],
+//!     mat![[0.01]],
+//! )?;
+//! let cost = QuadraticCost::new(
+//!     vec![0.0; t_len],
+//!     vec![Col::zeros(2); t_len],
+//!     vec![mat![[1.0, 0.0], [0.0, 0.1]]; t_len],
+//! )?;
+//! let prev = LinGaussPolicy::new(
+//!     vec![mat![[0.0]]; t_len],
+//!     vec![col![0.0]; t_len],
+//!     vec![mat![[1.0]]; t_len],
+//! )?;
+//!
+//! let mut solver = KlLqrSolver::new(LqrProblem::new(&dynamics, &cost, &prev)?);
+//! let epsilon = vec![0.1; t_len];
+//! let sol = solver.solve_per_step(&vec![1.0; t_len], &epsilon, &StepKlParams::default())?;
+//! assert!(sol.converged);
+//! for (kl, eps) in sol.kl_per_t.iter().zip(&epsilon) {
+//!     assert!((kl - eps).abs() < 0.1 * eps); // each bound is met (and active)
+//! }
+//! // The step lowers the expected cost under the model.
+//! let cost_prev: f64 = estimate_cost(&forward(&prev, &dynamics)?, &cost)?
+//!     .iter()
+//!     .sum();
+//! assert!(sol.predicted_cost < cost_prev);
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Robustness
 //! Whenever `M_t` is not positive definite the reference searches raise `η` (at that step) by
 //! `δ`, doubling from `del0` ([`PdRetryParams`]), and the fast per-step search moves that step's

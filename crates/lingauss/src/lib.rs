@@ -5,6 +5,45 @@
 //! validated constructor (shape, finiteness, symmetry, positive-definiteness) and a serde
 //! JSON form with the reference implementation's field names and layouts.
 //!
+//! ## Example
+//! The forward pass of a feedback policy on a scalar integrator, and the KL of a shifted copy:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use faer::{col, mat, Col};
+//! use lingauss::{forward, traj_distr_kl, LinGaussDynamics, LinGaussPolicy};
+//!
+//! // x_{t+1} = x_t + u_t + N(0, 0.01) over T = 3 steps (Fm = [A B]), x_0 ~ N(1, 0.01).
+//! let t_len = 3;
+//! let dynamics = LinGaussDynamics::new(
+//!     vec![mat![[1.0, 1.0]]; t_len],
+//!     vec![Col::zeros(1); t_len],
+//!     vec![mat![[0.01]]; t_len],
+//!     col![1.0],
+//!     mat![[0.01]],
+//! )?;
+//! // u_t ~ N(−0.5 x_t + k, 0.04): the mean state halves every step.
+//! let policy = |k: f64| {
+//!     LinGaussPolicy::new(
+//!         vec![mat![[-0.5]]; t_len],
+//!         vec![col![k]; t_len],
+//!         vec![mat![[0.04]]; t_len],
+//!     )
+//! };
+//! let (prev, new) = (policy(0.0)?, policy(0.2)?);
+//! let marginal = forward(&prev, &dynamics)?;
+//! assert!((marginal.mu_x(2)[0] - 0.25).abs() < 1e-12);
+//! // Σ_x,1 = (1 − 0.5)²·0.01 + 0.04 + 0.01 (state, action and process noise).
+//! assert!((marginal.sigma_x(1)[(0, 0)] - 0.0525).abs() < 1e-12);
+//!
+//! // Offsets 0.2 apart under equal covariances 0.04: KL_t = 0.2² / (2·0.04) = 0.5 nats.
+//! let kl = traj_distr_kl(&forward(&new, &dynamics)?, &new, &prev)?;
+//! assert!(kl.per_t.iter().all(|k| (k - 0.5).abs() < 1e-9));
+//! assert!((kl.total - 1.5).abs() < 1e-9);
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Types
 //! * [`LinGaussPolicy`] — TVLG policy `u_t ~ N(K_t x_t + k_t, Σ_t)`; `Σ_t = cholᵀ chol` with the
 //!   **upper** Cholesky factor; actions from stored noise `u = K x + k + cholᵀ ε` (paper Eq. 7).

@@ -21,6 +21,44 @@
 //! Everything is computed with the minimum cost-to-go subtracted (log-sum-exp), so costs of
 //! 1e6 and temperatures of 1e-3 neither overflow nor underflow to NaN.
 //!
+//! ## Example
+//! Four samples of a zero controller over two steps; the cost `(u − 1)²` favours the last
+//! sample, whose control is closest to 1:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use faer::{col, mat, Mat};
+//! use lingauss::{LinGaussPolicy, TrajectorySamples};
+//! use pi2::{pi2_update, Pi2Params};
+//!
+//! // dX = dU = 1, T = 2: u ~ N(0, 1), states at 0 (so the feedforward controls are the u).
+//! let t_len = 2;
+//! let policy = LinGaussPolicy::new(
+//!     vec![mat![[0.0]]; t_len],
+//!     vec![col![0.0]; t_len],
+//!     vec![mat![[1.0]]; t_len],
+//! )?;
+//! let controls = [-1.0, -0.3, 0.4, 0.9];
+//! let xs = vec![Mat::<f64>::zeros(t_len, 1); 4];
+//! let us = controls
+//!     .iter()
+//!     .map(|&u| Mat::from_fn(t_len, 1, |_, _| u))
+//!     .collect();
+//! let samples = TrajectorySamples::new(xs, us, None, None)?;
+//! let costs = Mat::from_fn(4, t_len, |n, _| (controls[n] - 1.0).powi(2));
+//!
+//! // Default: temperature from the KL dual with ε = 1 nat, feedforward refit.
+//! let up = pi2_update(&policy, &samples, costs.as_ref(), &Pi2Params::default())?;
+//! for t in 0..t_len {
+//!     let w = &up.weights[t];
+//!     assert!(w.windows(2).all(|p| p[0] < p[1])); // lower cost, larger weight
+//!     assert!((up.weights_kl[t] - 1.0).abs() < 1e-9); // the bound is active (log 4 > 1)
+//!     assert!(up.policy.offset(t)[0] > 0.5); // the mean moves towards the best control
+//! }
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Reference quirks (docs/reference.md §13)
 //! | row | reference | here |
 //! |---|---|---|

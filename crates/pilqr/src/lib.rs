@@ -19,6 +19,41 @@
 //!   [`TrajectoryOptimizer`] trait, implemented by [`Pilqr`], [`LqrFlm`] and [`Pi2Only`] — the
 //!   paper's three-way comparison is one switch;
 //! * [`synthetic`] — a seeded time-varying linear-Gaussian system to run them on.
+//!
+//! ## Example
+//! A few PILQR iterations on the [`synthetic`] point mass with a smooth cost: every batch of
+//! samples comes from the current controller, and the mean sampled cost falls.
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use cost::eval_samples;
+//! use dynfit::ClusterInit;
+//! use pilqr::synthetic::{point_mass, point_mass_initial_policy, smooth_cost};
+//! use pilqr::{DynamicsModel, Pilqr, PilqrConfig, SampleBatch, TrajectoryOptimizer};
+//!
+//! let (t_len, n) = (10, 20);
+//! let (system, cost) = (point_mass(t_len, 0.2), smooth_cost());
+//! let initial = point_mass_initial_policy(t_len, 0.5)?;
+//! let mut alg = Pilqr::new(initial, DynamicsModel::Lr, PilqrConfig::for_horizon(t_len));
+//! let mut reports = Vec::new();
+//! for it in 0..6 {
+//!     let samples = system.rollout(alg.policy(), n, it)?; // seeded
+//!     let derivs = eval_samples(&cost, &samples)?;
+//!     let batch = SampleBatch {
+//!         samples: &samples,
+//!         derivs: &derivs,
+//!     };
+//!     reports.push(alg.iterate(&batch, &ClusterInit::Seeded(it))?);
+//! }
+//! // The last batch (after five updates) costs well under half of the first.
+//! assert!(reports[5].sampled_cost_mean < 0.5 * reports[0].sampled_cost_mean);
+//! // The quadratic model explains a smooth cost: the residual ratio stays small.
+//! for r in &reports[1..] {
+//!     assert!(r.residual_ratio.is_some_and(|q| q < 0.1));
+//! }
+//! # Ok(())
+//! # }
+//! ```
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 #![allow(non_snake_case)]
