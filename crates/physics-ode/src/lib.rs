@@ -7,6 +7,53 @@
 //! answers bad input with an internal assertion that aborts the process
 //! (`docs/engines.md` §1).
 //!
+//! ## Example
+//!
+//! A pendulum released from rest with its centre of mass level with the hinge: gravity gives
+//! it the angular acceleration `m g l / M`, it swings up to the opposite horizontal and back,
+//! and its energy (`dWorldStep` is semi-implicit Euler) stays within 1 % of `m g l` of the
+//! start.
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use nalgebra::{Isometry3, Vector3};
+//! use physics::{Body, Engine, Inertial, Joint, Scene, World};
+//! use physics_ode::{OdeEngine, OdeWorld};
+//! use std::f64::consts::PI;
+//!
+//! // 0.5 kg on a hinge about y, centre of mass 0.3 m along x; h = 2 ms, 10 steps per control.
+//! let (m, l, g) = (0.5, 0.3, 9.81);
+//! let mut scene = Scene::new("pendulum", 0.002, 10);
+//! scene.gravity = Vector3::new(0.0, 0.0, -g);
+//! let inertial = Inertial::diagonal(m, Vector3::new(l, 0.0, 0.0), Vector3::repeat(0.015));
+//! let hinge = Joint::hinge("swing", Vector3::y());
+//! scene.add_body(Body::new("rod", None, Isometry3::identity(), inertial).with_joint(hinge));
+//!
+//! let mut world = OdeEngine::new().build(&scene)?; // at rest at q = 0
+//!
+//! // M = m l² + I_yy; E = ½ M q̇² − m g l sin q (a positive angle lowers the centre of mass).
+//! let mass = world.model().mass_matrix(&[0.0])?[(0, 0)];
+//! let energy = |w: &OdeWorld| {
+//!     let s = w.joint_state();
+//!     0.5 * mass * s.qd[0] * s.qd[0] - m * g * l * s.q[0].sin()
+//! };
+//! world.step(&[])?; // no actuators: an empty control
+//! let expected = m * g * l / mass * scene.control_period(); // q̇ = α t with α = m g l / M
+//! assert!((world.joint_state().qd[0] - expected).abs() < 1e-3 * expected);
+//! // One period (≈ 1.44 s): up to the opposite horizontal, q = π, and back; E stays ≈ 0.
+//! let (mut q_max, mut drift) = (0.0_f64, 0.0_f64);
+//! for _ in 0..72 {
+//!     world.step(&[])?;
+//!     q_max = q_max.max(world.joint_state().q[0]);
+//!     drift = drift.max(energy(&world).abs());
+//! }
+//! assert!((q_max - PI).abs() < 0.02, "q_max = {q_max}");
+//! assert!(drift < 0.01 * m * g * l, "energy drift {drift} J");
+//! assert!(world.joint_state().q[0].abs() < 0.05); // back near the start
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Mapping
 //!
 //! * **Bodies.** ODE needs the centre of mass at the body origin. Each scene body with a

@@ -9,6 +9,50 @@
 //! substeps per control step. Frames follow MuJoCo's model semantics so the reference models
 //! transcribe directly (see [`scene`]).
 //!
+//! ## Example
+//!
+//! A pendulum, one body on a hinge about y through the world origin with its centre of mass
+//! 0.3 m out along x and one clamped motor, validated into a [`Model`]:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use nalgebra::{Isometry3, Point3, Vector3};
+//! use physics::{Actuator, Body, Inertial, Joint, Model, Scene, Site};
+//!
+//! let (m, l, i_yy, armature) = (0.5, 0.3, 0.015, 0.01);
+//! let mut scene = Scene::new("pendulum", 0.002, 10);
+//! let inertial = Inertial::diagonal(m, Vector3::new(l, 0.0, 0.0), Vector3::repeat(i_yy));
+//! let hinge = Joint::hinge("swing", Vector3::y()).with_damping_armature(0.0, armature);
+//! let body = Body::new("rod", None, Isometry3::identity(), inertial).with_joint(hinge);
+//! let rod = scene.add_body(body);
+//! scene.actuators.push(Actuator {
+//!     name: "motor".into(),
+//!     joint: 0,
+//!     gear: 2.0,
+//!     ctrl_range: Some((-1.0, 1.0)),
+//! });
+//! scene.sites.push(Site {
+//!     name: "tip".into(),
+//!     body: Some(rod),
+//!     pos: Point3::new(2.0 * l, 0.0, 0.0),
+//! });
+//!
+//! let model = Model::new(scene)?;
+//! assert_eq!((model.nq(), model.nu()), (1, 1));
+//! // The joint-space mass matrix is m l² + I_yy + armature at every angle.
+//! let mass = model.mass_matrix(&[0.7])?;
+//! assert!((mass[(0, 0)] - (m * l * l + i_yy + armature)).abs() < 1e-12);
+//! // A quarter turn about y swings the tip from +x to straight down.
+//! let tip = model.site_positions(&[std::f64::consts::FRAC_PI_2])?[0];
+//! assert!((tip - Point3::new(0.0, 0.0, -2.0 * l)).norm() < 1e-12);
+//! // Controls are clamped to their range, then geared: τ = 2 · clamp(3, −1, 1).
+//! let mut tau = [0.0];
+//! model.joint_forces(&[3.0], &mut tau)?;
+//! assert_eq!(tau, [2.0]);
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! [`Model::new`] validates a scene (every failure an [`PhysicsError::InvalidScene`] naming the
 //! item) and derives what every backend and task needs, engine-independently:
 //!

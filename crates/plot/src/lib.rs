@@ -11,6 +11,35 @@
 //! `path`, so a crash never leaves a half-written figure behind. [`markdown_table`] formats a GitHub
 //! Markdown table with padded columns.
 //!
+//! ## Example
+//!
+//! Two learning curves and a success threshold, written as an SVG into the temporary folder:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use plot::{write_svg, CurvePoint, Figure, Series};
+//!
+//! let curve = |floor: f64| {
+//!     (1..=10).map(move |i| {
+//!         let x = f64::from(i) * 20.0;
+//!         let mean = floor + 30.0 * (-0.3 * f64::from(i)).exp();
+//!         (x, mean, 0.1 * mean)
+//!     })
+//! };
+//! let first = CurvePoint::from_samples(20.0, &[30.0, 34.0]); // mean 32, std 2
+//! let fig = Figure::new("Reacher", "episodes", "final distance")
+//!     .with_series(Series::from_triples("PILQR", curve(1.0)))
+//!     .with_series(Series::new("PI²", vec![first]))
+//!     .with_threshold(2.0, "success");
+//! let path = std::env::temp_dir().join(format!("plot-doctest-{}.svg", std::process::id()));
+//! write_svg(&fig, &path)?;
+//! let svg = std::fs::read_to_string(&path)?;
+//! std::fs::remove_file(&path)?;
+//! assert!(svg.starts_with("<svg") && svg.contains("PILQR") && svg.contains("success"));
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! Bad input is an error ([`PlotError`]), never a panic: a figure without series, a series without
 //! points or without one finite point, a negative or infinite std, a non-positive value on a log
 //! axis, a non-finite threshold. Points whose `x` or `mean` is not finite are skipped (a diverged

@@ -10,6 +10,35 @@
 //! * [`pusher`] — the gripper pusher (§2): dX = 36, dU = 4, T = 100, 4 conditions,
 //!   frictionless block contacts.
 //!
+//! ## Example
+//!
+//! The reacher, its initial controller for condition 0, and one sample of it on the ODE
+//! backend:
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use physics_ode::OdeEngine;
+//! use tasks::reacher::{self, ReacherConfig};
+//!
+//! let task = reacher::task(&ReacherConfig::default())?;
+//! assert_eq!(task.conditions.len(), 16);
+//! assert_eq!((task.horizon, task.dx(), task.du()), (50, 16, 2));
+//! let policy = task.init_policy(0)?;
+//! let seed = 7;
+//! let samples = tasks::sample_some(&OdeEngine::new(), &task, &[0], &[policy], 1, seed)?;
+//! // Condition 0: one sample of T × dX states and T × dU actions, with its noise ε stored.
+//! let s = &samples[0];
+//! assert_eq!((s.len(), s.horizon(), s.dx(), s.du()), (1, 50, 16, 2));
+//! assert!(s.noise(0).is_some());
+//! // It starts at condition 0's x₀; the metric scores its last state.
+//! let x0 = task.initial_state(0)?;
+//! assert!((0..16).all(|j| (s.x(0)[(0, j)] - x0[j]).abs() < 1e-12));
+//! let distance = task.final_metrics(s)?[0];
+//! assert!(distance.is_finite(), "distance {distance} m");
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! **State** ([`StateLayout`], §0.2): `x = [q | q̇ | sites | site velocities]`, the site
 //! velocities being finite differences `(p_{t+1} − p_t)/dt`, zero at `t = 0`.
 //!

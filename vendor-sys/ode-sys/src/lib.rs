@@ -13,6 +13,46 @@
 //! threading implementation per world (`docs/engines.md` §1). Notes on the generated API:
 //! enums are plain constants (`dJointTypeHinge`, `dParamVel`, …); `dInfinity` is a C cast macro
 //! that bindgen skips, so it is [`dInfinity`] here; the C parameter `box` is `box_`.
+//!
+//! ## Example
+//!
+//! There is no safe initialisation function here (that is `physics-ode`'s job): initialise the
+//! library as it does, check that it is the double-precision build, and create, use and destroy
+//! a world through the raw API.
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use ode_sys::*;
+//! use std::ffi::CStr;
+//!
+//! // SAFETY: dInitODE2 is the first ODE call of this process and nothing else calls ODE
+//! // concurrently; this thread allocates its ODE data before any other call; the configuration
+//! // is a NUL-terminated string owned by the library for the life of the process.
+//! let config = unsafe {
+//!     assert_ne!(dInitODE2(0), 0);
+//!     assert_ne!(dAllocateODEDataForThread(dAllocateMaskAll as u32), 0);
+//!     CStr::from_ptr(dGetConfiguration())
+//! };
+//! let config = config.to_str()?;
+//! assert!(config.contains("ODE_double_precision"), "{config}");
+//! // SAFETY: ODE is initialised; the token is a NUL-terminated literal.
+//! let double = unsafe { dCheckConfiguration(c"ODE_double_precision".as_ptr()) };
+//! assert_eq!((double, std::mem::size_of::<dReal>()), (1, 8));
+//!
+//! // SAFETY: the world is created, used and destroyed here, on this thread (which allocated its
+//! // ODE data above); `g` is a dVector3, the out-parameter dWorldGetGravity writes into.
+//! let g = unsafe {
+//!     let world = dWorldCreate();
+//!     dWorldSetGravity(world, 0.0, 0.0, -9.81);
+//!     let mut g: dVector3 = [0.0; 4];
+//!     dWorldGetGravity(world, g.as_mut_ptr());
+//!     dWorldDestroy(world);
+//!     g
+//! };
+//! assert_eq!(g[..3], [0.0, 0.0, -9.81]);
+//! # Ok(())
+//! # }
+//! ```
 #![allow(
     non_upper_case_globals,
     non_camel_case_types,
