@@ -7,8 +7,9 @@
 //! ([`Figure::threshold`], e.g. a task's success threshold).
 //!
 //! [`write_svg`] and [`write_png`] (1000 × 650 pixels; [`write_png_sized`] for another size) render the
-//! whole file in memory, write it to `<path>.tmp` in the same directory, sync it and rename it over
-//! `path`, so a crash never leaves a half-written figure behind. [`markdown_table`] formats a GitHub
+//! whole file in memory and write it through `atomic_write::write_atomic` (a temporary file in the
+//! same directory, synced, renamed over `path`, the directory synced), so a crash never leaves a
+//! half-written figure behind. [`markdown_table`] formats a GitHub
 //! Markdown table with padded columns.
 //!
 //! ## Example
