@@ -16,11 +16,26 @@
 //! Comparisons ([`assert_close`] and friends) are elementwise `|a − e| ≤ abs + rel·|e|` and
 //! report the worst element with its index path; [`assert_close_scaled`] puts the absolute floor
 //! at a fraction of the array's largest entry.
+//!
+//! Structured values go through their serde forms, which use the reference's field names and
+//! layouts: [`variants`] of a file, [`parse`] (a golden object into one of our types, e.g. the
+//! dynamics [`pick`]ed from a `traj_info`), [`assert_fields`] (our value's fields, e.g.
+//! [`POLICY_KEYS`], against a golden object's), [`assert_trace`] (a dual search's passes).
+//! Hyper-parameter objects are read through [`HyperParams`], which fails the test on a key it
+//! neither fed into the configuration nor asserted.
 
 #![forbid(unsafe_code)]
 
+mod fields;
+mod hyper;
+
 use std::path::{Path, PathBuf};
 
+pub use fields::{
+    assert_dims, assert_fields, assert_trace, flat_mat, mat, parse, pick, traj_info, variants,
+    Variant, COST_KEYS, DYNAMICS_KEYS, POLICY_KEYS,
+};
+pub use hyper::{expect_lqr_switches, expect_pi2_switches, HyperParams};
 pub use serde_json::Value;
 
 /// Environment variable naming the folder of golden files.
@@ -334,6 +349,11 @@ pub fn assert_close_scalar(what: &str, actual: f64, expected: f64, rel: f64, abs
 mod tests {
     use super::*;
 
+    /// `s` parsed.
+    pub(crate) fn json(s: &str) -> Value {
+        serde_json::from_str(s).unwrap() // ok: unit test
+    }
+
     /// The crate's own folder holds every case at every size [`CASES`] lists, and nothing else.
     #[test]
     fn crate_folder_holds_every_case_at_every_size() {
@@ -378,7 +398,6 @@ mod tests {
     #[test]
     #[should_panic(expected = "worst element [1]")]
     fn assert_close_fails_outside_tolerance() {
-        let v: Value = serde_json::from_str("[1.0, 2.0]").unwrap(); // ok: unit test
-        assert_close("x", &[1.0, 2.1], &v, 1e-6, 1e-9);
+        assert_close("x", &[1.0, 2.1], &json("[1.0, 2.0]"), 1e-6, 1e-9);
     }
 }
