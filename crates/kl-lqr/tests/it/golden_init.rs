@@ -1,71 +1,14 @@
 //! Conformance of the initial controllers with the reference (`lin_gauss_init*.json`,
-//! REFERENCE.md §9): all five policy fields at relative 1e-6.
+//! docs/reference.md §9): all five policy fields at relative 1e-6.
 
-use golden::{assert_close, get, Value};
+use golden::{assert_fields, get, HyperParams, Tol, POLICY_KEYS};
 use kl_lqr::{init_lqr, init_pd, InitLqrParams, InitPdParams};
-use lingauss::LinGaussPolicy;
 
-const REL: f64 = 1e-6;
-const ABS: f64 = 1e-9;
-
-fn f(v: &Value, k: &str) -> f64 {
-    get(v, k).as_f64().unwrap()
-}
-fn u(v: &Value, k: &str) -> usize {
-    get(v, k).as_u64().unwrap() as usize
-}
-fn fv(v: &Value, k: &str) -> Vec<f64> {
-    golden::flat(get(v, k)).0
-}
-
-fn flat_mats(ms: Vec<faer::MatRef<'_, f64>>) -> Vec<f64> {
-    let mut out = Vec::new();
-    for a in ms {
-        for i in 0..a.nrows() {
-            for j in 0..a.ncols() {
-                out.push(a[(i, j)]);
-            }
-        }
-    }
-    out
-}
-
-fn fields(p: &LinGaussPolicy) -> [(&'static str, Vec<f64>); 5] {
-    let ts = 0..p.horizon();
-    [
-        ("K", flat_mats(ts.clone().map(|t| p.gain(t)).collect())),
-        (
-            "k",
-            ts.clone()
-                .flat_map(|t| (0..p.du()).map(move |i| p.offset(t)[i]))
-                .collect(),
-        ),
-        (
-            "pol_covar",
-            flat_mats(ts.clone().map(|t| p.covar(t)).collect()),
-        ),
-        (
-            "chol_pol_covar",
-            flat_mats(ts.clone().map(|t| p.chol(t)).collect()),
-        ),
-        (
-            "inv_pol_covar",
-            flat_mats(ts.map(|t| p.precision(t)).collect()),
-        ),
-    ]
-}
-
-fn check(name: &str, p: &LinGaussPolicy, golden_policy: &Value) {
-    for (field, actual) in fields(p) {
-        assert_close(
-            &format!("{name}.{field}"),
-            &actual,
-            get(golden_policy, field),
-            REL,
-            ABS,
-        );
-    }
-}
+/// All five policy fields at relative 1e-6 (closed form).
+const PLAIN: Tol = Tol::Plain {
+    rel: 1e-6,
+    abs: 1e-9,
+};
 
 #[test]
 fn init_lqr_and_init_pd_match_reference() {
@@ -74,36 +17,47 @@ fn init_lqr_and_init_pd_match_reference() {
         let cases = get(&v, "cases").as_array().unwrap();
         for (ci, c) in cases.iter().enumerate() {
             let name = format!("{}: case {ci}", path.display());
-            let h = get(c, "init_lqr/hyperparams");
+            let h = HyperParams::new(
+                format!("{name}: init_lqr.hyperparams"),
+                get(c, "init_lqr/hyperparams"),
+            );
             let params = InitLqrParams {
-                init_var: f(h, "init_var"),
-                stiffness: f(h, "stiffness"),
-                stiffness_vel: f(h, "stiffness_vel"),
-                final_weight: f(h, "final_weight"),
-                init_acc: fv(h, "init_acc"),
-                init_gains: fv(h, "init_gains"),
+                init_var: h.f64("init_var"),
+                stiffness: h.f64("stiffness"),
+                stiffness_vel: h.f64("stiffness_vel"),
+                final_weight: h.f64("final_weight"),
+                init_acc: h.numbers("init_acc"),
+                init_gains: h.numbers("init_gains"),
                 indices: None,
             };
-            let x0 = fv(h, "x0");
-            assert_eq!(x0.len(), u(h, "dX"));
-            let p = init_lqr(&params, &x0, u(h, "dU"), f(h, "dt"), u(h, "T")).unwrap();
-            check(&format!("{name} init_lqr"), &p, get(c, "init_lqr/policy"));
+            let x0 = h.numbers("x0");
+            let p = init_lqr(&params, &x0, h.usize("dU"), h.f64("dt"), h.usize("T")).unwrap();
+            assert_eq!(p.dx(), h.usize("dX"), "{name}: init_lqr dX");
+            let what = format!("{name} init_lqr");
+            assert_fields(&what, &p, get(c, "init_lqr/policy"), POLICY_KEYS, PLAIN);
 
-            let h = get(c, "init_pd_dU_eq_dQ/hyperparams");
+            let h = HyperParams::new(
+                format!("{name}: init_pd_dU_eq_dQ.hyperparams"),
+                get(c, "init_pd_dU_eq_dQ/hyperparams"),
+            );
             let params = InitPdParams {
-                init_var: f(h, "init_var"),
-                pos_gains: f(h, "pos_gains"),
-                vel_gains_mult: f(h, "vel_gains_mult"),
+                init_var: h.f64("init_var"),
+                pos_gains: h.f64("pos_gains"),
+                vel_gains_mult: h.f64("vel_gains_mult"),
                 indices: Some(kl_lqr::ActuatedIndices::reference_pd(
-                    u(h, "dU"),
-                    u(h, "dQ"),
+                    h.usize("dU"),
+                    h.usize("dQ"),
                 )),
             };
-            let p = init_pd(&params, &fv(h, "x0"), u(h, "dU"), u(h, "T")).unwrap();
-            check(
-                &format!("{name} init_pd"),
+            let p = init_pd(&params, &h.numbers("x0"), h.usize("dU"), h.usize("T")).unwrap();
+            assert_eq!(p.dx(), h.usize("dX"), "{name}: init_pd dX");
+            let what = format!("{name} init_pd");
+            assert_fields(
+                &what,
                 &p,
                 get(c, "init_pd_dU_eq_dQ/policy"),
+                POLICY_KEYS,
+                PLAIN,
             );
             n_cases += 1;
         }

@@ -1,325 +1,246 @@
 //! Conformance with the reference's LQR-FLM searches (`lqr_traj_*.json`, `lqr_step_*.json`;
-//! REFERENCE.md §4–5, §13 rows 11–12). The reference searches are rerun from the stored inputs:
-//! the η sequence of every backward pass, the pass counts, the warning flag, the returned η
-//! and the final policy must match (golden/README.md: ~1e-8 on the search, 1e-6 on the outputs).
-//! The fast per-step search is held to the constraint instead of the reference's η.
+//! docs/reference.md §4–5, §13 rows 11–12). The reference searches are rerun from the stored
+//! inputs: the η sequence of every backward pass, the pass counts, the warning flag, the returned η
+//! and the final policy must match (crates/golden/README.md: ~1e-8 on the search, 1e-6 on the
+//! outputs). The fast per-step search is held to the constraint instead of the reference's η. Every
+//! hyper-parameter of a variant is fed into our settings or asserted to be the one behaviour we
+//! implement ([`golden::HyperParams`]).
 
-use golden::{assert_close, assert_close_scalar, get, Value};
-use kl_lqr::{KlLqrSolver, LqrProblem, StepKlParams, StepSearch, TrajKlParams};
+use golden::{
+    assert_close, assert_close_scalar, assert_fields, f64_of, get, HyperParams, Tol, Value,
+    Variant, POLICY_KEYS,
+};
+use kl_lqr::{KlLqrSolution, KlLqrSolver, LqrProblem, PdRetryParams, StepKlParams, TrajKlParams};
 use lingauss::{Fidelity, LinGaussDynamics, LinGaussPolicy, QuadraticCost};
+use serde::Serialize;
 
 const REL: f64 = 1e-6;
 const ABS: f64 = 1e-9;
+/// Closed-form results (crates/golden/README.md: 1e-6 with a ~1e-9 floor).
+const PLAIN: Tol = Tol::Plain { rel: REL, abs: ABS };
 /// The search itself (η per pass, KL per pass).
 const SEARCH_REL: f64 = 1e-8;
 
+/// The problem all variants of a file share (`variants[0].inputs`).
 struct Case {
     prior: LinGaussPolicy,
     dynamics: LinGaussDynamics,
     cost: QuadraticCost,
 }
 
-fn pick(v: &Value, keys: &[&str]) -> Value {
-    let mut m = serde_json::Map::new();
-    for k in keys {
-        m.insert((*k).to_owned(), v[*k].clone());
-    }
-    Value::Object(m)
-}
-
-fn load(base_inputs: &Value) -> Case {
-    let ti = get(base_inputs, "traj_info");
-    Case {
-        prior: serde_json::from_value(get(base_inputs, "prior_policy").clone()).unwrap(),
-        dynamics: serde_json::from_value(pick(ti, &["Fm", "fv", "dyn_covar", "x0mu", "x0sigma"]))
-            .unwrap(),
-        cost: serde_json::from_value(pick(ti, &["cc", "cv", "Cm"])).unwrap(),
-    }
-}
-
-fn policy_flat(p: &LinGaussPolicy) -> [Vec<f64>; 5] {
-    let mut out: [Vec<f64>; 5] = Default::default();
-    for t in 0..p.horizon() {
-        let mats = [p.gain(t), p.covar(t), p.chol(t), p.precision(t)];
-        for (slot, m) in [0, 2, 3, 4].into_iter().zip(mats) {
-            for i in 0..m.nrows() {
-                for j in 0..m.ncols() {
-                    out[slot].push(m[(i, j)]);
-                }
-            }
+impl Case {
+    /// The problem of `v`, whose stated sizes (`dims`) must be the arrays' own.
+    fn of(v: &Variant) -> Self {
+        let (dynamics, cost) = golden::traj_info(get(&v.base, "traj_info"));
+        let prior: LinGaussPolicy = golden::parse(get(&v.base, "prior_policy"), "prior_policy");
+        let n = get(&v.base, "samples/X").as_array().map_or(0, Vec::len);
+        let sizes = [prior.dx(), prior.du(), prior.horizon(), n];
+        golden::assert_dims(&v.name, get(&v.base, "dims"), sizes);
+        Case {
+            prior,
+            dynamics,
+            cost,
         }
-        out[1].extend(p.offset(t).iter().copied());
     }
-    out
-}
 
-fn assert_policy(name: &str, p: &LinGaussPolicy, expected: &Value) {
-    let f = policy_flat(p);
-    for (i, key) in ["K", "k", "pol_covar", "chol_pol_covar", "inv_pol_covar"]
-        .into_iter()
-        .enumerate()
-    {
-        assert_close(
-            &format!("{name}: policy.{key}"),
-            &f[i],
-            get(expected, key),
-            REL,
-            ABS,
-        );
+    fn solver(&self) -> KlLqrSolver<'_> {
+        KlLqrSolver::new(LqrProblem::new(&self.dynamics, &self.cost, &self.prior).unwrap())
     }
 }
 
-fn as_f64(v: &Value) -> f64 {
-    v.as_f64().unwrap()
+/// The variant's hyper-parameters, read key by key.
+fn hyperparams(v: &Variant) -> HyperParams<'_> {
+    HyperParams::new(
+        format!("{}: hyperparams", v.name),
+        get(&v.value, "hyperparams"),
+    )
+}
+
+/// The positive-definiteness retries of an LQR hyper-parameter object: the first increment
+/// `del0` and the limit `eta_error_threshold` (which the reference at 82fa6cc hard-codes as
+/// 1e16, the key's value in every file); the increment rule comes from the fidelity.
+fn pd_of(hp: &HyperParams<'_>) -> PdRetryParams {
+    PdRetryParams {
+        del0: hp.f64("del0"),
+        eta_limit: hp.f64("eta_error_threshold"),
+        ..PdRetryParams::default()
+    }
+}
+
+fn policy(v: &Variant) -> &Value {
+    get(&v.value, "outputs/policy")
+}
+
+/// The outputs both searches have, against `v`'s: every backward pass (η in, η after the PD
+/// fix, KL), the pass count, the warning flag, the returned η and the η of the returned policy
+/// (the search, ~1e-8), the KL the search compared and the KL per step under the new marginal,
+/// and the policy (closed form, 1e-6).
+fn assert_solution<E: Serialize>(v: &Variant, sol: &KlLqrSolution<E>) {
+    let (name, out) = (&v.name, get(&v.value, "outputs"));
+    let what = format!("{name}: dgd_trace");
+    golden::assert_trace(
+        &what,
+        &sol.trace,
+        get(&v.value, "dgd_trace"),
+        SEARCH_REL,
+        ABS,
+    );
+    let passes = get(out, "n_backward_calls").as_u64();
+    assert_eq!(
+        Some(sol.n_backward as u64),
+        passes,
+        "{name}: n_backward_calls"
+    );
+    let warning = get(out, "final_kl_too_high_warning").as_bool();
+    assert_eq!(
+        Some(sol.kl_too_high),
+        warning,
+        "{name}: final_kl_too_high_warning"
+    );
+    // Our fields under the golden names.
+    let ours = serde_json::json!({
+        "eta": sol.eta,
+        "eta_of_returned_policy": sol.eta_of_returned_policy,
+        "kl_used_by_dgd_last": sol.kl_constrained,
+        "kl_per_t_under_new": sol.kl_per_t,
+    });
+    let search = Tol::Plain {
+        rel: SEARCH_REL,
+        abs: 0.0,
+    };
+    assert_fields(name, &ours, out, &["eta", "eta_of_returned_policy"], search);
+    let kl = ["kl_used_by_dgd_last", "kl_per_t_under_new"];
+    assert_fields(name, &ours, out, &kl, PLAIN);
+    let what = format!("{name}: policy");
+    assert_fields(&what, &sol.policy, policy(v), POLICY_KEYS, PLAIN);
 }
 
 #[test]
 fn trajectory_level_search_matches_reference() {
-    for (path, v) in golden::cases("lqr_traj") {
-        let variants = get(&v, "variants").as_array().unwrap();
-        let case = load(get(&variants[0], "inputs"));
-        let problem = LqrProblem::new(&case.dynamics, &case.cost, &case.prior).unwrap();
-        for var in variants {
-            let name = format!("{}: {}", path.display(), as_str(get(var, "name")));
-            let hp = get(var, "hyperparams");
-            let inputs = get(var, "inputs");
-            let params = TrajKlParams {
-                max_ent: as_f64(get(hp, "max_ent_traj")),
-                use_prev_distr: get(hp, "use_prev_distr").as_bool().unwrap(),
-                min_eta: as_f64(get(hp, "min_eta")),
-                max_eta: as_f64(get(hp, "max_eta")),
-                record_trace: true,
-                ..TrajKlParams::default()
-            }
-            .with_fidelity(Fidelity::Reference);
-            let eps = as_f64(get(hp, "kl_step_total"));
-            let mut solver = KlLqrSolver::new(problem);
-            let sol = solver
-                .solve_trajectory(as_f64(get(inputs, "eta_init")), eps, &params)
-                .unwrap();
-            let out = get(var, "outputs");
-            let trace = get(var, "dgd_trace").as_array().unwrap();
-            assert_eq!(sol.trace.len(), trace.len(), "{name}: passes");
-            for (i, (mine, theirs)) in sol.trace.iter().zip(trace).enumerate() {
-                let w = format!("{name}: trace[{i}]");
-                assert_close_scalar(
-                    &format!("{w}.eta_in"),
-                    mine.eta_in,
-                    as_f64(get(theirs, "eta_in")),
-                    SEARCH_REL,
-                    0.0,
-                );
-                assert_close_scalar(
-                    &format!("{w}.eta_after_pd_fix"),
-                    mine.eta_after_pd_fix,
-                    as_f64(get(theirs, "eta_after_pd_fix")),
-                    SEARCH_REL,
-                    0.0,
-                );
-                assert_close_scalar(
-                    &format!("{w}.kl"),
-                    mine.kl,
-                    as_f64(get(theirs, "kl")),
-                    SEARCH_REL,
-                    ABS,
-                );
-            }
-            assert_eq!(
-                sol.n_backward as u64,
-                get(out, "n_backward_calls").as_u64().unwrap(),
-                "{name}"
-            );
-            assert_eq!(
-                sol.kl_too_high,
-                get(out, "final_kl_too_high_warning").as_bool().unwrap(),
-                "{name}"
-            );
-            assert_close_scalar(
-                &format!("{name}: eta"),
-                sol.eta,
-                as_f64(get(out, "eta")),
-                SEARCH_REL,
-                0.0,
-            );
-            assert_close_scalar(
-                &format!("{name}: eta_of_returned_policy"),
-                sol.eta_of_returned_policy,
-                as_f64(get(out, "eta_of_returned_policy")),
-                SEARCH_REL,
-                0.0,
-            );
-            assert_close_scalar(
-                &format!("{name}: kl_used_by_dgd_last"),
-                sol.kl_constrained,
-                as_f64(get(out, "kl_used_by_dgd_last")),
-                REL,
-                ABS,
-            );
-            assert_close(
-                &format!("{name}: kl_per_t_under_new"),
-                &sol.kl_per_t,
-                get(out, "kl_per_t_under_new"),
-                REL,
-                ABS,
-            );
-            assert_close_scalar(
-                &format!("{name}: kl_total_under_new"),
-                sol.kl_total,
-                as_f64(get(out, "kl_total_under_new")),
-                REL,
-                ABS,
-            );
-            assert_policy(&name, &sol.policy, get(out, "policy"));
+    for v in golden::variants("lqr_traj") {
+        let (name, case) = (&v.name, Case::of(&v));
+        let hp = hyperparams(&v);
+        golden::expect_lqr_switches(&hp, false);
+        let params = TrajKlParams {
+            max_ent: hp.f64("max_ent_traj"),
+            use_prev_distr: hp.bool("use_prev_distr"),
+            min_eta: hp.f64("min_eta"),
+            max_eta: hp.f64("max_eta"),
+            pd: pd_of(&hp),
+            record_trace: true,
+            ..TrajKlParams::default()
         }
+        .with_fidelity(Fidelity::Reference);
+        let eps = hp.f64("kl_step_total");
+        let inputs = get(&v.value, "inputs");
+        // The trajectory-level bound is base_kl_step · step_mult · T (docs/reference.md §4).
+        let f = |k: &str| f64_of(get(inputs, k), k);
+        let t_len = case.prior.horizon() as f64;
+        assert_close_scalar(
+            &format!("{name}: kl_step_total"),
+            f("base_kl_step") * f("step_mult") * t_len,
+            eps,
+            1e-14,
+            0.0,
+        );
+        let sol = case
+            .solver()
+            .solve_trajectory(f("eta_init"), eps, &params)
+            .unwrap();
+        assert_solution(&v, &sol);
+        assert_close_scalar(
+            &format!("{name}: kl_total_under_new"),
+            sol.kl_total,
+            f64_of(
+                get(&v.value, "outputs/kl_total_under_new"),
+                "kl_total_under_new",
+            ),
+            REL,
+            ABS,
+        );
     }
 }
 
-fn as_str(v: &Value) -> &str {
-    v.as_str().unwrap()
-}
-
-fn step_variants() -> Vec<(String, Case, Value)> {
-    let mut out = Vec::new();
-    for (path, v) in golden::cases("lqr_step") {
-        let variants = get(&v, "variants").as_array().unwrap();
-        for var in variants {
-            let name = format!("{}: {}", path.display(), as_str(get(var, "name")));
-            out.push((name, load(get(&variants[0], "inputs")), var.clone()));
-        }
+/// The per-step search settings of `v` under `fidelity` (its hyper-parameters, every key read),
+/// the bounds `ε_t`, which must be the variant's `base_kl_step · step_mult`, and the warm
+/// start `η_t`.
+fn step_setup(v: &Variant, case: &Case, fidelity: Fidelity) -> (StepKlParams, Vec<f64>, Vec<f64>) {
+    let hp = hyperparams(v);
+    golden::expect_lqr_switches(&hp, true);
+    let params = StepKlParams {
+        use_prev_distr: hp.bool("use_prev_distr"),
+        min_eta: hp.f64("min_eta"),
+        max_eta: hp.f64("max_eta"),
+        pd: pd_of(&hp),
+        record_trace: true,
+        ..StepKlParams::default()
     }
-    out
+    .with_fidelity(fidelity);
+    let eps = hp.numbers("kl_step_per_t");
+    let t_len = case.prior.horizon();
+    let inputs = get(&v.value, "inputs");
+    let bounds: Vec<f64> = golden::per_step(get(inputs, "base_kl_step"), t_len)
+        .iter()
+        .zip(golden::per_step(get(inputs, "step_mult"), t_len))
+        .map(|(b, m)| b * m)
+        .collect();
+    assert_close(
+        &format!("{}: kl_step_per_t", v.name),
+        &bounds,
+        hp.value("kl_step_per_t"),
+        1e-15,
+        0.0,
+    );
+    let eta0 = golden::per_step(get(inputs, "eta_init"), t_len);
+    (params, eps, eta0)
 }
 
 #[test]
 fn per_step_reference_search_matches_reference() {
-    for (name, case, var) in step_variants() {
-        let problem = LqrProblem::new(&case.dynamics, &case.cost, &case.prior).unwrap();
-        let hp = get(&var, "hyperparams");
-        let params = StepKlParams {
-            use_prev_distr: get(hp, "use_prev_distr").as_bool().unwrap(),
-            min_eta: as_f64(get(hp, "min_eta")),
-            max_eta: as_f64(get(hp, "max_eta")),
-            record_trace: true,
-            ..StepKlParams::default()
-        }
-        .with_fidelity(Fidelity::Reference);
-        let eps = golden::numbers(get(hp, "kl_step_per_t"));
-        let t_len = eps.len();
-        let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), t_len);
-        let mut solver = KlLqrSolver::new(problem);
-        let sol = solver.solve_per_step(&eta0, &eps, &params).unwrap();
-        let out = get(&var, "outputs");
-        let trace = get(&var, "dgd_trace").as_array().unwrap();
-        assert_eq!(sol.trace.len(), trace.len(), "{name}: passes");
-        for (i, (mine, theirs)) in sol.trace.iter().zip(trace).enumerate() {
-            let w = format!("{name}: trace[{i}]");
-            assert_close(
-                &format!("{w}.eta_in"),
-                &mine.eta_in,
-                get(theirs, "eta_in"),
-                SEARCH_REL,
-                0.0,
-            );
-            assert_close(
-                &format!("{w}.eta_after_pd_fix"),
-                &mine.eta_after_pd_fix,
-                get(theirs, "eta_after_pd_fix"),
-                SEARCH_REL,
-                0.0,
-            );
-            assert_close(
-                &format!("{w}.kl"),
-                &mine.kl,
-                get(theirs, "kl"),
-                SEARCH_REL,
-                ABS,
+    for v in golden::variants("lqr_step") {
+        let (name, case) = (&v.name, Case::of(&v));
+        let (params, eps, eta0) = step_setup(&v, &case, Fidelity::Reference);
+        let sol = case.solver().solve_per_step(&eta0, &eps, &params).unwrap();
+        assert_solution(&v, &sol);
+        let out = get(&v.value, "outputs");
+        for (ours, key) in [
+            (sol.n_bracket, "n_bracket_iters"),
+            (sol.n_adam, "n_adam_iters"),
+        ] {
+            assert_eq!(
+                ours as u64,
+                get(out, key).as_u64().unwrap(),
+                "{name}: {key}"
             );
         }
-        assert_eq!(
-            sol.n_backward as u64,
-            get(out, "n_backward_calls").as_u64().unwrap(),
-            "{name}"
-        );
-        assert_eq!(
-            sol.n_bracket as u64,
-            get(out, "n_bracket_iters").as_u64().unwrap(),
-            "{name}"
-        );
-        assert_eq!(
-            sol.n_adam as u64,
-            get(out, "n_adam_iters").as_u64().unwrap(),
-            "{name}"
-        );
-        assert_eq!(
-            sol.kl_too_high,
-            get(out, "final_kl_too_high_warning").as_bool().unwrap(),
-            "{name}"
-        );
-        assert_close(
-            &format!("{name}: eta"),
-            &sol.eta,
-            get(out, "eta"),
-            SEARCH_REL,
-            0.0,
-        );
-        assert_close(
-            &format!("{name}: eta_of_returned_policy"),
-            &sol.eta_of_returned_policy,
-            get(out, "eta_of_returned_policy"),
-            SEARCH_REL,
-            0.0,
-        );
-        assert_close(
-            &format!("{name}: kl_used_by_dgd_last"),
-            &sol.kl_constrained,
-            get(out, "kl_used_by_dgd_last"),
-            REL,
-            ABS,
-        );
-        assert_close(
-            &format!("{name}: kl_per_t_under_new"),
-            &sol.kl_per_t,
-            get(out, "kl_per_t_under_new"),
-            REL,
-            ABS,
-        );
-        assert_policy(&name, &sol.policy, get(out, "policy"));
     }
 }
 
 /// A backward pass at the returned policy's η reproduces the policy (the closed-form part,
-/// golden/README.md: 1e-6).
+/// crates/golden/README.md: 1e-6).
 #[test]
 fn backward_pass_at_stored_eta_matches_reference() {
-    for (name, case, var) in step_variants() {
-        let problem = LqrProblem::new(&case.dynamics, &case.cost, &case.prior).unwrap();
-        let eta = golden::numbers(get(get(&var, "outputs"), "eta_of_returned_policy"));
-        let mut solver = KlLqrSolver::new(problem);
+    for v in golden::variants("lqr_step") {
+        let case = Case::of(&v);
+        let eta = golden::numbers(get(&v.value, "outputs/eta_of_returned_policy"));
+        let mut solver = case.solver();
         let p = solver
             .backward_pass(kl_lqr::Dual::PerStep { eta: &eta })
             .unwrap();
-        assert_policy(&name, p, get(get(&var, "outputs"), "policy"));
+        let what = format!("{}: policy", v.name);
+        assert_fields(&what, p, policy(&v), POLICY_KEYS, PLAIN);
     }
 }
 
 /// The fast per-step search meets the same constraint as the reference search
-/// (golden/README.md: with a different solver, check |KL_t − ε_t| < 0.1 ε_t, not η).
+/// (crates/golden/README.md: with a different solver, check |KL_t − ε_t| < 0.1 ε_t, not η).
 #[test]
 fn per_step_fast_search_meets_the_constraint() {
-    for (name, case, var) in step_variants() {
-        let problem = LqrProblem::new(&case.dynamics, &case.cost, &case.prior).unwrap();
-        let hp = get(&var, "hyperparams");
-        let params = StepKlParams {
-            use_prev_distr: get(hp, "use_prev_distr").as_bool().unwrap(),
-            min_eta: as_f64(get(hp, "min_eta")),
-            max_eta: as_f64(get(hp, "max_eta")),
-            search: StepSearch::Fast,
-            ..StepKlParams::default()
-        };
-        let eps = golden::numbers(get(hp, "kl_step_per_t"));
-        let eta0 = golden::per_step(get(get(&var, "inputs"), "eta_init"), eps.len());
-        let mut solver = KlLqrSolver::new(problem);
-        let sol = solver.solve_per_step(&eta0, &eps, &params).unwrap();
+    for v in golden::variants("lqr_step") {
+        let (name, case) = (&v.name, Case::of(&v));
+        let (params, eps, eta0) = step_setup(&v, &case, Fidelity::Fixed);
+        assert_eq!(params.search, kl_lqr::StepSearch::Fast);
+        let sol = case.solver().solve_per_step(&eta0, &eps, &params).unwrap();
         assert!(
             sol.converged,
             "{name}: fast search did not converge: {:?}",
