@@ -1,9 +1,16 @@
-//! Conformance with the reference's PI² (`pi2_*.json`; REFERENCE.md §6, §13 rows 15, 21).
-//! Tolerances from golden/README.md: with the stored temperatures (fixed-η variants, and the
+//! Conformance with the reference's PI² (`pi2_*.json`; docs/reference.md §6, §13 rows 15, 21).
+//! Tolerances from crates/golden/README.md: with the stored temperatures (fixed-η variants, and the
 //! dual variants rerun at their `eta_used`) 1e-6; with our own exact dual root, the weights' KL
-//! meets ε within 1e-4 and η, the policy and the weights agree to 1e-4 relative.
+//! meets ε within 1e-4 and η, the policy and the weights agree to 1e-4 relative. Every
+//! hyper-parameter of a variant is fed into our settings or asserted to be the one behaviour we
+//! implement ([`golden::HyperParams`], [`golden::expect_pi2_switches`]).
+//!
+//! Not compared: `dual_minimize_results` (scipy's L-BFGS-B report per step). Its `x` is
+//! `eta_returned`, which is compared; its `fun` (the dual's value at `x`) has no counterpart in
+//! our API (the temperature solver returns η and the weights' KL, not the dual's value); `nit`,
+//! `nfev`, `success` and `message` describe scipy's iterations, not ours.
 
-use golden::{assert_close, get, Tol, Value};
+use golden::{assert_close, assert_fields, get, HyperParams, Tol, Variant, POLICY_KEYS};
 use lingauss::{Fidelity, LinGaussPolicy, TrajectorySamples};
 use pi2::{pi2_update, ControlSource, CovarianceUpdate, Pi2Params, Pi2Update, TemperatureRule};
 
@@ -11,35 +18,45 @@ const REL: f64 = 1e-6;
 const ABS: f64 = 1e-9;
 const DUAL_REL: f64 = 1e-4;
 
+/// The problem all variants of a file share (`variants[0].inputs`).
 struct Case {
     samples: TrajectorySamples,
     policy: LinGaussPolicy,
     costs: faer::Mat<f64>,
 }
 
-fn load(inputs: &Value) -> Case {
-    let samples: TrajectorySamples =
-        serde_json::from_value(get(inputs, "samples").clone()).unwrap();
-    let cs = get(inputs, "cs").as_array().unwrap();
-    let costs = faer::Mat::from_fn(cs.len(), cs[0].as_array().unwrap().len(), |n, t| {
-        cs[n][t].as_f64().unwrap()
-    });
-    Case {
-        samples,
-        policy: serde_json::from_value(get(inputs, "prior_policy").clone()).unwrap(),
-        costs,
+impl Case {
+    /// The problem of `v`, whose stated sizes (`dims`) must be the arrays' own.
+    fn of(v: &Variant) -> Self {
+        let c = Case {
+            samples: golden::parse(get(&v.base, "samples"), "samples"),
+            policy: golden::parse(get(&v.base, "prior_policy"), "prior_policy"),
+            costs: golden::mat(get(&v.base, "cs")),
+        };
+        let (p, n) = (&c.policy, c.samples.len());
+        let dims = get(&v.base, "dims");
+        golden::assert_dims(&v.name, dims, [p.dx(), p.du(), p.horizon(), n]);
+        c
     }
 }
 
-fn params_of(var: &Value, temperature: TemperatureRule) -> Pi2Params {
-    let hp = get(var, "hyperparams");
-    let inputs = get(var, "inputs");
+/// The settings of `v`, every hyper-parameter read, with the dual temperature of its
+/// `kl_threshold` (the fixed-η test replaces the rule: the reference reads `kl_threshold` only
+/// in the dual).
+fn params_of(v: &Variant) -> Pi2Params {
+    let hp = HyperParams::new(
+        format!("{}: hyperparams", v.name),
+        get(&v.value, "hyperparams"),
+    );
+    golden::expect_pi2_switches(&hp);
+    let inputs = get(&v.value, "inputs");
     Pi2Params {
-        temperature,
-        min_temperature: get(hp, "min_temperature").as_f64().unwrap(),
-        covariance: CovarianceUpdate::from_reference_damping(
-            get(hp, "covariance_damping").as_f64(),
-        ),
+        temperature: TemperatureRule::Dual {
+            kl_threshold: hp.f64("kl_threshold"),
+        },
+        min_temperature: hp.f64("min_temperature"),
+        covariance: CovarianceUpdate::from_reference_damping(hp.opt_f64("covariance_damping")),
+        del0: hp.f64("del0"),
         controls: if get(inputs, "use_lqr_actions").as_bool().unwrap() {
             ControlSource::Replayed
         } else {
@@ -50,40 +67,11 @@ fn params_of(var: &Value, temperature: TemperatureRule) -> Pi2Params {
     .with_fidelity(Fidelity::Reference)
 }
 
-fn policy_flat(p: &LinGaussPolicy) -> [Vec<f64>; 5] {
-    let mut out: [Vec<f64>; 5] = Default::default();
-    for t in 0..p.horizon() {
-        for (slot, m) in [
-            (0, p.gain(t)),
-            (2, p.covar(t)),
-            (3, p.chol(t)),
-            (4, p.precision(t)),
-        ] {
-            for i in 0..m.nrows() {
-                for j in 0..m.ncols() {
-                    out[slot].push(m[(i, j)]);
-                }
-            }
-        }
-        out[1].extend(p.offset(t).iter().copied());
-    }
-    out
-}
-
 /// The update's policy, weights and their KL against `out` at `tol`, the feedforward controls
 /// at 1e-6.
-fn assert_update(name: &str, u: &Pi2Update, out: &Value, tol: Tol) {
-    let f = policy_flat(&u.policy);
-    for (i, key) in ["K", "k", "pol_covar", "chol_pol_covar", "inv_pol_covar"]
-        .into_iter()
-        .enumerate()
-    {
-        tol.check(
-            &format!("{name}: policy.{key}"),
-            &f[i],
-            get(get(out, "policy"), key),
-        );
-    }
+fn assert_update(name: &str, u: &Pi2Update, out: &golden::Value, tol: Tol) {
+    let what = format!("{name}: policy");
+    assert_fields(&what, &u.policy, get(out, "policy"), POLICY_KEYS, tol);
     let w: Vec<f64> = u.weights.iter().flatten().copied().collect();
     tol.check(&format!("{name}: weights_TxN"), &w, get(out, "weights_TxN"));
     tol.check(
@@ -93,9 +81,7 @@ fn assert_update(name: &str, u: &Pi2Update, out: &Value, tol: Tol) {
     );
     let mut ff = Vec::new();
     for m in &u.feedforward {
-        for t in 0..m.nrows() {
-            ff.extend((0..m.ncols()).map(|i| m[(t, i)]));
-        }
+        ff.extend(golden::flat_mat(m.as_ref()));
     }
     assert_close(
         &format!("{name}: ffw_controls"),
@@ -106,33 +92,23 @@ fn assert_update(name: &str, u: &Pi2Update, out: &Value, tol: Tol) {
     );
 }
 
-fn variants() -> Vec<(String, Case, Value)> {
-    let mut out = Vec::new();
-    for (path, v) in golden::cases("pi2") {
-        let vars = get(&v, "variants").as_array().unwrap();
-        for var in vars {
-            let name = format!("{}: {}", path.display(), get(var, "name").as_str().unwrap());
-            out.push((name, load(get(&vars[0], "inputs")), var.clone()));
-        }
-    }
-    out
-}
-
 #[test]
 fn fixed_temperature_updates_match_reference() {
-    for (name, c, var) in variants() {
-        let inputs = get(&var, "inputs");
+    for v in golden::variants("pi2") {
+        let (name, c) = (&v.name, Case::of(&v));
+        let params = params_of(&v);
+        let inputs = get(&v.value, "inputs");
         if !get(inputs, "use_fixed_eta").as_bool().unwrap() {
             continue;
         }
-        let eta = match &inputs["fixed_eta"] {
-            Value::Array(_) => golden::numbers(&inputs["fixed_eta"]),
-            v => vec![v.as_f64().unwrap(); c.policy.horizon()],
+        let eta = golden::per_step(get(inputs, "fixed_eta"), c.policy.horizon());
+        let params = Pi2Params {
+            temperature: TemperatureRule::Fixed(eta),
+            ..params
         };
-        let params = params_of(&var, TemperatureRule::Fixed(eta.clone()));
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
-        let out = get(&var, "outputs");
-        assert_update(&name, &u, out, Tol::Plain { rel: REL, abs: ABS });
+        let out = get(&v.value, "outputs");
+        assert_update(name, &u, out, Tol::Plain { rel: REL, abs: ABS });
         assert_close(
             &format!("{name}: eta_returned"),
             &u.eta_returned,
@@ -152,17 +128,17 @@ fn fixed_temperature_updates_match_reference() {
 
 #[test]
 fn dual_temperature_updates_match_reference() {
-    for (name, c, var) in variants() {
-        let inputs = get(&var, "inputs");
-        if get(inputs, "use_fixed_eta").as_bool().unwrap() {
+    for v in golden::variants("pi2") {
+        let (name, c) = (&v.name, Case::of(&v));
+        // Our exact root: the weights meet ε, η and the policy agree with scipy's to 1e-4.
+        let params = params_of(&v);
+        if get(&v.value, "inputs/use_fixed_eta").as_bool().unwrap() {
             continue;
         }
-        let out = get(&var, "outputs");
-        let eps = get(get(&var, "hyperparams"), "kl_threshold")
-            .as_f64()
-            .unwrap();
-        // Our exact root: the weights meet ε, η and the policy agree with scipy's to 1e-4.
-        let params = params_of(&var, TemperatureRule::Dual { kl_threshold: eps });
+        let out = get(&v.value, "outputs");
+        let TemperatureRule::Dual { kl_threshold: eps } = params.temperature else {
+            unreachable!("params_of gives the dual rule")
+        };
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &params).unwrap();
         // Where the reference's weights meet ε (the KL to uniform cannot exceed ln N, and a
         // temperature held at its floor leaves it below ε), ours do too.
@@ -183,7 +159,7 @@ fn dual_temperature_updates_match_reference() {
             0.0,
         );
         assert_update(
-            &name,
+            name,
             &u,
             out,
             Tol::Scaled {
@@ -192,10 +168,10 @@ fn dual_temperature_updates_match_reference() {
             },
         );
         // The reference's own temperatures as fixed ones: the closed-form rest at 1e-6.
-        let fixed = params_of(
-            &var,
-            TemperatureRule::Fixed(golden::numbers(get(out, "eta_used"))),
-        );
+        let fixed = Pi2Params {
+            temperature: TemperatureRule::Fixed(golden::numbers(get(out, "eta_used"))),
+            ..params
+        };
         let u = pi2_update(&c.policy, &c.samples, c.costs.as_ref(), &fixed).unwrap();
         assert_update(
             &format!("{name} (stored η)"),
