@@ -5,5 +5,6 @@
 mod bad_input;
 mod behaviour;
 mod golden_pilqr;
+mod golden_settings;
 mod golden_two_iter;
 mod resume;
