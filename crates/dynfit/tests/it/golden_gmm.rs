@@ -1,35 +1,53 @@
-//! Conformance: GMM prior + NIW posterior against the reference (`dyn_gmm_*.json`, REFERENCE.md
-//! §2.2), two stages, stage 1 warm-started on stage 0's GMM with a window of 19 trajectories.
-//! Tolerances from golden/README.md: GMM parameters 1e-5 relative; the posterior from the stored
-//! priors and the downstream dynamics 1e-6.
+//! Conformance: GMM prior + NIW posterior against the reference (`dyn_gmm_*.json`,
+//! docs/reference.md §2.2), two stages, stage 1 warm-started on stage 0's GMM with a window of 19
+//! trajectories. Tolerances from crates/golden/README.md: GMM parameters 1e-5 relative; the
+//! posterior from the stored priors and the downstream dynamics 1e-6.
 
 use crate::common::*;
 use dynfit::{
     fit_posterior, fit_with_prior, ClusterInit, DynamicsPriorGmm, EmInfo, EmParams, EmStop,
     EmStopReason, FitParams, Gmm, GmmPriorParams, NiwPrior, PriorStateJson,
 };
-use golden::{assert_close, assert_close_scalar, f64_of, flat, get, Value};
+use golden::{assert_close, assert_close_scalar, f64_of, flat, get, HyperParams, Value};
 use lingauss::Fidelity;
 
-/// The file's prior and fit parameters under `fidelity`.
-fn params_of(v: &Value, fidelity: Fidelity) -> (GmmPriorParams, FitParams) {
-    let h = get(v, "inputs/hyperparams");
-    let u = |k: &str| f64_of(get(h, k), k) as usize;
+/// The file's prior and fit parameters under `fidelity`, every hyper-parameter read: those our
+/// GMM has only one way of asserted (the reference's `GMM(init_sequential, eigreg, warmstart)`
+/// flags), the others fed into our settings.
+fn params_of(name: &str, v: &Value, fidelity: Fidelity) -> (GmmPriorParams, FitParams) {
+    let h = HyperParams::new(format!("{name}: hyperparams"), get(v, "inputs/hyperparams"));
+    let gmm = h.child("gmm");
+    gmm.expect(
+        "init_sequential",
+        false,
+        "our GMM starts EM from a random (or injected) cluster assignment of every point",
+    );
+    gmm.expect(
+        "eigreg",
+        false,
+        "our GMM has no eigenvalue regularisation of the cluster covariances (its M-step \
+         adds 1e-6·I, as the reference's does)",
+    );
+    gmm.expect(
+        "warmstart",
+        true,
+        "our prior always warm-starts EM from the previous mixture when K is unchanged",
+    );
     let gp = GmmPriorParams {
-        min_samples_per_cluster: u("min_samples_per_cluster"),
-        max_clusters: u("max_clusters"),
-        max_samples: u("max_samples"),
-        strength: f64_of(get(h, "strength"), "strength"),
+        min_samples_per_cluster: h.usize("min_samples_per_cluster"),
+        max_clusters: h.usize("max_clusters"),
+        max_samples: h.usize("max_samples"),
+        strength: h.f64("strength"),
         em: EmParams {
-            max_iterations: u("gmm/max_iterations"),
+            max_iterations: gmm.usize("max_iterations"),
             ..EmParams::default()
         },
         ..GmmPriorParams::default()
     }
     .with_fidelity(fidelity);
     let fp = FitParams {
-        regularization: f64_of(get(h, "regularization"), "regularization"),
-        initial_state_var: f64_of(get(h, "initial_state_var"), "initial_state_var"),
+        regularization: h.f64("regularization"),
+        initial_state_var: h.f64("initial_state_var"),
         ..FitParams::default()
     }
     .with_fidelity(fidelity);
@@ -112,12 +130,16 @@ fn check_prior_eval(what: &str, priors: &[NiwPrior], g: &Value, rel: f64) {
 fn dyn_gmm_two_stages_match_reference() {
     for (path, v) in &golden::cases("dyn_gmm") {
         let name = path.display().to_string();
-        let (gp, fp) = params_of(v, Fidelity::Reference);
+        let (gp, fp) = params_of(&name, v, Fidelity::Reference);
         let mut prior = DynamicsPriorGmm::new(gp).unwrap();
         let stages = get(v, "stages").as_array().expect("stages");
         for (si, st) in stages.iter().enumerate() {
             let what = format!("{name} stage {si}");
             let s = samples_from(get(st, "samples"));
+            if si == 0 {
+                let dims = get(v, "inputs/dims");
+                golden::assert_dims(&name, dims, [s.dx(), s.du(), s.horizon(), s.len()]);
+            }
             let before = prior.clone();
             let info = prior
                 .update(&s, &init_of(st))
@@ -280,7 +302,7 @@ fn dyn_gmm_two_stages_match_reference() {
 }
 
 /// Relative size of a log-likelihood change below which whether a stop test fires on it is
-/// round-off (golden/README.md, medium set: a decrease of 1.2e-9 at ll ≈ −50.6 decides the
+/// round-off (crates/golden/README.md, medium set: a decrease of 1.2e-9 at ll ≈ −50.6 decides the
 /// reference's own stop, and perturbing the samples by 1e-15 moves it by one E-step).
 const ROUNDOFF_LL: f64 = 1e-10;
 
@@ -382,7 +404,7 @@ fn with_gmm(prior: DynamicsPriorGmm, ge: &Value) -> DynamicsPriorGmm {
 fn fixed_stop_rule_stops_where_it_first_holds_on_the_reference_trace() {
     for (path, v) in &golden::cases("dyn_gmm") {
         let name = path.display().to_string();
-        let (gp, _) = params_of(v, Fidelity::Fixed);
+        let (gp, _) = params_of(&name, v, Fidelity::Fixed);
         let mut prior = DynamicsPriorGmm::new(gp).unwrap();
         let stages = get(v, "stages").as_array().unwrap();
         for (si, st) in stages.iter().enumerate() {

@@ -1,34 +1,25 @@
-//! Conformance: plain regression against the reference (`dyn_lr_*.json`, REFERENCE.md §2.1),
-//! at the deterministic-linear-algebra tolerance of golden/README.md (rel 1e-6, abs 1e-9).
+//! Conformance: plain regression against the reference (`dyn_lr_*.json`, docs/reference.md §2.1),
+//! at the deterministic-linear-algebra tolerance of crates/golden/README.md (rel 1e-6, abs 1e-9).
 
 use crate::common::*;
 use dynfit::{fit_lr, FitParams, Regularization};
-use golden::{f64_of, get};
+use golden::{get, HyperParams};
 
 #[test]
 fn dyn_lr_matches_reference() {
     let files = golden::cases("dyn_lr");
     for (path, v) in &files {
         let s = samples_from(get(v, "inputs/samples"));
+        let (name, dims) = (path.display().to_string(), get(v, "inputs/dims"));
+        golden::assert_dims(&name, dims, [s.dx(), s.du(), s.horizon(), s.len()]);
+        let h = HyperParams::new(format!("{name}: hyperparams"), get(v, "inputs/hyperparams"));
         let params = FitParams {
-            regularization: f64_of(
-                get(v, "inputs/hyperparams/regularization"),
-                "regularization",
-            ),
-            initial_state_var: f64_of(
-                get(v, "inputs/hyperparams/initial_state_var"),
-                "initial_state_var",
-            ),
+            regularization: h.f64("regularization"),
+            initial_state_var: h.f64("initial_state_var"),
             ..FitParams::default()
         };
-        let d = fit_lr(&s, &params).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        assert_dynamics(
-            &path.display().to_string(),
-            &d,
-            get(v, "outputs"),
-            1e-6,
-            1e-9,
-        );
+        let d = fit_lr(&s, &params).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_dynamics(&name, &d, get(v, "outputs"), 1e-6, 1e-9);
         // The slice t = T−1 is left at zero.
         let last = d.horizon() - 1;
         assert!(flat_mat(d.fm(last)).iter().all(|&x| x == 0.0));

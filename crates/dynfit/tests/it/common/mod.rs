@@ -2,7 +2,7 @@
 #![allow(dead_code, non_snake_case)]
 
 use dynfit::NiwPrior;
-use faer::{Col, Mat, MatRef};
+use faer::{Col, Mat};
 use golden::Value;
 use lingauss::{LinGaussDynamics, TrajectorySamples};
 use rand::{Rng, SeedableRng};
@@ -13,15 +13,7 @@ pub fn samples_from(v: &Value) -> TrajectorySamples {
     serde_json::from_value(v.clone()).expect("golden samples decode")
 }
 
-pub fn flat_mat(m: MatRef<'_, f64>) -> Vec<f64> {
-    let mut out = Vec::with_capacity(m.nrows() * m.ncols());
-    for i in 0..m.nrows() {
-        for j in 0..m.ncols() {
-            out.push(m[(i, j)]);
-        }
-    }
-    out
-}
+pub use golden::flat_mat;
 
 pub fn flat_col(c: &Col<f64>) -> Vec<f64> {
     (0..c.nrows()).map(|i| c[i]).collect()
@@ -47,41 +39,8 @@ pub fn flat_x0mu(d: &LinGaussDynamics) -> Vec<f64> {
 /// Compares all five outputs of a dynamics fit with a golden object holding them.
 #[track_caller]
 pub fn assert_dynamics(what: &str, d: &LinGaussDynamics, g: &Value, rel: f64, abs: f64) {
-    golden::assert_close(
-        &format!("{what} Fm"),
-        &flat_fm(d),
-        golden::get(g, "Fm"),
-        rel,
-        abs,
-    );
-    golden::assert_close(
-        &format!("{what} fv"),
-        &flat_fv(d),
-        golden::get(g, "fv"),
-        rel,
-        abs,
-    );
-    golden::assert_close(
-        &format!("{what} dyn_covar"),
-        &flat_cov(d),
-        golden::get(g, "dyn_covar"),
-        rel,
-        abs,
-    );
-    golden::assert_close(
-        &format!("{what} x0mu"),
-        &flat_x0mu(d),
-        golden::get(g, "x0mu"),
-        rel,
-        abs,
-    );
-    golden::assert_close(
-        &format!("{what} x0sigma"),
-        &flat_mat(d.x0sigma()),
-        golden::get(g, "x0sigma"),
-        rel,
-        abs,
-    );
+    let tol = golden::Tol::Plain { rel, abs };
+    golden::assert_fields(what, d, g, golden::DYNAMICS_KEYS, tol);
 }
 
 pub fn niw_from(v: &Value) -> NiwPrior {
