@@ -1,4 +1,4 @@
-//! The golden synthetic cost (`golden/README.md`, "Synthetic problem"): recompute
+//! The golden synthetic cost (`crates/golden/README.md`, "Synthetic problem"): recompute
 //! `inputs/cost_derivs_per_sample` of every `fwd_kl` file from `inputs/cost_params` and the
 //! samples (rel 1e-6, with an absolute floor of 1e-6 × each array's largest entry), and the
 //! sampled costs `cs` of every golden file that carries `cost_params` with samples.
@@ -22,7 +22,7 @@ fn params(v: &Value) -> SyntheticCostParams {
 }
 
 /// [`close`] with an absolute floor of `rel` × the array's largest entry: the reference's ramp is
-/// float32 (golden/README.md: ≤ 2e-7 relative on the ramped state term), and where the unramped
+/// float32 (crates/golden/README.md: ≤ 2e-7 relative on the ramped state term), and where the unramped
 /// bilinear term cancels it an entry is left far below that term's scale.
 fn close_scaled(what: &str, actual: &[f64], expected: &Value, rel: f64, abs: f64) {
     let (e, _) = golden::flat(expected);

@@ -1,6 +1,6 @@
-//! Conformance with the reference (`fwd_kl_*.json`, REFERENCE.md §1, §3): forward pass, both
+//! Conformance with the reference (`fwd_kl_*.json`, docs/reference.md §1, §3): forward pass, both
 //! KL formulas, the Laplace cost, the noise-replay cost model ĉ, the cost expansion, and the
-//! replay of the stored noise. Tolerances: golden/README.md (relative 1e-6, absolute 1e-9).
+//! replay of the stored noise. Tolerances: crates/golden/README.md (relative 1e-6, absolute 1e-9).
 
 use golden::{assert_close, assert_close_scalar, flat, get, Value};
 use lingauss::{
