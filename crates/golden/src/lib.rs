@@ -22,7 +22,26 @@
 //! dynamics [`pick`]ed from a `traj_info`), [`assert_fields`] (our value's fields, e.g.
 //! [`POLICY_KEYS`], against a golden object's), [`assert_trace`] (a dual search's passes).
 //! Hyper-parameter objects are read through [`HyperParams`], which fails the test on a key it
-//! neither fed into the configuration nor asserted.
+//! neither fed into the configuration nor asserted. The files themselves are described in the
+//! crate's `README.md`.
+//!
+//! ## Example
+//!
+//! The reference's linear ramp `(t+1)/T`, with the last step times `wp_final_multiplier`, against
+//! its golden values (computed in float32 by the reference, hence the 1e-6 tolerance):
+//!
+//! ```rust
+//! use golden::{assert_close, cases, f64_of, get};
+//!
+//! for (_path, file) in cases("costs") {
+//!     let ramp = get(&file, "outputs/ramps/RAMP_LINEAR");
+//!     let t_len = f64_of(get(ramp, "T"), "T") as usize;
+//!     let last = f64_of(get(ramp, "wp_final_multiplier"), "wp_final_multiplier");
+//!     let mut ours: Vec<f64> = (0..t_len).map(|t| (t + 1) as f64 / t_len as f64).collect();
+//!     ours[t_len - 1] *= last;
+//!     assert_close("RAMP_LINEAR", &ours, get(ramp, "value"), 1e-6, 1e-9);
+//! }
+//! ```
 
 #![forbid(unsafe_code)]
 
