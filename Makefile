@@ -55,6 +55,8 @@ test: deps lint
 	PILQR_SIMD=scalar cargo test $(NUMERIC_CRATES)
 	# The checked-in ODE bindings against a fresh bindgen run on the installed libode.
 	cargo test -p ode-sys --features bindgen --test bindings
+	# The checked-in bindings of the Bullet shim (ffi/bullet/pilqr_bullet.h) against a fresh bindgen run.
+	cargo test -p bullet-sys --features bindgen --test bindings
 
 bench: deps toolchain
 	cargo bench -p pilqr-benches
