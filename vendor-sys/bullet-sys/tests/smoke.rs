@@ -244,6 +244,38 @@ fn two_link_response_matches_analytic_mass_matrix() {
     assert!(worst < 1e-3, "relative error {worst}");
 }
 
+/// Joint damping c is the torque −c·q̇ applied before each step: with no gravity a single link
+/// spinning at q̇₀ follows the explicit recursion q̇ₖ₊₁ = q̇ₖ (1 − h c / J), J = I_yy + m L².
+#[test]
+fn joint_damping_is_a_torque() {
+    let (m, l, iyy, c, h, qd0) = (0.8, 0.3, 0.02, 0.05, 0.002, 1.5);
+    let world = World::new(0.0, h);
+    let mut damped = link(
+        -1,
+        m,
+        [0.01, iyy, 0.01],
+        [0.0, 1.0, 0.0],
+        [0.0; 3],
+        [0.0, 0.0, -l],
+    );
+    damped.damping = c;
+    let ch = world.add_chain(&[damped]).unwrap();
+    world.set_joints(ch, &[0.0], &[qd0]);
+    let j = iyy + m * l * l;
+    let mut expected = qd0;
+    for _ in 0..200 {
+        world.step();
+        expected *= 1.0 - h * c / j;
+    }
+    let (_, qd) = world.joints(ch, 1);
+    eprintln!("damping: q̇ = {} after 0.4 s, recursion {expected}", qd[0]);
+    assert!(
+        (qd[0] - expected).abs() < 1e-9 * qd0,
+        "{} against {expected}",
+        qd[0]
+    );
+}
+
 /// A 0.1 m box (0.5 kg, margin 0.001 m, friction 0.5) dropped from 0.3 m onto the plane z = 0
 /// comes to rest on it with its centre at its half size.
 #[test]
