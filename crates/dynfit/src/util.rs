@@ -203,7 +203,7 @@ pub(crate) fn even_ranges(n: usize, parts: usize) -> Vec<core::ops::Range<usize>
 pub(crate) fn col_slice(m: MatRef<'_, f64>, j: usize) -> &[f64] {
     m.col(j)
         .try_as_col_major()
-        .expect("a column of an owned Mat is contiguous")
+        .expect("a column of an owned Mat is contiguous") // ok: callers pass views of owned Mats
         .as_slice()
 }
 
@@ -211,6 +211,6 @@ pub(crate) fn col_slice(m: MatRef<'_, f64>, j: usize) -> &[f64] {
 pub(crate) fn col_slice_mut(m: MatMut<'_, f64>, j: usize) -> &mut [f64] {
     m.col_mut(j)
         .try_as_col_major_mut()
-        .expect("a column of an owned Mat is contiguous")
+        .expect("a column of an owned Mat is contiguous") // ok: as in col_slice
         .as_slice_mut()
 }
