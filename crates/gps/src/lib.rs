@@ -1,0 +1,97 @@
+//! # gps — the neural-network global policy of MDGPS
+//!
+//! The first part of mirror descent guided policy search (MDGPS; the PILQR paper's §5, the
+//! reference's semantics in docs/reference.md §8): the global policy, a neural network trained
+//! by supervised learning on the local policies' controls (the S-step). The linearisation, the
+//! C-step, the step-size rule and the policy variance are still to come.
+//!
+//! * [`Mlp`] — ReLU hidden layers, a linear output, `f64`; weights `~ N(0, 0.01²)` and biases 0
+//!   from a seed (the reference's initialisation); batches with one sample per row.
+//! * [`Mlp::loss`] / [`Mlp::loss_and_gradient`] — the reference's precision-weighted loss on a
+//!   batch of `B` samples and its gradient by backpropagation:
+//!
+//!   ```text
+//!   L(θ) = Σ_b (u_b − û_b)ᵀ P_b (u_b − û_b) / (2B)  +  λ Σ_θ ½ θ²
+//!   ∂L/∂Û_b = (P_b + P_bᵀ)(û_b − u_b) / (2B)
+//!   ∂L/∂W_l = G_{l+1}ᵀ A_l + λ W_l,   ∂L/∂b_l = G_{l+1}ᵀ 1 + λ b_l,
+//!   G_l = (G_{l+1} W_l) ⊙ [A_l > 0]
+//!   ```
+//!
+//!   with `A_l` the batch's activations at layer `l` (`A_0 = X`) and `λ` the weight decay on
+//!   every parameter, biases included (as the reference).
+//! * [`Adam`] — bias-corrected Adam (`β1 = 0.9`, `β2 = 0.999`, `ε = 1e-8`) holding its moments.
+//! * [`Whitening`] — `S = diag(1 / max(std, 1e-3))`, `c = −mean(o·S)` from the first batch, then
+//!   frozen.
+//! * [`train()`] — one update: [`normalize_weights`] (`w ← w·NT/Σw`, `m = median(w[w > 1e-2])`,
+//!   `w ← min(w, 2m)/m`, `P ← w·P`), the whitening, one shuffle of the `NT` indices and the
+//!   reference's batches ([`Batches`]: batch `i` is `idx[(i·B) mod (⌊NT/B⌋·B)..][..B]`, so the
+//!   `NT mod B` last shuffled samples are never used), then the Adam iterations.
+//! * [`NetworkPolicy`] — the network behind its whitening, with a JSON form that round-trips
+//!   bit for bit.
+//!
+//! Every entry point checks its input and returns a typed [`GpsError`] (shapes, non-finite
+//! values, precisions that are not symmetric positive definite, bad settings) rather than
+//! panicking.
+//!
+//! ## Why no ML framework
+//! The network is small (two hidden layers of 32 or 100 units) and its update is a few thousand
+//! Adam steps on batches of 25, so a framework would buy little and cost much: the workspace
+//! computes in `f64` and bit-reproducibly (a `--resume`d run repeats every number), which the
+//! Rust frameworks (burn, candle, tch) do not promise on CPU without care; the loss is the
+//! reference's custom precision-weighted one, which would need a custom op or autodiff graph
+//! anyway; and any of them would add minutes and hundreds of crates to a build that is faer's
+//! today. Here the products go through `dense::matmul` (faer underneath, sequential, the same
+//! bits at every SIMD level) and the rest are plain loops, checked against finite differences
+//! by the tests.
+//!
+//! ## Example
+//! A seeded 2-8-8-1 network fitted to `u = o₀ − o₁` for a few hundred steps:
+//!
+//! ```
+//! # fn main() -> Result<(), gps::GpsError> {
+//! use faer::Mat;
+//! use gps::{train, Adam, Mlp, NetworkPolicy, TrainConfig, TrainData};
+//!
+//! let nt = 64;
+//! let obs = Mat::from_fn(nt, 2, |i, j| ((i * (j + 3)) % 11) as f64 / 5.0 - 1.0);
+//! let target = Mat::from_fn(nt, 1, |i, _| obs[(i, 0)] - obs[(i, 1)]);
+//! let prc = vec![Mat::<f64>::identity(1, 1); nt];
+//! let weights = vec![1.0; nt];
+//! let data = TrainData { obs: obs.as_ref(), target_mu: target.as_ref(), target_prc: &prc, weights: &weights };
+//!
+//! let mut policy = NetworkPolicy::new(Mlp::new(&[2, 8, 8, 1], 7)?);
+//! let mut adam = Adam::new(policy.net().params().len(), 1e-2)?;
+//! let cfg = TrainConfig { iterations: 300, batch_size: 16, weight_decay: 0.0, seed: 1 };
+//! let report = train(&mut policy, &mut adam, &data, &cfg)?;
+//! assert!(report.fitted_whitening);
+//!
+//! let first = report.losses[0];
+//! let last = report.losses[report.losses.len() - 1];
+//! assert!(last < 0.1 * first, "loss {first} → {last}");
+//! let u = policy.act(obs.as_ref())?;
+//! assert_eq!((u.nrows(), u.ncols()), (nt, 1));
+//!
+//! // The JSON form restores every bit.
+//! let back = NetworkPolicy::from_json(&policy.to_json()?)?;
+//! assert_eq!(back, policy);
+//! # Ok(())
+//! # }
+//! ```
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod adam;
+pub mod error;
+pub mod mlp;
+pub mod policy;
+pub mod train;
+pub mod whitening;
+
+pub use adam::Adam;
+pub use error::{GpsError, Result};
+pub use mlp::{Mlp, INIT_STD};
+pub use policy::NetworkPolicy;
+pub use train::{
+    normalize_weights, train, Batches, TrainConfig, TrainData, TrainReport, MEDIAN_FLOOR,
+};
+pub use whitening::{Whitening, MIN_STD};
