@@ -40,9 +40,12 @@
 //! Rust frameworks (burn, candle, tch) do not promise on CPU without care; the loss is the
 //! reference's custom precision-weighted one, which would need a custom op or autodiff graph
 //! anyway; and any of them would add minutes and hundreds of crates to a build that is faer's
-//! today. Here the products go through `dense::matmul` (faer underneath, sequential, the same
-//! bits at every SIMD level) and the rest are plain loops, checked against finite differences
-//! by the tests.
+//! today. Here the products go through `dense::matmul` (sequential; at training batch sizes its
+//! own register-blocked kernel, which gives the same bits at every SIMD level, and faer's
+//! beyond) and the rest are plain loops, checked against finite differences by the tests.
+//!
+//! Observations are whitened in every dimension (the reference whitens its state dimensions,
+//! `x_idx`, which are all of them for the low-dimensional tasks).
 //!
 //! ## Example
 //! A seeded 2-8-8-1 network fitted to `u = o₀ − o₁` for a few hundred steps:

@@ -265,9 +265,12 @@ impl Mlp {
         for l in (0..self.num_layers()).rev() {
             let (w_off, b_off, end) = self.offsets(l);
             let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
-            // ∂L/∂W_l = Gᵀ A_l (+ the decay already in `grad`).
+            // ∂L/∂W_l = Gᵀ A_l (+ the decay already in `grad`). Gᵀ is copied to column-major
+            // storage so that the product stays on dense's own kernel (the same bits at every
+            // SIMD level) at batch sizes up to its `KERNEL_MAX_LHS`.
+            let gt = g.transpose().to_owned();
             let dw = MatMut::from_column_major_slice_mut(&mut grad[w_off..b_off], n_out, n_in);
-            dense::matmul(dw, Accum::Add, g.transpose(), acts[l].as_ref(), 1.0);
+            dense::matmul(dw, Accum::Add, gt.as_ref(), acts[l].as_ref(), 1.0);
             for (j, db) in grad[b_off..end].iter_mut().enumerate() {
                 *db += g.col(j).iter().sum::<f64>();
             }

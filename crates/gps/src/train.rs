@@ -150,7 +150,7 @@ impl Default for TrainConfig {
 /// What one update did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainReport {
-    /// The batch loss before each Adam step (one per iteration).
+    /// The batch loss (weight decay included) before each Adam step, one per iteration.
     pub losses: Vec<f64>,
     /// Whether this update fitted the whitening (the first update of a policy).
     pub fitted_whitening: bool,

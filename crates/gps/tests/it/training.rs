@@ -112,3 +112,21 @@ fn the_same_seed_gives_bit_identical_weights_and_another_seed_does_not() {
     let (c, _, _) = run(2);
     assert_ne!(bits(a.net().params()), bits(c.net().params()));
 }
+
+#[test]
+fn training_gives_the_same_bits_at_every_simd_level() {
+    let p = Problem::new();
+    let run = || {
+        let mut policy = NetworkPolicy::new(Mlp::new(&[2, 32, 32, 2], 2).expect("net"));
+        let mut adam = Adam::new(policy.net().params().len(), 1e-3).expect("adam");
+        let cfg = TrainConfig {
+            iterations: 100,
+            ..config()
+        };
+        train(&mut policy, &mut adam, &p.data(), &cfg).expect("train");
+        bits(policy.net().params())
+    };
+    let native = run();
+    let scalar = dense::with_level(dense::Level::Scalar, run);
+    assert_eq!(native, scalar);
+}
