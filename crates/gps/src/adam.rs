@@ -78,8 +78,15 @@ impl Adam {
     }
 
     fn check(&self, params: &[f64], grad: &[f64]) -> Result<()> {
-        check_len("Adam parameters", self.m.len(), params.len())?;
+        self.check_state(params.len())?;
         check_len("Adam gradient", self.m.len(), grad.len())?;
+        check_finite("gradient", grad)
+    }
+
+    /// Checks that the state fits `n_params` parameters and that its settings are valid (a
+    /// deserialised state may not).
+    pub(crate) fn check_state(&self, n_params: usize) -> Result<()> {
+        check_len("Adam parameters", self.m.len(), n_params)?;
         check_len("Adam second moment", self.m.len(), self.v.len())?;
         let ok = |b: f64| b.is_finite() && (0.0..1.0).contains(&b);
         if !(ok(self.beta1) && ok(self.beta2) && self.eps.is_finite() && self.eps > 0.0) {
@@ -92,7 +99,7 @@ impl Adam {
                 "Adam's learning rate must be positive".into(),
             ));
         }
-        check_finite("gradient", grad)
+        Ok(())
     }
 
     /// One step on `params` with the gradient `grad` (same length as the state).

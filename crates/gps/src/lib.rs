@@ -92,7 +92,7 @@ pub mod whitening;
 
 pub use adam::Adam;
 pub use error::{GpsError, Result};
-pub use mlp::{Mlp, INIT_STD};
+pub use mlp::{Mlp, INIT_STD, MAX_PARAMS};
 pub use policy::NetworkPolicy;
 pub use train::{
     normalize_weights, train, Batches, TrainConfig, TrainData, TrainReport, MEDIAN_FLOOR,

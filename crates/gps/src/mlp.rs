@@ -15,6 +15,10 @@ use crate::error::{check_finite, check_finite_mat, check_len, GpsError, Result};
 /// biases start at 0).
 pub const INIT_STD: f64 = 0.01;
 
+/// The largest number of parameters a network may have (2²⁸, 2 GiB of `f64`): larger sizes
+/// are an input error, not an allocation failure.
+pub const MAX_PARAMS: usize = 1 << 28;
+
 /// An MLP with ReLU hidden layers and a linear output layer, in `f64`.
 ///
 /// Layer `l` maps `n_l` inputs to `n_{l+1}` outputs by `z = W_l a + b_l` with `W_l` of shape
@@ -41,6 +45,16 @@ fn check_sizes(sizes: &[usize]) -> Result<()> {
     }
     if let Some(l) = sizes.iter().position(|&n| n == 0) {
         return Err(GpsError::Invalid(format!("layer size {l} is zero")));
+    }
+    let total = sizes.windows(2).try_fold(0usize, |acc, w| {
+        w[1].checked_mul(w[0])
+            .and_then(|n| n.checked_add(w[1]))
+            .and_then(|n| n.checked_add(acc))
+    });
+    if total.is_none_or(|n| n > MAX_PARAMS) {
+        return Err(GpsError::Invalid(format!(
+            "an MLP of sizes {sizes:?} has more than {MAX_PARAMS} parameters"
+        )));
     }
     Ok(())
 }
@@ -114,14 +128,24 @@ impl Mlp {
         (start, b, b + n_out)
     }
 
-    /// The weight matrix `W_l` (`n_{l+1} × n_l`). Panics if `l ≥ num_layers()`.
-    pub fn weight(&self, l: usize) -> MatRef<'_, f64> {
+    /// The weight matrix `W_l` (`n_{l+1} × n_l`), or `None` if `l ≥ num_layers()`.
+    pub fn weight(&self, l: usize) -> Option<MatRef<'_, f64>> {
+        (l < self.num_layers()).then(|| self.w(l))
+    }
+
+    /// The bias `b_l` (`n_{l+1}`), or `None` if `l ≥ num_layers()`.
+    pub fn bias(&self, l: usize) -> Option<&[f64]> {
+        (l < self.num_layers()).then(|| self.b(l))
+    }
+
+    /// `W_l` for `l < num_layers()`.
+    pub(crate) fn w(&self, l: usize) -> MatRef<'_, f64> {
         let (w, b, _) = self.offsets(l);
         MatRef::from_column_major_slice(&self.params[w..b], self.sizes[l + 1], self.sizes[l])
     }
 
-    /// The bias `b_l` (`n_{l+1}`). Panics if `l ≥ num_layers()`.
-    pub fn bias(&self, l: usize) -> &[f64] {
+    /// `b_l` for `l < num_layers()`.
+    pub(crate) fn b(&self, l: usize) -> &[f64] {
         let (_, b, e) = self.offsets(l);
         &self.params[b..e]
     }
@@ -145,11 +169,11 @@ impl Mlp {
                 z.as_mut(),
                 Accum::Replace,
                 prev.as_ref(),
-                self.weight(l).transpose(),
+                self.w(l).transpose(),
                 1.0,
             );
             let hidden = l + 1 < self.num_layers();
-            for (j, &bj) in self.bias(l).iter().enumerate() {
+            for (j, &bj) in self.b(l).iter().enumerate() {
                 for v in z.col_mut(j).iter_mut() {
                     *v += bj;
                     if hidden && *v <= 0.0 {
@@ -277,13 +301,7 @@ impl Mlp {
             if l > 0 {
                 // ∂L/∂A_l = G W_l, then through the ReLU (A_l > 0 exactly where Z_l > 0).
                 let mut next = Mat::<f64>::zeros(g.nrows(), n_in);
-                dense::matmul(
-                    next.as_mut(),
-                    Accum::Replace,
-                    g.as_ref(),
-                    self.weight(l),
-                    1.0,
-                );
+                dense::matmul(next.as_mut(), Accum::Replace, g.as_ref(), self.w(l), 1.0);
                 let a = &acts[l];
                 for j in 0..n_in {
                     for b in 0..next.nrows() {

@@ -4,6 +4,7 @@ use faer::{Mat, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, check_finite_mat, check_len, GpsError, Result};
+use crate::whitening::RawWhitening;
 use crate::{Mlp, Whitening};
 
 /// The global policy's mean: `û = MLP(o·S + c)`, the network applied to whitened
@@ -27,7 +28,7 @@ struct LayerJson {
 struct PolicyJson {
     sizes: Vec<usize>,
     layers: Vec<LayerJson>,
-    whitening: Whitening,
+    whitening: RawWhitening,
 }
 
 impl NetworkPolicy {
@@ -83,19 +84,19 @@ impl NetworkPolicy {
         check_finite("network parameters", self.net.params())?;
         let layers = (0..self.net.num_layers())
             .map(|l| {
-                let w = self.net.weight(l);
+                let w = self.net.w(l);
                 LayerJson {
                     weight: (0..w.nrows())
                         .map(|i| (0..w.ncols()).map(|j| w[(i, j)]).collect())
                         .collect(),
-                    bias: self.net.bias(l).to_vec(),
+                    bias: self.net.b(l).to_vec(),
                 }
             })
             .collect();
         let json = PolicyJson {
             sizes: self.net.sizes().to_vec(),
             layers,
-            whitening: self.whitening.clone(),
+            whitening: RawWhitening::from(&self.whitening),
         };
         Ok(serde_json::to_string(&json)?)
     }
@@ -122,7 +123,6 @@ impl NetworkPolicy {
             params.extend_from_slice(&layer.bias);
         }
         let net = Mlp::from_params(&sizes, params)?;
-        json.whitening.validate()?;
-        Self::with_whitening(net, json.whitening)
+        Self::with_whitening(net, Whitening::try_from(json.whitening)?)
     }
 }

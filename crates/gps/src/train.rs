@@ -171,7 +171,7 @@ fn validate(
     check_len("target width", net.output_dim(), data.target_mu.ncols())?;
     check_len("number of precisions", nt, data.target_prc.len())?;
     check_len("number of weights", nt, data.weights.len())?;
-    check_len("Adam state", net.params().len(), adam.len())?;
+    adam.check_state(net.params().len())?;
     check_finite_mat("observations", data.obs)?;
     check_finite_mat("target actions", data.target_mu)?;
     let d = net.output_dim();

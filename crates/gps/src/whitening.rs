@@ -15,12 +15,42 @@ pub const MIN_STD: f64 = 1e-3;
 /// policy update only). Standard deviations divide by the number of samples (numpy's `std`).
 /// Before the fit, [`Whitening::apply`] is the identity (the reference's `prob` before any
 /// update).
+///
+/// Deserialising one checks it as [`Whitening::from_parts`] does.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "RawWhitening")]
 pub struct Whitening {
     fitted: Option<Fitted>,
 }
 
+/// The serialised form of a [`Whitening`], not yet checked.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawWhitening {
+    fitted: Option<Fitted>,
+}
+
+impl TryFrom<RawWhitening> for Whitening {
+    type Error = GpsError;
+
+    fn try_from(raw: RawWhitening) -> Result<Self> {
+        match raw.fitted {
+            None => Ok(Self::new()),
+            Some(f) => Self::from_parts(f.scale, f.bias),
+        }
+    }
+}
+
+impl From<&Whitening> for RawWhitening {
+    fn from(w: &Whitening) -> Self {
+        Self {
+            fitted: w.fitted.clone(),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct Fitted {
     scale: Vec<f64>,
     bias: Vec<f64>,
@@ -103,13 +133,5 @@ impl Whitening {
     /// The observation width of a fitted whitening.
     pub(crate) fn dim(&self) -> Option<usize> {
         self.fitted.as_ref().map(|f| f.scale.len())
-    }
-
-    /// Validates a deserialised whitening.
-    pub(crate) fn validate(&self) -> Result<()> {
-        match &self.fitted {
-            None => Ok(()),
-            Some(f) => Self::from_parts(f.scale.clone(), f.bias.clone()).map(|_| ()),
-        }
     }
 }

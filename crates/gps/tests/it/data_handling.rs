@@ -52,6 +52,20 @@ fn whitening_is_fitted_from_the_first_batch_and_then_frozen() {
     let second = random_mat(10, 3, 4) * faer::Scale(100.0);
     assert!(!w.fit_once(second.as_ref()).expect("fit"));
     assert_eq!(w, frozen);
+
+    // Its serde form round-trips and is checked on the way in.
+    let text = serde_json::to_string(&w).expect("json");
+    let back: Whitening = serde_json::from_str(&text).expect("load");
+    assert_eq!(
+        bits(back.scale().expect("scale")),
+        bits(w.scale().expect("scale"))
+    );
+    let bad = r#"{"fitted": {"scale": [1.0, 2.0], "bias": [0.0]}}"#;
+    assert!(serde_json::from_str::<Whitening>(bad).is_err());
+    assert!(matches!(
+        Whitening::from_parts(vec![1.0, -1.0], vec![0.0, 0.0]),
+        Err(GpsError::Invalid(_))
+    ));
 }
 
 #[test]

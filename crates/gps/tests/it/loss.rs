@@ -43,9 +43,10 @@ fn forward_pass_equals_plain_loops() {
             assert!((out[(b, i)] - want[i]).abs() < 1e-12 * (1.0 + want[i].abs()));
         }
         // Some hidden unit is cut by its ReLU (the test exercises the nonlinearity).
-        let w0 = net.weight(0);
+        let w0 = net.weight(0).expect("layer 0");
+        let b0 = net.bias(0).expect("layer 0");
         some_relu_off |=
-            (0..5).any(|i| net.bias(0)[i] + (0..3).map(|j| w0[(i, j)] * row[j]).sum::<f64>() < 0.0);
+            (0..5).any(|i| b0[i] + (0..3).map(|j| w0[(i, j)] * row[j]).sum::<f64>() < 0.0);
     }
     assert!(some_relu_off);
 }
@@ -83,17 +84,18 @@ fn seeded_initialisation_has_the_reference_statistics() {
     let net = Mlp::new(&[40, 100, 100, 7], 3).expect("net");
     let mut weights = Vec::new();
     for l in 0..net.num_layers() {
-        let w = net.weight(l);
+        let w = net.weight(l).expect("layer");
         for j in 0..w.ncols() {
             weights.extend(w.col(j).iter().copied());
         }
-        assert!(net.bias(l).iter().all(|&b| b == 0.0));
+        assert!(net.bias(l).expect("layer").iter().all(|&b| b == 0.0));
     }
     let n = weights.len() as f64;
     let mean = weights.iter().sum::<f64>() / n;
     let std = (weights.iter().map(|w| (w - mean) * (w - mean)).sum::<f64>() / n).sqrt();
     assert!(mean.abs() < 2e-4, "mean {mean}");
     assert!((std - 0.01).abs() < 2e-4, "std {std}");
+    assert!(net.weight(3).is_none() && net.bias(3).is_none());
     assert_eq!(net, Mlp::new(&[40, 100, 100, 7], 3).expect("net"));
     assert_ne!(net, Mlp::new(&[40, 100, 100, 7], 4).expect("net"));
     let _: Mat<f64> = net.forward(Mat::zeros(1, 40).as_ref()).expect("forward");

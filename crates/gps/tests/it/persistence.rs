@@ -185,6 +185,12 @@ fn bad_input_gives_typed_errors_and_leaves_the_policy_unchanged() {
         train(&mut policy, &mut wrong_adam, &p.data(), &cfg),
         Err(GpsError::Shape { .. })
     ));
+    let mut bad_lr = adam.clone();
+    bad_lr.lr = -1.0;
+    assert!(matches!(
+        train(&mut policy, &mut bad_lr, &p.data(), &cfg),
+        Err(GpsError::Invalid(_))
+    ));
     assert_eq!(
         (policy.clone(), adam.clone()),
         before,
@@ -195,6 +201,14 @@ fn bad_input_gives_typed_errors_and_leaves_the_policy_unchanged() {
     // The network itself.
     assert!(matches!(Mlp::new(&[2], 0), Err(GpsError::Invalid(_))));
     assert!(matches!(Mlp::new(&[2, 0, 1], 0), Err(GpsError::Invalid(_))));
+    assert!(matches!(
+        Mlp::new(&[usize::MAX, 2], 0),
+        Err(GpsError::Invalid(_))
+    ));
+    assert!(matches!(
+        Mlp::new(&[1 << 20, 1 << 20], 0),
+        Err(GpsError::Invalid(_))
+    ));
     assert!(matches!(
         Mlp::from_params(&[2, 1], vec![0.0; 2]),
         Err(GpsError::Shape { .. })
