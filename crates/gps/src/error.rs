@@ -30,6 +30,19 @@ pub enum GpsError {
     /// rate, fewer samples than a batch, negative weights, …).
     #[error("invalid input: {0}")]
     Invalid(String),
+    /// A matrix of the policy linearisation ([`crate::linearize()`]) that must be positive
+    /// definite is not, or is numerically singular (a Cholesky pivot ratio `L_jj²/A_jj` below
+    /// [`dynfit::SINGULAR_RATIO`]); `what` names it with its time step.
+    #[error("{what}: not positive definite ({reason})")]
+    FitNotPositiveDefinite {
+        /// The matrix and its step, e.g. `Σ_xx at t = 3`.
+        what: String,
+        /// The failing pivot and why.
+        reason: String,
+    },
+    /// Building the linearised policy failed (a `lingauss` validation).
+    #[error(transparent)]
+    LinGauss(#[from] lingauss::LinGaussError),
     /// The JSON text is not a network policy.
     #[error("policy JSON: {0}")]
     Json(#[from] serde_json::Error),

@@ -2,8 +2,8 @@
 //!
 //! The first part of mirror descent guided policy search (MDGPS; the PILQR paper's §5, the
 //! reference's semantics in docs/reference.md §8): the global policy, a neural network trained
-//! by supervised learning on the local policies' controls (the S-step). The linearisation, the
-//! C-step, the step-size rule and the policy variance are still to come.
+//! by supervised learning on the local policies' controls (the S-step), and its linearisation
+//! around the samples. The C-step, the step-size rule and the policy variance are still to come.
 //!
 //! * [`Mlp`] — ReLU hidden layers, a linear output, `f64`; weights `~ N(0, 0.01²)` and biases 0
 //!   from a seed (the reference's initialisation); batches with one sample per row.
@@ -26,6 +26,12 @@
 //!   `w ← min(w, 2m)/m`, `P ← w·P`), the whitening, one shuffle of the `NT` indices and the
 //!   reference's batches ([`Batches`]: batch `i` is `idx[(i·B) mod (⌊NT/B⌋·B)..][..B]`, so the
 //!   `NT mod B` last shuffled samples are never used), then the Adam iterations.
+//! * [`linearize()`] — the network's linearisation around the samples as a TVLG policy
+//!   (docs/reference.md §8, `PolicyPrior.fit`): per step a joint Gaussian on `[x_t; û_t]` under
+//!   the NIW posterior of docs/reference.md §2.2 with the [`ConstantPolicyPrior`]
+//!   (`Φ = strength·blockdiag(I, 1e-5 I)`, `m = 0`, `n0 = strength`), [`SIG_REG`] on every entry
+//!   of the state block at `t = 0`, then `K_t = (Σ_xx⁻¹ Σ_xu)ᵀ`, `k_t = μ_u − K_t μ_x`,
+//!   `S_t = Σ_uu − K_t Σ_xx K_tᵀ + mean_n Σ̂[n][t]` (equations in [`linearize`](mod@linearize)).
 //! * [`NetworkPolicy`] — the network behind its whitening, with a JSON form that round-trips
 //!   bit for bit.
 //!
@@ -85,6 +91,7 @@
 
 pub mod adam;
 pub mod error;
+pub mod linearize;
 pub mod mlp;
 pub mod policy;
 pub mod train;
@@ -92,6 +99,10 @@ pub mod whitening;
 
 pub use adam::Adam;
 pub use error::{GpsError, Result};
+pub use linearize::{
+    linearize, linearize_with_priors, ConstantPolicyPrior, PolicyFitData, DEFAULT_STRENGTH,
+    PRIOR_COND, SIG_REG,
+};
 pub use mlp::{Mlp, INIT_STD, MAX_PARAMS};
 pub use policy::NetworkPolicy;
 pub use train::{

@@ -7,6 +7,7 @@ mod adam;
 mod common;
 mod data_handling;
 mod gradient;
+mod linearize;
 mod loss;
 mod persistence;
 mod training;
