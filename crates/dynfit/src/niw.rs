@@ -1,7 +1,7 @@
 //! The normal-inverse-Wishart prior handed to the per-step posterior (docs/reference.md §2.2
 //! "Posterior"; `algorithm_utils.gauss_fit_joint_prior`).
 
-use faer::{Col, Mat};
+use faer::{Col, Mat, MatMut};
 use lingauss::linalg::{col_from_slice, col_to_vec, mat_from_rows, mat_to_rows};
 use serde::{Deserialize, Serialize};
 
@@ -51,6 +51,28 @@ impl NiwPrior {
             m: 0.0,
             n0: 0.0,
         }
+    }
+
+    /// The posterior covariance in place: `sigma` holds the empirical covariance `S` (weights
+    /// `1/n`) of `n` points with mean `mean`, and becomes
+    /// `(n S + Φ + (n m/(n+m))(mean − μ0)(mean − μ0)ᵀ)/(n + n0)`, symmetrised (docs/reference.md
+    /// §2.2 "Posterior"). Shapes are the caller's (`D` entries, `D × D`).
+    pub fn posterior_covariance_in_place(&self, n: f64, mean: &[f64], mut sigma: MatMut<'_, f64>) {
+        let d = self.dim();
+        let c = if n + self.m > 0.0 {
+            n * self.m / (n + self.m)
+        } else {
+            0.0
+        };
+        let denom = n + self.n0;
+        for j in 0..d {
+            let dj = mean[j] - self.mu0[j];
+            for i in 0..d {
+                let di = mean[i] - self.mu0[i];
+                sigma[(i, j)] = (n * sigma[(i, j)] + self.Phi[(i, j)] + c * di * dj) / denom;
+            }
+        }
+        lingauss::linalg::symmetrize_in_place(sigma);
     }
 
     /// Dimension `D`.

@@ -172,21 +172,7 @@ impl StepWorkspace {
         mirror_lower(self.Sigma.as_mut());
         // 2. NIW posterior.
         if let Some(p) = prior {
-            let c = if nf + p.m > 0.0 {
-                nf * p.m / (nf + p.m)
-            } else {
-                0.0
-            };
-            let denom = nf + p.n0;
-            for j in 0..d {
-                let dj = self.mean[j] - p.mu0[j];
-                for i in 0..d {
-                    let di = self.mean[i] - p.mu0[i];
-                    self.Sigma[(i, j)] =
-                        (nf * self.Sigma[(i, j)] + p.Phi[(i, j)] + c * di * dj) / denom;
-                }
-            }
-            lingauss::linalg::symmetrize_in_place(self.Sigma.as_mut());
+            p.posterior_covariance_in_place(nf, &self.mean, self.Sigma.as_mut());
         }
         // 3. regularisation of the [x,u] block.
         let reg = params.regularization;

@@ -25,9 +25,11 @@
 //! (default strength `1e-4`); with `m = 0` the mean term vanishes and the fit is ridge
 //! regression with a ridge of `strength/(N + strength)` on `Σ_xx`.
 //!
-//! The prior type is `dynfit`'s: the posterior is the formula of `dynfit::fit_posterior`, but that
-//! function fits dynamics (`x_{t+1}` on `[x_t; u_t]`, steps `t < T−1`, one regulariser at every
-//! step), not an action on a state at every step, so the per-step kernel is this module's.
+//! The prior and its posterior covariance are `dynfit`'s ([`dynfit::NiwPrior`],
+//! `NiwPrior::posterior_covariance_in_place`, shared with the dynamics fit); the per-step fit
+//! around it is this module's, since `dynfit::fit_posterior` fits dynamics (`x_{t+1}` on
+//! `[x_t; u_t]`, steps `t < T−1`, one regulariser at every step), not an action on a state at
+//! every step.
 //!
 //! ## Example
 //! Three samples of one step of `û = 2x + 1` (`dX = dU = 1`) under a vanishing prior give back
@@ -241,20 +243,7 @@ pub fn linearize_with_priors(
             }
         }
         // NIW posterior.
-        let c = if nf + p.m > 0.0 {
-            nf * p.m / (nf + p.m)
-        } else {
-            0.0
-        };
-        let denom = nf + p.n0;
-        for j in 0..d {
-            let dj = mean[j] - p.mu0[j];
-            for i in 0..d {
-                let di = mean[i] - p.mu0[i];
-                sigma[(i, j)] = (nf * sigma[(i, j)] + p.Phi[(i, j)] + c * di * dj) / denom;
-            }
-        }
-        lingauss::linalg::symmetrize_in_place(sigma.as_mut());
+        p.posterior_covariance_in_place(nf, &mean, sigma.as_mut());
         if t == 0 {
             for j in 0..dx {
                 for i in 0..dx {
