@@ -537,25 +537,29 @@ pub fn initial_state(
     if let Some(p) = prior {
         p.validate("x0_prior", dx)?;
         p.check_count(n)?;
-        let c = if nf + p.m > 0.0 {
-            nf * p.m / (nf + p.m)
-        } else {
-            0.0
-        };
-        let denom = nf + p.n0;
-        for j in 0..dx {
-            let dj = mu[j] - p.mu0[j];
-            for i in 0..dx {
-                let di = mu[i] - p.mu0[i];
-                sigma[(i, j)] = match params.x0_prior {
-                    X0Prior::Reference => sigma[(i, j)] + p.Phi[(i, j)] + c * di * dj / denom,
-                    X0Prior::Posterior => {
-                        (nf * sigma[(i, j)] + p.Phi[(i, j)] + c * di * dj) / denom
-                    }
+        match params.x0_prior {
+            X0Prior::Posterior => {
+                let mean: Vec<f64> = mu.iter().copied().collect();
+                p.posterior_covariance_in_place(nf, &mean, sigma.as_mut());
+            }
+            X0Prior::Reference => {
+                let c = if nf + p.m > 0.0 {
+                    nf * p.m / (nf + p.m)
+                } else {
+                    0.0
                 };
+                let denom = nf + p.n0;
+                for j in 0..dx {
+                    let dj = mu[j] - p.mu0[j];
+                    for i in 0..dx {
+                        let di = mu[i] - p.mu0[i];
+                        // (s + Φ) + …, the order of the reference's sum.
+                        sigma[(i, j)] = sigma[(i, j)] + p.Phi[(i, j)] + c * di * dj / denom;
+                    }
+                }
+                lingauss::linalg::symmetrize_in_place(sigma.as_mut());
             }
         }
-        lingauss::linalg::symmetrize_in_place(sigma.as_mut());
     }
     let scale = (0..dx).fold(0.0_f64, |m, i| m.max(sigma[(i, i)]));
     check_psd_scaled(
