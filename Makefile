@@ -47,7 +47,7 @@ lint: toolchain
 # dense's own tests compare all the levels the CPU has. Each run takes seconds. `plot` joins
 # only so that the features resolved for this package set match the workspace's (plotters turns
 # on num-traits' defaults; without it faer's whole stack is built a second time).
-NUMERIC_CRATES := -p dense -p lingauss -p cost -p dynfit -p kl-lqr -p pi2 -p pilqr -p plot
+NUMERIC_CRATES := -p dense -p lingauss -p cost -p dynfit -p kl-lqr -p pi2 -p pilqr -p gps -p plot
 
 test: deps lint
 	cargo test --workspace --exclude pilqr-benches
