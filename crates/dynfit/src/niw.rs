@@ -59,12 +59,7 @@ impl NiwPrior {
     /// §2.2 "Posterior"). Shapes are the caller's (`D` entries, `D × D`).
     pub fn posterior_covariance_in_place(&self, n: f64, mean: &[f64], mut sigma: MatMut<'_, f64>) {
         let d = self.dim();
-        let c = if n + self.m > 0.0 {
-            n * self.m / (n + self.m)
-        } else {
-            0.0
-        };
-        let denom = n + self.n0;
+        let (c, denom) = self.mean_weight_and_count(n);
         for j in 0..d {
             let dj = mean[j] - self.mu0[j];
             for i in 0..d {
@@ -73,6 +68,17 @@ impl NiwPrior {
             }
         }
         lingauss::linalg::symmetrize_in_place(sigma);
+    }
+
+    /// For `n` points: the weight `n m/(n+m)` of the mean's outer product (0 when `n + m = 0`)
+    /// and the posterior count `n + n0`.
+    pub(crate) fn mean_weight_and_count(&self, n: f64) -> (f64, f64) {
+        let c = if n + self.m > 0.0 {
+            n * self.m / (n + self.m)
+        } else {
+            0.0
+        };
+        (c, n + self.n0)
     }
 
     /// Dimension `D`.

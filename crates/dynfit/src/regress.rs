@@ -543,12 +543,7 @@ pub fn initial_state(
                 p.posterior_covariance_in_place(nf, &mean, sigma.as_mut());
             }
             X0Prior::Reference => {
-                let c = if nf + p.m > 0.0 {
-                    nf * p.m / (nf + p.m)
-                } else {
-                    0.0
-                };
-                let denom = nf + p.n0;
+                let (c, denom) = p.mean_weight_and_count(nf);
                 for j in 0..dx {
                     let dj = mu[j] - p.mu0[j];
                     for i in 0..dx {

@@ -1,6 +1,6 @@
 //! Hyper-parameter objects read key by key, so that none is ignored: a test takes every
 //! hyper-parameter of a golden file into its configuration ([`HyperParams::f64`] and friends) or
-//! asserts that the file's value is the one behaviour we implement ([`HyperParams::expect`]),
+//! asserts that the file's value is the one behaviour we implement ([`HyperParams::assert_value`]),
 //! and a key it does neither with fails the test when the reader is dropped. A reference output
 //! of another variant then fails loudly instead of passing because a field was not looked at.
 //!
@@ -117,7 +117,7 @@ impl<'a> HyperParams<'a> {
     /// Asserts that `key` holds `ours`, the only value our implementation has, panicking with
     /// `why` otherwise (numbers compare by value: `1` equals `1.0`).
     #[track_caller]
-    pub fn expect(&self, key: &str, ours: impl Into<Value>, why: &str) {
+    pub fn assert_value(&self, key: &str, ours: impl Into<Value>, why: &str) {
         let ours = ours.into();
         let v = self.value(key);
         let same = match (v.as_f64(), ours.as_f64()) {
@@ -148,7 +148,7 @@ impl Drop for HyperParams<'_> {
         if !left.is_empty() {
             fail(format!(
                 "{}: hyper-parameter(s) {left:?} not read by the test: feed each into our \
-                 configuration, or assert the one value we implement (HyperParams::expect)",
+                 configuration, or assert the one value we implement (HyperParams::assert_value)",
                 self.what
             ));
         }
@@ -163,19 +163,19 @@ impl Drop for HyperParams<'_> {
 /// `del0`) into its configuration.
 #[track_caller]
 pub fn expect_pi2_switches(hp: &HyperParams<'_>) {
-    hp.expect(
+    hp.assert_value(
         "use_sumexp",
         false,
         "our PI² weights the samples by exp(−(S − min S)/η) normalised by their sum, as the \
          reference's TrajOptPI2 does whatever use_sumexp says",
     );
-    hp.expect(
+    hp.assert_value(
         "pi2_use_dgd_eta",
         false,
         "our PI² takes each temperature from the root of the KL dual, or fixed, never from a \
          dual gradient descent (the reference's TrajOptPI2 ignores pi2_use_dgd_eta)",
     );
-    hp.expect(
+    hp.assert_value(
         "pi2_cons_per_step",
         true,
         "our PI² keeps one temperature and one retry increment per time step (the reference's \
@@ -183,8 +183,8 @@ pub fn expect_pi2_switches(hp: &HyperParams<'_>) {
     );
     let bounds = "our PI² bounds the temperature only by min_temperature (the reference's \
                   TrajOptPI2 ignores min_eta and max_eta; these are TRAJ_OPT_PI2's defaults)";
-    hp.expect("min_eta", 1e-8, bounds);
-    hp.expect("max_eta", 1e16, bounds);
+    hp.assert_value("min_eta", 1e-8, bounds);
+    hp.assert_value("max_eta", 1e16, bounds);
 }
 
 /// Asserts the switches of an LQR hyper-parameter object (the reference's `TRAJ_OPT_LQR`) that our
@@ -194,7 +194,7 @@ pub fn expect_pi2_switches(hp: &HyperParams<'_>) {
 /// `eta_error_threshold`, `min_eta`, `max_eta`, `use_prev_distr`) into its configuration.
 #[track_caller]
 pub fn expect_lqr_switches(hp: &HyperParams<'_>, per_step: bool) {
-    hp.expect(
+    hp.assert_value(
         "update_in_bwd_pass",
         true,
         "our backward pass always builds the new controller as it goes (the reference's false \
@@ -205,7 +205,7 @@ pub fn expect_lqr_switches(hp: &HyperParams<'_>, per_step: bool) {
     } else {
         "this test runs the trajectory-level search (one KL bound on the whole trajectory)"
     };
-    hp.expect("cons_per_step", per_step, why);
+    hp.assert_value("cons_per_step", per_step, why);
 }
 
 #[cfg(test)]
@@ -221,7 +221,7 @@ mod tests {
         assert!(hp.bool("b"));
         assert_eq!(hp.child("c").numbers("d"), [1.0, 2.0]);
         assert_eq!(hp.opt_f64("e"), None);
-        hp.expect("n", 3.0, "integers compare by value");
+        hp.assert_value("n", 3.0, "integers compare by value");
     }
 
     #[test]

@@ -17,18 +17,18 @@ use lingauss::Fidelity;
 fn params_of(name: &str, v: &Value, fidelity: Fidelity) -> (GmmPriorParams, FitParams) {
     let h = HyperParams::new(format!("{name}: hyperparams"), get(v, "inputs/hyperparams"));
     let gmm = h.child("gmm");
-    gmm.expect(
+    gmm.assert_value(
         "init_sequential",
         false,
         "our GMM starts EM from a random (or injected) cluster assignment of every point",
     );
-    gmm.expect(
+    gmm.assert_value(
         "eigreg",
         false,
         "our GMM has no eigenvalue regularisation of the cluster covariances (its M-step \
          adds 1e-6·I, as the reference's does)",
     );
-    gmm.expect(
+    gmm.assert_value(
         "warmstart",
         true,
         "our prior always warm-starts EM from the previous mixture when K is unchanged",

@@ -72,7 +72,7 @@ fn linearization_matches_reference_on_every_constant_prior_file() {
             continue;
         }
         let hp = HyperParams::new(format!("{name}: hyperparams.policy_prior"), pp);
-        hp.expect(
+        hp.assert_value(
             "kind",
             "const",
             "this test runs the constant policy prior (PolicyPrior)",

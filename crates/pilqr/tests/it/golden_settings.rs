@@ -14,7 +14,7 @@ use pi2::{CovarianceUpdate, Pi2Params, TemperatureRule};
 pub fn lqr_params(lqr: &HyperParams<'_>, pi2: &HyperParams<'_>) -> StepKlParams {
     // TrajOptPILQR forces the per-step constraint; our update has only that one.
     golden::expect_lqr_switches(lqr, true);
-    lqr.expect(
+    lqr.assert_value(
         "use_lqr_actions",
         true,
         "our PILQR update always reweights the stored noise replayed through the LQR policy \

@@ -54,18 +54,18 @@ fn setup(hp: &HyperParams<'_>, t_len: usize) -> (DynamicsModel, PilqrConfig) {
     let traj_opt = hp.child("traj_opt");
     let (lqr, pi2) = (traj_opt.child("lqr"), traj_opt.child("pi2"));
     let d = hp.child("dynamics");
-    alg.expect(
+    alg.assert_value(
         "step_rule",
         "res_percent",
         "our PILQR driver adjusts the step multipliers by the residual rule only",
     );
-    alg.expect(
+    alg.assert_value(
         "max_ent_traj",
         0.0,
         "our per-step LQR step has no max-entropy term (the reference adds max_ent_traj only \
          to the trajectory-level cost)",
     );
-    alg.expect(
+    alg.assert_value(
         "inner_iterations",
         1,
         "our driver runs one update per iteration (the reference's default)",
