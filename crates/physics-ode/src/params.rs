@@ -1,20 +1,7 @@
 //! Engine settings that the engine-neutral [`physics::Scene`] does not carry.
 
+pub use physics::DampingScheme;
 use physics::{PhysicsError, Result};
-
-/// How joint damping `τ = −c q̇` enters the step (docs/engines.md §3.3): its implicit share `c_i`
-/// goes into the joint's armature row, the rest `(c − c_i) q̇` is an explicit torque.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum DampingScheme {
-    /// `c_i = c`: the step solves `(M + A + h C)(q̇⁺ − q̇) = h (τ − C q̇ − bias)`, i.e.
-    /// `q̇⁺` damped implicitly; stable for any `h c / J` and what MuJoCo's own Euler
-    /// integrator does (docs/engines.md §3.6). The default.
-    #[default]
-    Implicit,
-    /// `c_i = 0`: damping is the explicit torque `−c q̇` evaluated at the start of each physics
-    /// step; unstable when `h c / J > 2`.
-    Explicit,
-}
 
 /// How the gyroscopic torque `−ω × I ω` of each ODE body enters the step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]

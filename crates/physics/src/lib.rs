@@ -76,14 +76,15 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod conformance;
 pub mod error;
 pub mod model;
 pub mod scene;
 pub mod world;
 
 pub use error::{PhysicsError, Result};
-pub use model::{JointFrame, Model, SiteKinematics};
+pub use model::{JointFrame, Model, RigidGroup, RigidGroups, SiteKinematics};
 pub use scene::{
     Actuator, Body, ContactParams, Geom, Inertial, Joint, JointKind, JointState, Scene, Shape, Site,
 };
-pub use world::{Engine, World};
+pub use world::{DampingScheme, Engine, World};

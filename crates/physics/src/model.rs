@@ -43,6 +43,34 @@ pub struct SiteKinematics {
     pub jacobians: Vec<Matrix3xX<f64>>,
 }
 
+/// Bodies welded together (no joint between them) move as one rigid body: a group is a root
+/// body (one with a joint, or a body of the world with none) and the bodies welded to it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigidGroup {
+    /// The group's root body.
+    pub root: usize,
+    /// Its bodies, the root first, in scene order.
+    pub members: Vec<usize>,
+    /// The compound mass.
+    pub mass: f64,
+    /// The compound centre of mass in the root's body frame.
+    pub com: Vector3<f64>,
+    /// The compound inertia tensor about `com`, root-frame axes (symmetrised).
+    pub inertia: Matrix3<f64>,
+}
+
+/// The scene's bodies partitioned into [`RigidGroup`]s (see [`Model::rigid_groups`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigidGroups {
+    /// The groups, in the order of their roots.
+    pub groups: Vec<RigidGroup>,
+    /// `body_group[b]` = the group of body `b`.
+    pub body_group: Vec<usize>,
+    /// `body_offset[b]` = body `b`'s frame in its group's centre-of-mass frame (origin at the
+    /// compound centre of mass, axes of the root's frame).
+    pub body_offset: Vec<Isometry3<f64>>,
+}
+
 impl Model {
     /// Validates `scene` ([`Scene::validate`]) and derives the joint table.
     pub fn new(scene: Scene) -> Result<Self> {
@@ -143,6 +171,69 @@ impl Model {
             .zip(ctrl)
             .map(|(a, &u)| clamp_ctrl(u, a.ctrl_range))
             .collect())
+    }
+
+    /// The rigid groups: a body without a joint (validation guarantees it has a parent) joins
+    /// its parent's group; the compound mass properties follow from the bodies' placements at
+    /// `q = 0`, `m = Σ m_w`, `c = Σ m_w p_w / m` and `I = Σ R_w I_w R_wᵀ + m_w (|d_w|² 1 − d_w d_wᵀ)`
+    /// with `d_w = p_w − c` (the parallel-axis theorem), everything in the root's frame.
+    pub fn rigid_groups(&self) -> RigidGroups {
+        let bodies = &self.scene.bodies;
+        let nb = bodies.len();
+        // Body poses at q = 0, where every joint motion is the identity.
+        let mut poses: Vec<Isometry3<f64>> = Vec::with_capacity(nb);
+        for body in bodies {
+            let parent = body.parent.map_or_else(Isometry3::identity, |p| poses[p]);
+            poses.push(parent * body.pose);
+        }
+        let mut body_group = vec![0usize; nb];
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        for (b, body) in bodies.iter().enumerate() {
+            body_group[b] = match (body.joint.is_none(), body.parent) {
+                (true, Some(p)) => body_group[p],
+                _ => {
+                    members.push(Vec::new());
+                    members.len() - 1
+                }
+            };
+            members[body_group[b]].push(b);
+        }
+        let mut groups = Vec::with_capacity(members.len());
+        let mut body_offset = vec![Isometry3::identity(); nb];
+        for m in members {
+            let root = m[0];
+            let to_root = poses[root].inverse();
+            let rel: Vec<Isometry3<f64>> = m.iter().map(|&w| to_root * poses[w]).collect();
+            let mass: f64 = m.iter().map(|&w| bodies[w].inertial.mass).sum();
+            let com = m.iter().zip(&rel).fold(Vector3::zeros(), |acc, (&w, r)| {
+                let i = &bodies[w].inertial;
+                acc + i.mass * (r * Point3::from(i.com)).coords
+            }) / mass;
+            let mut inertia = Matrix3::zeros();
+            for (&w, r) in m.iter().zip(&rel) {
+                let i = &bodies[w].inertial;
+                let rot = r.rotation.to_rotation_matrix();
+                let d = (r * Point3::from(i.com)).coords - com;
+                inertia += rot.matrix() * i.inertia * rot.matrix().transpose()
+                    + i.mass * (Matrix3::identity() * d.norm_squared() - d * d.transpose());
+            }
+            inertia = 0.5 * (inertia + inertia.transpose());
+            for (&w, r) in m.iter().zip(&rel) {
+                body_offset[w] = Translation3::from(-com) * r;
+            }
+            groups.push(RigidGroup {
+                root,
+                members: m,
+                mass,
+                com,
+                inertia,
+            });
+        }
+        RigidGroups {
+            groups,
+            body_group,
+            body_offset,
+        }
     }
 
     /// World poses of every body frame at configuration `q` (`nq`): `P_b = P_parent · pose_b ·

@@ -52,3 +52,18 @@ pub trait World: Send {
     /// Physics steps since the last reset.
     fn physics_steps(&self) -> u64;
 }
+
+/// How joint damping `τ = −c q̇` enters the step (docs/engines.md §3.3, §3.4), a setting every
+/// backend offers: its implicit share `c_i` goes into the joint's joint-space (armature) row, the
+/// rest `(c − c_i) q̇` is an explicit torque.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum DampingScheme {
+    /// `c_i = c`: the step solves `(M + A + h C)(q̇⁺ − q̇) = h (τ − C q̇ − bias)`, i.e.
+    /// `q̇⁺` damped implicitly; stable for any `h c / J` and what MuJoCo's own Euler
+    /// integrator does (docs/engines.md §3.6). The default.
+    #[default]
+    Implicit,
+    /// `c_i = 0`: damping is the explicit torque `−c q̇` evaluated at the start of each physics
+    /// step; unstable when `h c / J > 2`.
+    Explicit,
+}

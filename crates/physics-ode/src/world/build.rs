@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 use std::ffi::{c_int, c_ulong};
 use std::ptr;
 
-use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use ode_sys::*;
 use physics::{Geom, JointKind, JointState, Model, PhysicsError, Result, Scene, Shape};
 
@@ -45,15 +45,6 @@ fn class_index(shape: &Shape) -> usize {
     }
 }
 
-/// A welded group: a root body (with a joint) and the bodies welded to it, and their compound
-/// mass in the root's frame.
-struct Group {
-    root: usize,
-    mass: f64,
-    com: Vector3<f64>,
-    inertia: Matrix3<f64>,
-}
-
 /// A geom to create: owner group (None = static), pose in the owner's ODE body frame (world
 /// frame if static), and a label for messages.
 struct GeomPlan<'a> {
@@ -81,50 +72,24 @@ pub(crate) fn build(params: &OdeParams, scene: &Scene) -> Result<OdeWorld> {
     model.body_poses(&vec![0.0; model.nq()], &mut poses)?;
     let frames = model.joint_frames(&poses);
 
-    // Welded groups. A body without a joint (validation guarantees a parent) joins its parent's.
-    let mut body_group = vec![0usize; nb];
-    let mut members: Vec<Vec<usize>> = Vec::new();
-    for (b, body) in scene.bodies.iter().enumerate() {
-        body_group[b] = match (body.joint.is_none(), body.parent) {
-            (true, Some(p)) => body_group[p],
-            _ => {
-                members.push(Vec::new());
-                members.len() - 1
-            }
-        };
-        members[body_group[b]].push(b);
-    }
-    let mut groups = Vec::with_capacity(members.len());
-    let mut body_offset = vec![Isometry3::identity(); nb];
-    for m in &members {
-        let root = m[0];
-        let to_root = poses[root].inverse();
-        let rel: Vec<Isometry3<f64>> = m.iter().map(|&w| to_root * poses[w]).collect();
-        let mass: f64 = m.iter().map(|&w| scene.bodies[w].inertial.mass).sum();
-        let com = m.iter().zip(&rel).fold(Vector3::zeros(), |acc, (&w, r)| {
-            let i = &scene.bodies[w].inertial;
-            acc + i.mass * (r * Point3::from(i.com)).coords
-        }) / mass;
-        let mut inertia = Matrix3::zeros();
-        for (&w, r) in m.iter().zip(&rel) {
-            let i = &scene.bodies[w].inertial;
-            let rot = r.rotation.to_rotation_matrix();
-            let d = (r * Point3::from(i.com)).coords - com;
-            inertia += rot.matrix() * i.inertia * rot.matrix().transpose()
-                + i.mass * (Matrix3::identity() * d.norm_squared() - d * d.transpose());
-        }
-        inertia = 0.5 * (inertia + inertia.transpose());
-        let eig = inertia.symmetric_eigenvalues();
+    // Welded groups, each one ODE body at its compound centre of mass.
+    let physics::RigidGroups {
+        groups,
+        body_group,
+        body_offset,
+    } = model.rigid_groups();
+    for gr in &groups {
+        let eig = gr.inertia.symmetric_eigenvalues();
         if eig.min() <= MIN_INERTIA_RATIO * eig.max() {
-            let welded = if m.len() > 1 {
-                format!(" with the {} bodies welded to it", m.len() - 1)
+            let welded = if gr.members.len() > 1 {
+                format!(" with the {} bodies welded to it", gr.members.len() - 1)
             } else {
                 String::new()
             };
             return Err(invalid(
                 format!(
-                    "bodies[{root}] \"{}\".inertial.inertia",
-                    scene.bodies[root].name
+                    "bodies[{}] \"{}\".inertial.inertia",
+                    gr.root, scene.bodies[gr.root].name
                 ),
                 format!(
                     "the compound inertia{welded} has eigenvalues {:e}…{:e}: too ill-conditioned \
@@ -134,15 +99,6 @@ pub(crate) fn build(params: &OdeParams, scene: &Scene) -> Result<OdeWorld> {
                 ),
             ));
         }
-        for (&w, r) in m.iter().zip(&rel) {
-            body_offset[w] = Translation3::from(-com) * r;
-        }
-        groups.push(Group {
-            root,
-            mass,
-            com,
-            inertia,
-        });
     }
 
     // Geoms, and the pairs ODE could not collide.

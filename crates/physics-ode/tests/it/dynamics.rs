@@ -22,8 +22,8 @@ fn probe(scene: &physics::Scene, configs: &[Vec<f64>], scale: f64) -> f64 {
     for (engine, implicit) in [(OdeEngine::new(), true), (explicit(), false)] {
         let mut w = engine.build(scene).unwrap();
         for q in configs {
-            let m = probe_inertia(&mut w, q, scale);
-            let want = expected_inertia(&model, q, implicit);
+            let m = probe_inertia(&mut w, q, scale).unwrap();
+            let want = expected_inertia(&model, q, implicit).unwrap();
             let e = rel_err(&m, &want);
             println!(
                 "{} q = {q:?} implicit {implicit}: max rel error {e:.2e}\n probe {m:.6}\n model {want:.6}",

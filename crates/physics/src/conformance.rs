@@ -1,0 +1,416 @@
+//! Reference scenes and probes that every backend's tests hold it to: small models that
+//! exercise what the tasks need (armature on light links, 3-D chains with non-diagonal
+//! inertia, slides on rotating parents, welded bodies, limits, contacts, bitmask filtering),
+//! and the joint-space inertia probe of docs/engines.md §3.1. Not the paper's tasks (those are
+//! in the `tasks` crate).
+
+use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
+
+use crate::error::{invalid_input, Result};
+use crate::scene::{Actuator, Body, Geom, Inertial, Joint, JointState, Scene, Shape, Site};
+use crate::{Model, World};
+
+/// The physics step of the reference scenes, s.
+pub const H: f64 = 0.002;
+
+/// A torque motor with gear 1 and no control clamp on each joint, in joint order.
+pub fn motors(scene: &mut Scene) {
+    let nq = scene.bodies.iter().filter(|b| b.joint.is_some()).count();
+    for j in 0..nq {
+        scene.actuators.push(Actuator {
+            name: format!("m{j}"),
+            joint: j,
+            gear: 1.0,
+            ctrl_range: None,
+        });
+    }
+}
+
+fn rot_z(a: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
+}
+
+/// Planar two-link arm about z (links 0.4 and 0.3 m along x, capsule geoms, explicit
+/// inertia), armature `armature`, damping `damping`, and a "hand" welded to link 1 with an
+/// offset, a rotation and its own inertia (exercises merging). Sites at the tips.
+pub fn planar_arm(armature: [f64; 2], damping: [f64; 2]) -> Scene {
+    let mut s = Scene::new("planar-arm", H, 1);
+    let l = [0.4, 0.3];
+    let m = [1.1, 0.6];
+    for k in 0..2usize {
+        let pose = if k == 0 {
+            Isometry3::identity()
+        } else {
+            Isometry3::translation(l[0], 0.0, 0.0)
+        };
+        let inertial = Inertial::diagonal(
+            m[k],
+            Vector3::new(0.5 * l[k], 0.0, 0.0),
+            Vector3::new(2e-3, m[k] * l[k] * l[k] / 12.0, m[k] * l[k] * l[k] / 12.0),
+        );
+        s.add_body(
+            Body::new(format!("link{k}"), k.checked_sub(1), pose, inertial)
+                .with_joint(
+                    Joint::hinge(format!("j{k}"), Vector3::z())
+                        .with_damping_armature(damping[k], armature[k]),
+                )
+                .with_geom(Geom::capsule_between(
+                    Point3::origin(),
+                    Point3::new(l[k], 0.0, 0.0),
+                    0.03,
+                )),
+        );
+    }
+    let mut hand_inertia = Matrix3::new(2e-3, 3e-4, -1e-4, 3e-4, 1.5e-3, 2e-4, -1e-4, 2e-4, 1e-3);
+    hand_inertia = 0.5 * (hand_inertia + hand_inertia.transpose());
+    s.add_body(
+        Body::new(
+            "hand",
+            Some(1),
+            Isometry3::from_parts(
+                Vector3::new(l[1], 0.02, 0.01).into(),
+                UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9),
+            ),
+            Inertial {
+                mass: 0.35,
+                com: Vector3::new(0.04, -0.01, 0.02),
+                inertia: hand_inertia,
+            },
+        )
+        .with_geom(Geom::new(
+            Shape::Sphere { radius: 0.04 },
+            Isometry3::translation(0.04, 0.0, 0.0),
+        )),
+    );
+    s.sites.push(Site {
+        name: "elbow".into(),
+        body: Some(1),
+        pos: Point3::origin(),
+    });
+    s.sites.push(Site {
+        name: "fingertip".into(),
+        body: Some(2),
+        pos: Point3::new(0.08, 0.01, -0.02),
+    });
+    motors(&mut s);
+    s
+}
+
+/// A 3-D chain like the door arm's wrist (docs/engines.md §3.1): hinge axes z → y → x, fixed
+/// rotations of 0.8 and 0.2 rad about z between the links, masses 1.36, 0.0168 (tiny
+/// inertia) and 0.9 kg, armature 0.04, damping 1 / 0.1 / 1; the last link has a full
+/// (non-diagonal) inertia tensor.
+pub fn chain_3d() -> Scene {
+    let mut s = Scene::new("chain-3d", H, 1);
+    let axes = [Vector3::z(), Vector3::y(), Vector3::x()];
+    let poses = [
+        Isometry3::identity(),
+        Isometry3::from_parts(Vector3::new(0.3, 0.0, 0.05).into(), rot_z(0.8)),
+        Isometry3::from_parts(Vector3::new(0.05, 0.0, 0.0).into(), rot_z(0.2)),
+    ];
+    let inertia2 = {
+        let i = Matrix3::new(4e-3, 5e-4, -3e-4, 5e-4, 6e-3, 2e-4, -3e-4, 2e-4, 3e-3);
+        0.5 * (i + i.transpose())
+    };
+    let inertials = [
+        Inertial::diagonal(
+            1.36,
+            Vector3::new(0.15, 0.0, 0.0),
+            Vector3::new(0.004, 0.011, 0.012),
+        ),
+        Inertial::diagonal(
+            0.0168,
+            Vector3::new(0.02, 0.0, 0.0),
+            Vector3::new(1e-6, 4e-6, 4e-6),
+        ),
+        Inertial {
+            mass: 0.9,
+            com: Vector3::new(0.1, 0.02, -0.01),
+            inertia: inertia2,
+        },
+    ];
+    let damping = [1.0, 0.1, 1.0];
+    for k in 0..3usize {
+        s.add_body(
+            Body::new(
+                format!("link{k}"),
+                k.checked_sub(1),
+                poses[k],
+                inertials[k].clone(),
+            )
+            .with_joint(
+                Joint::hinge(format!("j{k}"), axes[k]).with_damping_armature(damping[k], 0.04),
+            ),
+        );
+    }
+    if let Some(j) = s.bodies[2].joint.as_mut() {
+        j.anchor = Point3::new(0.01, 0.0, 0.0);
+    }
+    motors(&mut s);
+    s
+}
+
+/// A hinge about z carrying a telescoping slide along its x axis (exercises the LMotor row on
+/// a rotating parent): link (1.0 kg) and slider block (0.4 kg), armature 0.3 and 0.5,
+/// damping 0.2 and 0.7, the slide limited to [−0.25, 0.4].
+pub fn hinge_slide() -> Scene {
+    let mut s = Scene::new("hinge-slide", H, 1);
+    s.add_body(
+        Body::new(
+            "arm",
+            None,
+            Isometry3::identity(),
+            Inertial::diagonal(
+                1.0,
+                Vector3::new(0.2, 0.0, 0.0),
+                Vector3::new(1e-3, 0.013, 0.013),
+            ),
+        )
+        .with_joint(Joint::hinge("turn", Vector3::z()).with_damping_armature(0.2, 0.3)),
+    );
+    s.add_body(
+        Body::new(
+            "slider",
+            Some(0),
+            Isometry3::translation(0.3, 0.05, 0.0),
+            Inertial::diagonal(
+                0.4,
+                Vector3::new(0.03, 0.01, 0.0),
+                Vector3::new(2e-4, 3e-4, 4e-4),
+            ),
+        )
+        .with_joint(
+            Joint::slide("extend", Vector3::new(1.0, 0.2, 0.0))
+                .with_damping_armature(0.7, 0.5)
+                .with_range(-0.25, 0.4),
+        ),
+    );
+    motors(&mut s);
+    s
+}
+
+/// One block on a slide from the world along `axis`, mass `m`, armature `armature`.
+pub fn slide_block(axis: Vector3<f64>, m: f64, armature: f64, damping: f64) -> Scene {
+    let mut s = Scene::new("slide-block", H, 1);
+    s.add_body(
+        Body::new(
+            "block",
+            None,
+            Isometry3::translation(0.1, -0.2, 0.3),
+            Inertial::diagonal(
+                m,
+                Vector3::new(0.01, 0.0, 0.0),
+                Vector3::new(1e-3, 1e-3, 1e-3),
+            ),
+        )
+        .with_joint(Joint::slide("x", axis).with_damping_armature(damping, armature)),
+    );
+    s.sites.push(Site {
+        name: "centre".into(),
+        body: Some(0),
+        pos: Point3::origin(),
+    });
+    motors(&mut s);
+    s
+}
+
+/// A single body on a hinge about `axis` through the origin: a rod of mass `m` with its
+/// centre of mass at `com`, a full inertia tensor, armature and damping.
+pub fn pendulum(axis: Vector3<f64>, com: Vector3<f64>, armature: f64, damping: f64) -> Scene {
+    let mut s = Scene::new("pendulum", H, 1);
+    let i = {
+        let i = Matrix3::new(3e-3, 4e-4, 1e-4, 4e-4, 5e-3, -2e-4, 1e-4, -2e-4, 4e-3);
+        0.5 * (i + i.transpose())
+    };
+    s.add_body(
+        Body::new(
+            "rod",
+            None,
+            Isometry3::identity(),
+            Inertial {
+                mass: 0.8,
+                com,
+                inertia: i,
+            },
+        )
+        .with_joint(Joint::hinge("j", axis).with_damping_armature(damping, armature)),
+    );
+    s.sites.push(Site {
+        name: "tip".into(),
+        body: Some(0),
+        pos: Point3::new(0.3, 0.1, -0.05),
+    });
+    motors(&mut s);
+    s
+}
+
+/// A box (half extent `half`, mass 0.5 kg) on a vertical slide from the world, starting with
+/// its centre at height `z0` above a static ground plane `z ≤ 0`, gravity on. Bits of the
+/// box and the plane as given.
+pub fn dropped_box(z0: f64, box_bits: (u32, u32), plane_bits: (u32, u32)) -> Scene {
+    let mut s = Scene::new("dropped-box", H, 10);
+    s.gravity = Vector3::new(0.0, 0.0, -9.81);
+    let half = 0.05;
+    s.add_body(
+        Body::new(
+            "box",
+            None,
+            Isometry3::translation(0.0, 0.0, z0),
+            Inertial::diagonal(0.5, Vector3::zeros(), Vector3::repeat(0.5 * 0.02 / 12.0)),
+        )
+        .with_joint(Joint::slide("z", Vector3::z()))
+        .with_geom(
+            Geom::new(
+                Shape::Box {
+                    half_extents: Vector3::repeat(half),
+                },
+                Isometry3::identity(),
+            )
+            .with_collision(box_bits.0, box_bits.1),
+        ),
+    );
+    s.static_geoms.push(
+        Geom::new(Shape::Plane, Isometry3::identity()).with_collision(plane_bits.0, plane_bits.1),
+    );
+    motors(&mut s);
+    s
+}
+
+/// A box (0.5 kg, half 0.05) on a plane, free to move vertically (a light carrier on a z
+/// slide) and along x (the box's slide on the carrier), gravity on; joint 1 pushes along x.
+pub fn pushed_box(friction: Option<f64>) -> Scene {
+    let mut s = Scene::new("pushed-box", H, 10);
+    s.gravity = Vector3::new(0.0, 0.0, -9.81);
+    s.contact.friction = friction;
+    s.add_body(
+        Body::new(
+            "carrier",
+            None,
+            Isometry3::translation(0.0, 0.0, 0.052),
+            Inertial::diagonal(1e-3, Vector3::zeros(), Vector3::repeat(1e-7)),
+        )
+        .with_joint(Joint::slide("z", Vector3::z())),
+    );
+    s.add_body(
+        Body::new(
+            "box",
+            Some(0),
+            Isometry3::identity(),
+            Inertial::diagonal(0.5, Vector3::zeros(), Vector3::repeat(0.5 * 0.02 / 12.0)),
+        )
+        .with_joint(Joint::slide("x", Vector3::x()))
+        .with_geom(Geom::new(
+            Shape::Box {
+                half_extents: Vector3::repeat(0.05),
+            },
+            Isometry3::identity(),
+        )),
+    );
+    s.static_geoms
+        .push(Geom::new(Shape::Plane, Isometry3::identity()));
+    motors(&mut s);
+    s
+}
+
+/// A contact-rich planar scene for determinism: the planar arm (armature, damping, hinge
+/// stops on the elbow) sweeping through a block on x/y slides (armature 0.04 each), no
+/// gravity, 5 substeps.
+pub fn sweeper() -> Scene {
+    let mut s = planar_arm([0.1, 0.04], [0.5, 0.3]);
+    s.name = "sweeper".into();
+    s.substeps = 5;
+    if let Some(j) = s.bodies[1].joint.as_mut() {
+        j.range = Some((-2.0, 2.0));
+    }
+    s.add_body(
+        Body::new(
+            "block-y",
+            None,
+            Isometry3::translation(0.45, 0.25, 0.0),
+            Inertial::diagonal(1e-3, Vector3::zeros(), Vector3::repeat(1e-7)),
+        )
+        .with_joint(Joint::slide("y", Vector3::y()).with_damping_armature(0.07, 0.04)),
+    );
+    s.add_body(
+        Body::new(
+            "block",
+            Some(3),
+            Isometry3::identity(),
+            Inertial::diagonal(0.05, Vector3::zeros(), Vector3::repeat(1e-4)),
+        )
+        .with_joint(Joint::slide("x", Vector3::x()).with_damping_armature(0.07, 0.04))
+        .with_geom(Geom::new(
+            Shape::Box {
+                half_extents: Vector3::repeat(0.05),
+            },
+            Isometry3::identity(),
+        )),
+    );
+    s
+}
+
+/// Joint-space inertia probe (docs/engines.md §3.1): from rest at `q`, a torque `scale` on
+/// joint `j` for one physics step gives `Δq̇ = h M_eff⁻¹ e_j scale`; returns `M_eff`, the
+/// inverse of the matrix of those columns. The world's scene must have one physics step per
+/// control step and one unclamped, unit-gear motor per joint in joint order (as [`motors`]
+/// adds).
+pub fn probe_inertia<W: World + ?Sized>(
+    world: &mut W,
+    q: &[f64],
+    scale: f64,
+) -> Result<DMatrix<f64>> {
+    let n = q.len();
+    let scene = world.model().scene();
+    let h = scene.timestep;
+    if scene.substeps != 1 {
+        return Err(invalid_input(
+            "scene.substeps",
+            format!(
+                "the probe needs one physics step per control step (the scene has {})",
+                scene.substeps
+            ),
+        ));
+    }
+    let mut cols = DMatrix::zeros(n, n);
+    for j in 0..n {
+        world.reset(&JointState::at_rest(q.to_vec()))?;
+        let mut u = vec![0.0; n];
+        u[j] = scale;
+        world.step(&u)?;
+        for i in 0..n {
+            cols[(i, j)] = world.joint_state().qd[i] / (h * scale);
+        }
+    }
+    cols.try_inverse()
+        .ok_or_else(|| invalid_input("probe_inertia", "the probed response is singular"))
+}
+
+/// `max |a − b| / max |b|`.
+pub fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    (a - b).abs().max() / b.abs().max()
+}
+
+/// `M(q) + A + h C_i`: the matrix the implicit step inverts (C_i = diag(c) for implicit
+/// damping, from rest the explicit part contributes nothing).
+pub fn expected_inertia(model: &Model, q: &[f64], implicit: bool) -> Result<DMatrix<f64>> {
+    let mut m = model.mass_matrix(q)?;
+    if implicit {
+        let h = model.scene().timestep;
+        for (j, (_, joint)) in model.joints().enumerate() {
+            m[(j, j)] += h * joint.damping;
+        }
+    }
+    Ok(m)
+}
+
+/// A deterministic control sequence (a few incommensurate sines) of `n` steps for `nu`
+/// actuators, amplitude `amp`.
+pub fn controls(n: usize, nu: usize, amp: f64) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|t| {
+            (0..nu)
+                .map(|i| amp * (0.37 * t as f64 * (1.0 + 0.61 * i as f64) + i as f64).sin())
+                .collect()
+        })
+        .collect()
+}
