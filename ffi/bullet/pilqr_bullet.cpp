@@ -1,16 +1,22 @@
 // pilqr_bullet.cpp: the C ABI of pilqr_bullet.h over Bullet 3.24's btMultiBody (double precision).
-// Design: docs/engines.md section 2. Every entry point validates its input, sets the thread's
-// last error and returns a status; a catch-all handler keeps C++ exceptions out of the caller.
+// Design: docs/engines.md sections 2 and 3.4. Every entry point validates its input, sets the
+// thread's last error and returns a status; a catch-all handler keeps C++ exceptions out of the
+// caller.
 
 #include "pilqr_bullet.h"
 
 #include <btBulletDynamicsCommon.h>
 #include <BulletDynamics/Featherstone/btMultiBody.h>
+#include <BulletDynamics/Featherstone/btMultiBodyConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
+#include <BulletDynamics/Featherstone/btMultiBodyJointLimitConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
+#include <BulletDynamics/Featherstone/btMultiBodyMLCPConstraintSolver.h>
+#include <BulletDynamics/MLCPSolvers/btDantzigSolver.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <exception>
 #include <memory>
@@ -124,17 +130,174 @@ btQuaternion quat(const double *q, const std::string &what) {
   return btQuaternion(q[0], q[1], q[2], q[3]);
 }
 
-struct Chain {
-  btMultiBody *body = nullptr;
-  std::vector<btMultiBodyLinkCollider *> colliders;
-  std::vector<std::unique_ptr<btCollisionShape>> shapes;
-  std::vector<double> damping;
-  std::vector<double> torque;  // applied by the next step, then cleared
+
+void unit_interval(double v, const std::string &what) {
+  if (!(std::isfinite(v) && v >= 0 && v <= 1))
+    fail(PILQR_BT_ERR_INVALID, what + " must be in [0, 1] (got " + fmt(v) + ")");
+}
+
+std::string index_name(const std::string &what, int32_t i) {
+  return what + "[" + std::to_string(i) + "]";
+}
+
+// The joint-space rows of docs/engines.md section 3.4, one per joint with armature or implicit
+// damping. With qd the joint rate before the step, row r solves J v+ = v_t - cfm lambda with
+// v_t = J_a qd / (J_a + c_i h) and cfm = 1 / (J_a + c_i h), so that its impulse is
+// lambda = -J_a (qd+ - qd) - c_i h qd+: the step becomes (M + A)(qd+ - qd) = h (tau - c_i qd+ -
+// bias). The rows are written in the form both of Bullet's solvers read: m_jacDiagABInv =
+// 1 / (G + cfm), m_rhs = (v_t - v_unc) m_jacDiagABInv and m_cfm = cfm m_jacDiagABInv; the MLCP
+// solver below puts m_cfm / m_jacDiagABInv (= cfm) on its diagonal.
+class JointSpaceRows : public btMultiBodyConstraint {
+ public:
+  struct Row {
+    int dof;
+    double armature;
+    double damping;  // the implicit share c_i
+  };
+
+  JointSpaceRows(btMultiBody *mb, std::vector<Row> rows, double h)
+      : btMultiBodyConstraint(mb, mb, 0, 0, static_cast<int>(rows.size()), false,
+                              MULTIBODY_CONSTRAINT_1DOF_JOINT_MOTOR),
+        m_rows(std::move(rows)),
+        m_h(h),
+        m_qd(m_rows.size(), 0.0) {
+    finalizeMultiDof();
+  }
+
+  // Records every row's joint rate before the step (the solver runs after Bullet has added the
+  // unconstrained velocity change, which must not be read as qd).
+  void record_rates() {
+    const btScalar *v = m_bodyA->getVelocityVector();
+    for (size_t r = 0; r < m_rows.size(); ++r) m_qd[r] = v[6 + m_rows[r].dof];
+  }
+
+  void finalizeMultiDof() override {
+    allocateJacobiansMultiDof();
+    m_numDofsFinalized = m_jacSizeBoth;
+  }
+
+  int getIslandIdA() const override { return island(); }
+  int getIslandIdB() const override { return island(); }
+
+  void createConstraintRows(btMultiBodyConstraintArray &constraint_rows,
+                            btMultiBodyJacobianData &data,
+                            const btContactSolverInfo &info) override {
+    if (m_numDofsFinalized != m_jacSizeBoth) finalizeMultiDof();
+    const btVector3 zero(0, 0, 0);
+    for (int r = 0; r < getNumRows(); ++r) {
+      const Row &row = m_rows[static_cast<size_t>(r)];
+      btScalar *jac_a = jacobianA(r);
+      btScalar *jac_b = jacobianB(r);
+      for (int i = 0; i < m_jacSizeA; ++i) jac_a[i] = 0;
+      for (int i = 0; i < m_jacSizeBoth - m_jacSizeA; ++i) jac_b[i] = 0;
+      jac_a[6 + row.dof] = 1;
+      const double mix = row.armature + row.damping * m_h;
+      const double cfm = 1.0 / mix;
+      const double target = row.armature * m_qd[static_cast<size_t>(r)] / mix;
+      btMultiBodySolverConstraint &c = constraint_rows.expandNonInitializing();
+      c.m_orgConstraint = this;
+      c.m_orgDofIndex = r;
+      const btScalar unconstrained =
+          fillMultiBodyConstraint(c, data, jac_a, jac_b, zero, zero, zero, zero, 0, info,
+                                  -SIMD_INFINITY, SIMD_INFINITY, false, 1, false, target);
+      // fill... set m_jacDiagABInv = 1 / G (0 if G vanished); rebuild with the mixing.
+      const double g = c.m_jacDiagABInv > 0 ? 1.0 / c.m_jacDiagABInv : 0.0;
+      const double d = 1.0 / (g + cfm);
+      c.m_jacDiagABInv = d;
+      c.m_rhs = (target - unconstrained) * d;
+      c.m_cfm = cfm * d;
+    }
+  }
+
+  void debugDraw(btIDebugDraw *) override {}
+
+ private:
+  int island() const {
+    const btMultiBodyLinkCollider *col = m_bodyA->getLink(0).m_collider;
+    return col != nullptr ? col->getIslandTag() : -1;
+  }
+
+  std::vector<Row> m_rows;
+  double m_h;
+  std::vector<double> m_qd;
 };
 
-struct Rigid {
-  btRigidBody *body = nullptr;
-  std::unique_ptr<btCollisionShape> shape;
+// Bullet's MLCP solver for multibodies with two corrections (docs/engines.md section 3.4): the
+// stock matrix drops the cross terms between the two slots of rows that touch one multibody in
+// both (self contacts, limits) and puts only the global mixing on the diagonal, which turns the
+// joint-space rows hard. Here every entry is A_ij = sum over the slots of rows i and j on the same
+// multibody of jac_j . (M^-1 jac_i), and the diagonal gets each row's own mixing. Rows on a
+// static object have no second slot: static objects do not move.
+class CorrectedMlcpSolver : public btMultiBodyMLCPConstraintSolver {
+ public:
+  explicit CorrectedMlcpSolver(btMLCPSolverInterface *lcp) : btMultiBodyMLCPConstraintSolver(lcp) {}
+
+ protected:
+  void createMLCPFast(const btContactSolverInfo &info) override {
+    btMultiBodyMLCPConstraintSolver::createMLCPFast(info);
+    const int n = m_multiBodyAllConstraintPtrArray.size();
+    for (int i = 0; i < n; ++i) {
+      const btMultiBodySolverConstraint &ci = *m_multiBodyAllConstraintPtrArray[i];
+      for (int j = i; j < n; ++j) {
+        const btMultiBodySolverConstraint &cj = *m_multiBodyAllConstraintPtrArray[j];
+        const double a = coupling(ci, cj);
+        m_multiBodyA.setElem(i, j, a);
+        m_multiBodyA.setElem(j, i, a);
+      }
+      const double mix = btFuzzyZero(ci.m_jacDiagABInv) ? 0.0 : ci.m_cfm / ci.m_jacDiagABInv;
+      m_multiBodyA.setElem(i, i, m_multiBodyA(i, i) + mix);
+    }
+  }
+
+ private:
+  double coupling(const btMultiBodySolverConstraint &ci,
+                  const btMultiBodySolverConstraint &cj) const {
+    const btMultiBody *bodies_i[2] = {ci.m_multiBodyA, ci.m_multiBodyB};
+    const int jac_i[2] = {ci.m_jacAindex, ci.m_jacBindex};
+    const btMultiBody *bodies_j[2] = {cj.m_multiBodyA, cj.m_multiBodyB};
+    const int jac_j[2] = {cj.m_jacAindex, cj.m_jacBindex};
+    double sum = 0;
+    for (int s = 0; s < 2; ++s) {
+      if (bodies_i[s] == nullptr) continue;
+      const btScalar *dv = &m_data.m_deltaVelocitiesUnitImpulse[jac_i[s]];
+      const int ndof = bodies_i[s]->getNumDofs() + 6;
+      for (int t = 0; t < 2; ++t) {
+        if (bodies_j[t] != bodies_i[s]) continue;
+        const btScalar *jac = &m_data.m_jacobians[jac_j[t]];
+        for (int k = 0; k < ndof; ++k) sum += dv[k] * jac[k];
+      }
+    }
+    return sum;
+  }
+};
+
+// MuJoCo's collision rule on the bits kept in each object's user indices: a pair may touch when
+// contype1 & conaffinity2 or contype2 & conaffinity1 is non-zero. (Links of one multibody and
+// their parents are excluded by the link colliders themselves.)
+struct CollisionBitsFilter : public btOverlapFilterCallback {
+  bool needBroadphaseCollision(btBroadphaseProxy *p0, btBroadphaseProxy *p1) const override {
+    const auto *a = static_cast<const btCollisionObject *>(p0->m_clientObject);
+    const auto *b = static_cast<const btCollisionObject *>(p1->m_clientObject);
+    const uint32_t type_a = static_cast<uint32_t>(a->getUserIndex());
+    const uint32_t affinity_a = static_cast<uint32_t>(a->getUserIndex2());
+    const uint32_t type_b = static_cast<uint32_t>(b->getUserIndex());
+    const uint32_t affinity_b = static_cast<uint32_t>(b->getUserIndex2());
+    return (type_a & affinity_b) != 0 || (type_b & affinity_a) != 0;
+  }
+};
+
+void set_bits(btCollisionObject *o, uint32_t contype, uint32_t conaffinity) {
+  o->setUserIndex(static_cast<int>(contype));
+  o->setUserIndex2(static_cast<int>(conaffinity));
+}
+
+struct Multibody {
+  btMultiBody *body = nullptr;
+  std::vector<btMultiBodyLinkCollider *> colliders;
+  std::vector<btMultiBodyConstraint *> constraints;
+  JointSpaceRows *rows = nullptr;  // also in constraints; null when no joint needs a row
+  std::vector<double> explicit_damping;
+  std::vector<double> torque;  // applied by the next step, then cleared
 };
 
 void update_colliders(btMultiBody *mb) {
@@ -146,18 +309,50 @@ void update_colliders(btMultiBody *mb) {
   mb->updateCollisionObjectWorldTransforms(world_to_local, local_origin);
 }
 
+// Checks a shape description; planes only where allow_plane.
+void check_shape(const pilqr_bt_shape &s, const std::string &what, bool allow_plane) {
+  switch (s.kind) {
+    case PILQR_BT_BOX:
+      for (int k = 0; k < 3; ++k) positive(s.size[k], index_name(what + ".size", k));
+      break;
+    case PILQR_BT_SPHERE:
+      positive(s.size[0], what + ".size[0] (radius)");
+      break;
+    case PILQR_BT_CAPSULE:
+    case PILQR_BT_CYLINDER:
+      positive(s.size[0], what + ".size[0] (radius)");
+      positive(s.size[1], what + ".size[1] (half length)");
+      break;
+    case PILQR_BT_PLANE:
+      if (!allow_plane) fail(PILQR_BT_ERR_INVALID, what + ": a plane can only be static");
+      break;
+    default:
+      fail(PILQR_BT_ERR_INVALID, what + ".kind " + std::to_string(s.kind) + " is not a shape kind");
+  }
+  vec(s.position, what + ".position");
+  quat(s.orientation, what + ".orientation");
+}
+
+btTransform shape_pose(const pilqr_bt_shape &s) {
+  return btTransform(btQuaternion(s.orientation[0], s.orientation[1], s.orientation[2],
+                                  s.orientation[3]),
+                     btVector3(s.position[0], s.position[1], s.position[2]));
+}
+
 }  // namespace
 
 struct pilqr_bt_world {
-  double h = 0;
+  pilqr_bt_world_desc desc{};
   std::unique_ptr<btDefaultCollisionConfiguration> config;
   std::unique_ptr<btCollisionDispatcher> dispatcher;
   std::unique_ptr<btDbvtBroadphase> broadphase;
-  std::unique_ptr<btMultiBodyConstraintSolver> solver;
+  std::unique_ptr<CollisionBitsFilter> filter;
+  std::unique_ptr<btDantzigSolver> lcp;
+  std::unique_ptr<CorrectedMlcpSolver> solver;
   std::unique_ptr<btMultiBodyDynamicsWorld> world;
-  std::vector<Chain> chains;
-  std::vector<Rigid> boxes;
-  std::vector<Rigid> statics;
+  std::vector<Multibody> multibodies;
+  std::vector<std::unique_ptr<btCollisionShape>> shapes;
+  std::vector<btRigidBody *> statics;
 
   pilqr_bt_world() = default;
   pilqr_bt_world(const pilqr_bt_world &) = delete;
@@ -166,71 +361,89 @@ struct pilqr_bt_world {
   // Removes every object from the world before deleting it, then the world's parts in reverse
   // order of construction.
   ~pilqr_bt_world() {
-    for (Chain &c : chains) {
-      for (btMultiBodyLinkCollider *col : c.colliders) {
+    for (Multibody &m : multibodies) {
+      for (btMultiBodyConstraint *c : m.constraints) {
+        if (world) world->removeMultiBodyConstraint(c);
+        delete c;
+      }
+      for (btMultiBodyLinkCollider *col : m.colliders) {
         if (world) world->removeCollisionObject(col);
         delete col;
       }
-      if (c.body != nullptr) {
-        if (world) world->removeMultiBody(c.body);
-        delete c.body;
+      if (m.body != nullptr) {
+        if (world) world->removeMultiBody(m.body);
+        delete m.body;
       }
     }
-    for (std::vector<Rigid> *list : {&boxes, &statics}) {
-      for (Rigid &r : *list) {
-        if (world) world->removeRigidBody(r.body);
-        delete r.body;
-      }
+    for (btRigidBody *r : statics) {
+      if (world) world->removeRigidBody(r);
+      delete r;
     }
-    chains.clear();
-    boxes.clear();
+    multibodies.clear();
     statics.clear();
     world.reset();
     solver.reset();
+    lcp.reset();
     broadphase.reset();
+    filter.reset();
     dispatcher.reset();
     config.reset();
+    shapes.clear();
   }
 
-  Chain &chain(int32_t i) {
-    if (i < 0 || static_cast<size_t>(i) >= chains.size())
-      fail(PILQR_BT_ERR_RANGE, "chain index " + std::to_string(i) + " out of range (the world has " +
-                                   std::to_string(chains.size()) + " chains)");
-    return chains[static_cast<size_t>(i)];
+  Multibody &multibody(int32_t i) {
+    if (i < 0 || static_cast<size_t>(i) >= multibodies.size())
+      fail(PILQR_BT_ERR_RANGE, "multibody index " + std::to_string(i) +
+                                   " out of range (the world has " +
+                                   std::to_string(multibodies.size()) + ")");
+    return multibodies[static_cast<size_t>(i)];
   }
-  const Chain &chain(int32_t i) const { return const_cast<pilqr_bt_world *>(this)->chain(i); }
+  const Multibody &multibody(int32_t i) const {
+    return const_cast<pilqr_bt_world *>(this)->multibody(i);
+  }
 
-  const Rigid &box(int32_t i) const {
-    if (i < 0 || static_cast<size_t>(i) >= boxes.size())
-      fail(PILQR_BT_ERR_RANGE, "box index " + std::to_string(i) + " out of range (the world has " +
-                                   std::to_string(boxes.size()) + " boxes)");
-    return boxes[static_cast<size_t>(i)];
+  // A collision shape owned by the world, Bullet's kind for the description.
+  btCollisionShape *make_shape(const pilqr_bt_shape &s) {
+    std::unique_ptr<btCollisionShape> shape;
+    switch (s.kind) {
+      case PILQR_BT_BOX:
+        // btBoxShape keeps its outer size when the margin changes (the margin is taken inside).
+        shape = std::make_unique<btBoxShape>(btVector3(s.size[0], s.size[1], s.size[2]));
+        shape->setMargin(desc.shape_margin);
+        break;
+      case PILQR_BT_SPHERE:
+        shape = std::make_unique<btSphereShape>(s.size[0]);
+        break;
+      case PILQR_BT_CAPSULE:
+        shape = std::make_unique<btCapsuleShapeZ>(s.size[0], 2 * s.size[1]);
+        break;
+      case PILQR_BT_CYLINDER:
+        shape = std::make_unique<btCylinderShapeZ>(btVector3(s.size[0], s.size[0], s.size[1]));
+        shape->setMargin(desc.shape_margin);
+        break;
+      default:  // PILQR_BT_PLANE (checked by the caller)
+        shape = std::make_unique<btStaticPlaneShape>(btVector3(0, 0, 1), 0);
+        shape->setMargin(desc.shape_margin);
+        break;
+    }
+    shapes.push_back(std::move(shape));
+    return shapes.back().get();
   }
 };
 
 namespace {
 
-void check_count(const Chain &c, int32_t n) {
-  if (n != c.body->getNumLinks())
-    fail(PILQR_BT_ERR_RANGE, "n = " + std::to_string(n) + " but the chain has " +
-                                 std::to_string(c.body->getNumLinks()) + " joints");
+void check_count(const Multibody &m, int32_t n) {
+  if (n != m.body->getNumLinks())
+    fail(PILQR_BT_ERR_RANGE, "n = " + std::to_string(n) + " but the multibody has " +
+                                 std::to_string(m.body->getNumLinks()) + " joints");
 }
 
-// A rigid body that never sleeps and has no damping (docs/engines.md section 2, parity settings).
-btRigidBody *make_rigid(btScalar mass, btCollisionShape *shape, const btTransform &pose,
-                        double friction) {
-  btVector3 inertia(0, 0, 0);
-  if (mass > 0) shape->calculateLocalInertia(mass, inertia);
-  btRigidBody::btRigidBodyConstructionInfo info(mass, nullptr, shape, inertia);
-  info.m_startWorldTransform = pose;
-  info.m_friction = friction;
-  info.m_linearDamping = 0;
-  info.m_angularDamping = 0;
-  info.m_linearSleepingThreshold = 0;
-  info.m_angularSleepingThreshold = 0;
-  btRigidBody *body = new btRigidBody(info);
-  body->setActivationState(DISABLE_DEACTIVATION);
-  return body;
+void surface(btCollisionObject *o, const pilqr_bt_world_desc &d) {
+  o->setFriction(std::sqrt(d.friction));
+  o->setRestitution(std::sqrt(d.restitution));
+  o->setRollingFriction(0);
+  o->setSpinningFriction(0);
 }
 
 }  // namespace
@@ -241,25 +454,41 @@ int32_t pilqr_bt_scalar_size(void) { return static_cast<int32_t>(sizeof(btScalar
 
 const char *pilqr_bt_last_error(void) { return t_last_error.c_str(); }
 
-pilqr_bt_status pilqr_bt_world_create(double gx, double gy, double gz, double h,
-                                      pilqr_bt_world **out) {
+pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_world **out) {
   return guarded("pilqr_bt_world_create", [&] {
     need(out, "out");
     *out = nullptr;
-    finite(gx, "gravity x");
-    finite(gy, "gravity y");
-    finite(gz, "gravity z");
-    positive(h, "step h");
+    need(desc, "desc");
+    vec(desc->gravity, "gravity");
+    positive(desc->h, "h");
+    unit_interval(desc->limit_erp, "limit_erp");
+    unit_interval(desc->contact_erp, "contact_erp");
+    non_negative(desc->contact_cfm, "contact_cfm");
+    non_negative(desc->friction, "friction");
+    unit_interval(desc->restitution, "restitution");
+    positive(desc->shape_margin, "shape_margin");
     std::lock_guard<std::mutex> lock(g_mutex);
     auto w = std::make_unique<pilqr_bt_world>();
-    w->h = h;
+    w->desc = *desc;
     w->config = std::make_unique<btDefaultCollisionConfiguration>();
     w->dispatcher = std::make_unique<btCollisionDispatcher>(w->config.get());
     w->broadphase = std::make_unique<btDbvtBroadphase>();
-    w->solver = std::make_unique<btMultiBodyConstraintSolver>();
+    w->filter = std::make_unique<CollisionBitsFilter>();
+    w->broadphase->getOverlappingPairCache()->setOverlapFilterCallback(w->filter.get());
+    w->lcp = std::make_unique<btDantzigSolver>();
+    w->solver = std::make_unique<CorrectedMlcpSolver>(w->lcp.get());
     w->world = std::make_unique<btMultiBodyDynamicsWorld>(w->dispatcher.get(), w->broadphase.get(),
                                                          w->solver.get(), w->config.get());
-    w->world->setGravity(btVector3(gx, gy, gz));
+    w->world->setGravity(btVector3(desc->gravity[0], desc->gravity[1], desc->gravity[2]));
+    btContactSolverInfo &info = w->world->getSolverInfo();
+    info.m_erp = desc->limit_erp;  // joint limits (fillMultiBodyConstraint)
+    info.m_erp2 = desc->contact_erp;  // contacts
+    info.m_globalCfm = desc->contact_cfm;
+    info.m_frictionERP = 0;
+    info.m_frictionCFM = 0;
+    info.m_splitImpulse = false;
+    info.m_numIterations = 100;  // only for Bullet's fallback to projected Gauss-Seidel
+    info.m_solverMode &= ~SOLVER_USE_WARMSTARTING;
     *out = w.release();
   });
 }
@@ -272,209 +501,227 @@ pilqr_bt_status pilqr_bt_world_destroy(pilqr_bt_world *world) {
   });
 }
 
-pilqr_bt_status pilqr_bt_add_chain(pilqr_bt_world *world, const pilqr_bt_chain_desc *desc,
-                                   int32_t *out_chain) {
-  return guarded("pilqr_bt_add_chain", [&] {
+pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_multibody_desc *desc,
+                                       int32_t *out_index) {
+  return guarded("pilqr_bt_add_multibody", [&] {
     need(world, "world");
     need(desc, "desc");
-    need(out_chain, "out_chain");
+    need(out_index, "out_index");
     const int32_t n = desc->num_links;
-    if (n < 1) fail(PILQR_BT_ERR_INVALID, "num_links must be at least 1 (got " + std::to_string(n) + ")");
+    if (n < 1)
+      fail(PILQR_BT_ERR_INVALID, "num_links must be at least 1 (got " + std::to_string(n) + ")");
     need(desc->links, "desc->links");
-    const btVector3 base_pos = vec(desc->base_position, "base_position");
-    const btQuaternion base_rot = quat(desc->base_orientation, "base_orientation");
     // Validate everything before touching Bullet.
     for (int32_t i = 0; i < n; ++i) {
       const pilqr_bt_link &l = desc->links[i];
-      const std::string p = "link " + std::to_string(i) + ": ";
+      const std::string p = index_name("links", i);
       if (l.parent < -1 || l.parent >= i)
-        fail(PILQR_BT_ERR_RANGE, p + "parent index " + std::to_string(l.parent) +
-                                     " out of range (must be -1 or a link before it, -1.." +
-                                     std::to_string(i - 1) + ")");
-      positive(l.mass, p + "mass");
-      for (int k = 0; k < 3; ++k) positive(l.inertia[k], p + "inertia[" + std::to_string(k) + "]");
-      quat(l.rot_parent_to_this, p + "rot_parent_to_this");
-      unit(l.axis, p + "axis");
-      vec(l.parent_to_joint, p + "parent_to_joint");
-      vec(l.joint_to_com, p + "joint_to_com");
-      non_negative(l.damping, p + "damping");
-      positive(l.collider_radius, p + "collider_radius");
-      non_negative(l.friction, p + "friction");
+        fail(PILQR_BT_ERR_RANGE, p + ".parent " + std::to_string(l.parent) +
+                                     " out of range (must be -1 or a link before it)");
+      if (l.joint != PILQR_BT_REVOLUTE && l.joint != PILQR_BT_PRISMATIC)
+        fail(PILQR_BT_ERR_INVALID, p + ".joint " + std::to_string(l.joint) + " is not a joint kind");
+      positive(l.mass, p + ".mass");
+      for (int k = 0; k < 3; ++k) positive(l.inertia[k], index_name(p + ".inertia", k));
+      quat(l.rot_parent_to_this, p + ".rot_parent_to_this");
+      unit(l.axis, p + ".axis");
+      vec(l.parent_com_to_pivot, p + ".parent_com_to_pivot");
+      vec(l.pivot_to_com, p + ".pivot_to_com");
+      non_negative(l.damping, p + ".damping");
+      non_negative(l.armature, p + ".armature");
+      if (l.limited != 0) {
+        finite(l.lower, p + ".lower");
+        finite(l.upper, p + ".upper");
+        if (!(l.lower <= l.upper))
+          fail(PILQR_BT_ERR_INVALID, p + ": lower " + fmt(l.lower) + " exceeds upper " + fmt(l.upper));
+      }
+      if (l.num_shapes < 0)
+        fail(PILQR_BT_ERR_INVALID, p + ".num_shapes is negative");
+      if (l.num_shapes > 0) need(l.shapes, (p + ".shapes").c_str());
+      for (int32_t s = 0; s < l.num_shapes; ++s)
+        check_shape(l.shapes[s], index_name(p + ".shapes", s), false);
     }
+    const pilqr_bt_world_desc &wd = world->desc;
     std::lock_guard<std::mutex> lock(g_mutex);
-    Chain c;
-    // Fixed base: its mass and inertia do not enter the dynamics.
+    // Fixed base at the world origin: its mass and inertia do not enter the dynamics.
     std::unique_ptr<btMultiBody> mb(
         new btMultiBody(n, 1.0, btVector3(1, 1, 1), /*fixedBase=*/true, /*canSleep=*/false));
-    mb->setBasePos(base_pos);
-    mb->setWorldToBaseRot(base_rot.inverse());
+    mb->setBasePos(btVector3(0, 0, 0));
+    mb->setWorldToBaseRot(btQuaternion(0, 0, 0, 1));
     for (int32_t i = 0; i < n; ++i) {
       const pilqr_bt_link &l = desc->links[i];
-      mb->setupRevolute(i, l.mass, btVector3(l.inertia[0], l.inertia[1], l.inertia[2]), l.parent,
-                        btQuaternion(l.rot_parent_to_this[0], l.rot_parent_to_this[1],
-                                     l.rot_parent_to_this[2], l.rot_parent_to_this[3]),
-                        unit(l.axis, "axis"),
-                        btVector3(l.parent_to_joint[0], l.parent_to_joint[1], l.parent_to_joint[2]),
-                        btVector3(l.joint_to_com[0], l.joint_to_com[1], l.joint_to_com[2]),
-                        /*disableParentCollision=*/true);
-      c.damping.push_back(l.damping);
+      const btVector3 inertia(l.inertia[0], l.inertia[1], l.inertia[2]);
+      const btQuaternion rot(l.rot_parent_to_this[0], l.rot_parent_to_this[1],
+                             l.rot_parent_to_this[2], l.rot_parent_to_this[3]);
+      const btVector3 axis = unit(l.axis, "axis");
+      const btVector3 to_pivot(l.parent_com_to_pivot[0], l.parent_com_to_pivot[1],
+                               l.parent_com_to_pivot[2]);
+      const btVector3 to_com(l.pivot_to_com[0], l.pivot_to_com[1], l.pivot_to_com[2]);
+      if (l.joint == PILQR_BT_REVOLUTE)
+        mb->setupRevolute(i, l.mass, inertia, l.parent, rot, axis, to_pivot, to_com,
+                          /*disableParentCollision=*/true);
+      else
+        mb->setupPrismatic(i, l.mass, inertia, l.parent, rot, axis, to_pivot, to_com,
+                           /*disableParentCollision=*/true);
     }
     mb->finalizeMultiDof();
     mb->setLinearDamping(0);
     mb->setAngularDamping(0);
     mb->setCanSleep(false);
     mb->setMaxCoordinateVelocity(kMaxCoordinateVelocity);
-    mb->setHasSelfCollision(false);
-    c.torque.assign(static_cast<size_t>(n), 0.0);
-    c.colliders.reserve(static_cast<size_t>(n));
-    c.shapes.reserve(static_cast<size_t>(n));
-    // From here on the chain is in the world: register it first so that the world's destructor
-    // removes and deletes whatever was added if a later call throws.
-    world->chains.push_back(std::move(c));
-    Chain &added = world->chains.back();
+    mb->setHasSelfCollision(true);
+    // From here on the multibody is in the world: register it first so that the world's
+    // destructor removes and deletes whatever was added if a later call throws.
+    world->multibodies.emplace_back();
+    Multibody &added = world->multibodies.back();
     added.body = mb.release();
+    added.torque.assign(static_cast<size_t>(n), 0.0);
+    added.explicit_damping.assign(static_cast<size_t>(n), 0.0);
     world->world->addMultiBody(added.body);
+    std::vector<JointSpaceRows::Row> rows;
     for (int32_t i = 0; i < n; ++i) {
       const pilqr_bt_link &l = desc->links[i];
-      added.shapes.push_back(std::make_unique<btSphereShape>(l.collider_radius));
+      auto *compound = new btCompoundShape(/*enableDynamicAabbTree=*/false, l.num_shapes);
+      world->shapes.emplace_back(compound);
+      for (int32_t s = 0; s < l.num_shapes; ++s)
+        compound->addChildShape(shape_pose(l.shapes[s]), world->make_shape(l.shapes[s]));
+      if (l.num_shapes == 0) {
+        // Bullet solves a multibody's constraints only when its links have colliders.
+        pilqr_bt_shape dot{PILQR_BT_SPHERE, {1e-3, 0, 0}, {0, 0, 0}, {0, 0, 0, 1}};
+        compound->addChildShape(shape_pose(dot), world->make_shape(dot));
+      }
       auto *col = new btMultiBodyLinkCollider(added.body, i);
       added.colliders.push_back(col);
-      col->setCollisionShape(added.shapes.back().get());
-      col->setFriction(l.friction);
+      col->setCollisionShape(compound);
       col->setActivationState(DISABLE_DEACTIVATION);
-      world->world->addCollisionObject(col, l.group, l.mask);
+      surface(col, wd);
+      const bool touches = l.num_shapes > 0;
+      set_bits(col, touches ? l.contype : 0, touches ? l.conaffinity : 0);
+      world->world->addCollisionObject(col, btBroadphaseProxy::DefaultFilter,
+                                       btBroadphaseProxy::AllFilter);
       added.body->getLink(i).m_collider = col;
+      const int dof = added.body->getLink(i).m_dofOffset;
+      const double implicit = wd.implicit_damping != 0 ? l.damping : 0.0;
+      added.explicit_damping[static_cast<size_t>(i)] = l.damping - implicit;
+      if (l.armature > 0 || implicit > 0) rows.push_back({dof, l.armature, implicit});
+      if (l.limited != 0) {
+        auto *limit = new btMultiBodyJointLimitConstraint(added.body, i, l.lower, l.upper);
+        added.constraints.push_back(limit);
+        limit->setMaxAppliedImpulse(SIMD_INFINITY);
+        world->world->addMultiBodyConstraint(limit);
+      }
+    }
+    if (!rows.empty()) {
+      added.rows = new JointSpaceRows(added.body, std::move(rows), wd.h);
+      added.constraints.push_back(added.rows);
+      world->world->addMultiBodyConstraint(added.rows);
     }
     update_colliders(added.body);
-    *out_chain = static_cast<int32_t>(world->chains.size() - 1);
+    *out_index = static_cast<int32_t>(world->multibodies.size() - 1);
   });
 }
 
-pilqr_bt_status pilqr_bt_add_plane(pilqr_bt_world *world, const pilqr_bt_plane_desc *desc) {
-  return guarded("pilqr_bt_add_plane", [&] {
+pilqr_bt_status pilqr_bt_add_static(pilqr_bt_world *world, const pilqr_bt_shape *shape,
+                                    uint32_t contype, uint32_t conaffinity) {
+  return guarded("pilqr_bt_add_static", [&] {
     need(world, "world");
-    need(desc, "desc");
-    const btVector3 n = unit(desc->normal, "normal");
-    finite(desc->constant, "constant");
-    non_negative(desc->friction, "friction");
-    non_negative(desc->margin, "margin");
+    need(shape, "shape");
+    check_shape(*shape, "shape", true);
     std::lock_guard<std::mutex> lock(g_mutex);
-    Rigid r;
-    r.shape = std::make_unique<btStaticPlaneShape>(n, desc->constant);
-    r.shape->setMargin(desc->margin);
-    btTransform pose;
-    pose.setIdentity();
-    r.body = make_rigid(0, r.shape.get(), pose, desc->friction);
-    world->statics.push_back(std::move(r));
-    world->world->addRigidBody(world->statics.back().body, desc->group, desc->mask);
+    btCollisionShape *s = world->make_shape(*shape);
+    btRigidBody::btRigidBodyConstructionInfo info(0, nullptr, s, btVector3(0, 0, 0));
+    info.m_startWorldTransform = shape_pose(*shape);
+    auto *body = new btRigidBody(info);
+    world->statics.push_back(body);
+    surface(body, world->desc);
+    set_bits(body, contype, conaffinity);
+    world->world->addRigidBody(body, btBroadphaseProxy::StaticFilter, btBroadphaseProxy::AllFilter);
   });
 }
 
-pilqr_bt_status pilqr_bt_add_box(pilqr_bt_world *world, const pilqr_bt_box_desc *desc,
-                                 int32_t *out_box) {
-  return guarded("pilqr_bt_add_box", [&] {
-    need(world, "world");
-    need(desc, "desc");
-    need(out_box, "out_box");
-    for (int k = 0; k < 3; ++k)
-      positive(desc->half_extents[k], "half_extents[" + std::to_string(k) + "]");
-    positive(desc->mass, "mass");
-    const btVector3 pos = vec(desc->position, "position");
-    const btQuaternion rot = quat(desc->orientation, "orientation");
-    non_negative(desc->friction, "friction");
-    non_negative(desc->margin, "margin");
-    std::lock_guard<std::mutex> lock(g_mutex);
-    Rigid r;
-    // btBoxShape keeps its outer size when the margin changes (the margin is taken inside).
-    r.shape = std::make_unique<btBoxShape>(
-        btVector3(desc->half_extents[0], desc->half_extents[1], desc->half_extents[2]));
-    r.shape->setMargin(desc->margin);
-    r.body = make_rigid(desc->mass, r.shape.get(), btTransform(rot, pos), desc->friction);
-    world->boxes.push_back(std::move(r));
-    world->world->addRigidBody(world->boxes.back().body, desc->group, desc->mask);
-    *out_box = static_cast<int32_t>(world->boxes.size() - 1);
-  });
-}
-
-pilqr_bt_status pilqr_bt_set_joint_torques(pilqr_bt_world *world, int32_t chain,
+pilqr_bt_status pilqr_bt_set_joint_torques(pilqr_bt_world *world, int32_t multibody,
                                            const double *tau, int32_t n) {
   return guarded("pilqr_bt_set_joint_torques", [&] {
     need(world, "world");
-    Chain &c = world->chain(chain);
-    check_count(c, n);
+    Multibody &m = world->multibody(multibody);
+    check_count(m, n);
     need(tau, "tau");
-    for (int32_t i = 0; i < n; ++i) finite(tau[i], "tau[" + std::to_string(i) + "]");
-    for (int32_t i = 0; i < n; ++i) c.torque[static_cast<size_t>(i)] = tau[i];
+    for (int32_t i = 0; i < n; ++i) finite(tau[i], index_name("tau", i));
+    for (int32_t i = 0; i < n; ++i) m.torque[static_cast<size_t>(i)] = tau[i];
   });
 }
 
 pilqr_bt_status pilqr_bt_step(pilqr_bt_world *world) {
   return guarded("pilqr_bt_step", [&] {
     need(world, "world");
-    for (Chain &c : world->chains) {
-      btMultiBody *mb = c.body;
+    for (Multibody &m : world->multibodies) {
+      btMultiBody *mb = m.body;
       mb->clearForcesAndTorques();
       for (int i = 0; i < mb->getNumLinks(); ++i) {
         const size_t k = static_cast<size_t>(i);
-        mb->addJointTorque(i, c.torque[k] - c.damping[k] * mb->getJointVel(i));
+        mb->addJointTorque(i, m.torque[k] - m.explicit_damping[k] * mb->getJointVel(i));
       }
+      if (m.rows != nullptr) m.rows->record_rates();
     }
     // Exactly one step of h: no sub-stepping at 60 Hz, no interpolation.
-    const int steps = world->world->stepSimulation(world->h, 0, world->h);
-    for (Chain &c : world->chains) {
-      c.body->clearForcesAndTorques();
-      for (double &t : c.torque) t = 0;
+    const int steps = world->world->stepSimulation(world->desc.h, 0, world->desc.h);
+    for (Multibody &m : world->multibodies) {
+      m.body->clearForcesAndTorques();
+      for (double &t : m.torque) t = 0;
     }
     if (steps != 1)
       fail(PILQR_BT_ERR_INTERNAL, "stepSimulation took " + std::to_string(steps) + " steps, not 1");
-    for (const Chain &c : world->chains)
-      for (int i = 0; i < c.body->getNumLinks(); ++i)
-        if (!std::isfinite(c.body->getJointPos(i)) || !std::isfinite(c.body->getJointVel(i)))
-          fail(PILQR_BT_ERR_INTERNAL, "the simulation diverged (joint " + std::to_string(i) +
-                                          " is not finite)");
-  });
-}
-
-pilqr_bt_status pilqr_bt_get_joint_state(const pilqr_bt_world *world, int32_t chain, double *q,
-                                         double *qd, int32_t n) {
-  return guarded("pilqr_bt_get_joint_state", [&] {
-    need(world, "world");
-    const Chain &c = world->chain(chain);
-    check_count(c, n);
-    for (int32_t i = 0; i < n; ++i) {
-      if (q != nullptr) q[i] = c.body->getJointPos(i);
-      if (qd != nullptr) qd[i] = c.body->getJointVel(i);
+    for (size_t b = 0; b < world->multibodies.size(); ++b) {
+      const btMultiBody *mb = world->multibodies[b].body;
+      for (int i = 0; i < mb->getNumLinks(); ++i)
+        if (!std::isfinite(mb->getJointPos(i)) || !std::isfinite(mb->getJointVel(i)))
+          fail(PILQR_BT_ERR_INTERNAL, "the simulation diverged (multibody " + std::to_string(b) +
+                                          ", joint " + std::to_string(i) + " is not finite)");
     }
   });
 }
 
-pilqr_bt_status pilqr_bt_set_joint_state(pilqr_bt_world *world, int32_t chain, const double *q,
-                                         const double *qd, int32_t n) {
+pilqr_bt_status pilqr_bt_get_joint_state(const pilqr_bt_world *world, int32_t multibody,
+                                         double *q, double *qd, int32_t n) {
+  return guarded("pilqr_bt_get_joint_state", [&] {
+    need(world, "world");
+    const Multibody &m = world->multibody(multibody);
+    check_count(m, n);
+    for (int32_t i = 0; i < n; ++i) {
+      if (q != nullptr) q[i] = m.body->getJointPos(i);
+      if (qd != nullptr) qd[i] = m.body->getJointVel(i);
+    }
+  });
+}
+
+pilqr_bt_status pilqr_bt_set_joint_state(pilqr_bt_world *world, int32_t multibody,
+                                         const double *q, const double *qd, int32_t n) {
   return guarded("pilqr_bt_set_joint_state", [&] {
     need(world, "world");
-    Chain &c = world->chain(chain);
-    check_count(c, n);
+    Multibody &m = world->multibody(multibody);
+    check_count(m, n);
     need(q, "q");
     need(qd, "qd");
     for (int32_t i = 0; i < n; ++i) {
-      finite(q[i], "q[" + std::to_string(i) + "]");
-      finite(qd[i], "qd[" + std::to_string(i) + "]");
+      finite(q[i], index_name("q", i));
+      finite(qd[i], index_name("qd", i));
     }
     for (int32_t i = 0; i < n; ++i) {
-      c.body->setJointPos(i, q[i]);
-      c.body->setJointVel(i, qd[i]);
+      m.body->setJointPos(i, q[i]);
+      m.body->setJointVel(i, qd[i]);
     }
-    update_colliders(c.body);
+    update_colliders(m.body);
   });
 }
 
-pilqr_bt_status pilqr_bt_get_box_state(const pilqr_bt_world *world, int32_t box, double *position,
-                                       double *orientation, double *linear_velocity,
-                                       double *angular_velocity) {
-  return guarded("pilqr_bt_get_box_state", [&] {
+pilqr_bt_status pilqr_bt_get_link_pose(const pilqr_bt_world *world, int32_t multibody,
+                                       int32_t link, double *position, double *orientation) {
+  return guarded("pilqr_bt_get_link_pose", [&] {
     need(world, "world");
-    const btRigidBody *b = world->box(box).body;
-    const btTransform &t = b->getWorldTransform();
+    const Multibody &m = world->multibody(multibody);
+    if (link < 0 || link >= m.body->getNumLinks())
+      fail(PILQR_BT_ERR_RANGE, "link " + std::to_string(link) + " out of range (the multibody has " +
+                                   std::to_string(m.body->getNumLinks()) + " links)");
+    const btTransform &t = m.colliders[static_cast<size_t>(link)]->getWorldTransform();
     if (position != nullptr)
       for (int k = 0; k < 3; ++k) position[k] = t.getOrigin()[k];
     if (orientation != nullptr) {
@@ -484,22 +731,31 @@ pilqr_bt_status pilqr_bt_get_box_state(const pilqr_bt_world *world, int32_t box,
       orientation[2] = r.z();
       orientation[3] = r.w();
     }
-    if (linear_velocity != nullptr)
-      for (int k = 0; k < 3; ++k) linear_velocity[k] = b->getLinearVelocity()[k];
-    if (angular_velocity != nullptr)
-      for (int k = 0; k < 3; ++k) angular_velocity[k] = b->getAngularVelocity()[k];
   });
 }
 
-pilqr_bt_status pilqr_bt_contact_count(const pilqr_bt_world *world, int32_t *out_count) {
+pilqr_bt_status pilqr_bt_contact_count(const pilqr_bt_world *world, double margin,
+                                       int32_t *out_count) {
   return guarded("pilqr_bt_contact_count", [&] {
     need(world, "world");
     need(out_count, "out_count");
+    finite(margin, "margin");
     btCollisionDispatcher *d = world->dispatcher.get();
     int32_t total = 0;
-    for (int i = 0; i < d->getNumManifolds(); ++i)
-      total += d->getManifoldByIndexInternal(i)->getNumContacts();
+    for (int i = 0; i < d->getNumManifolds(); ++i) {
+      const btPersistentManifold *pm = d->getManifoldByIndexInternal(i);
+      for (int c = 0; c < pm->getNumContacts(); ++c)
+        if (pm->getContactPoint(c).getDistance() <= margin) ++total;
+    }
     *out_count = total;
+  });
+}
+
+pilqr_bt_status pilqr_bt_solver_fallbacks(const pilqr_bt_world *world, int32_t *out_count) {
+  return guarded("pilqr_bt_solver_fallbacks", [&] {
+    need(world, "world");
+    need(out_count, "out_count");
+    *out_count = world->solver->getNumFallbacks();
   });
 }
 

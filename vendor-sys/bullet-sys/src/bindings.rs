@@ -21,55 +21,106 @@ pub const PILQR_BT_OK: pilqr_bt_status = 0;
 pub const PILQR_BT_ERR_NULL: pilqr_bt_status = 1;
 #[doc = " An argument was invalid (non-positive mass, non-finite value, bad size, ...)."]
 pub const PILQR_BT_ERR_INVALID: pilqr_bt_status = 2;
-#[doc = " An index (parent link, chain, box, joint count) was out of range."]
+#[doc = " An index (multibody, link, parent, joint count) was out of range."]
 pub const PILQR_BT_ERR_RANGE: pilqr_bt_status = 3;
-#[doc = " Bullet threw a C++ exception or allocation failed; the message says which."]
+#[doc = " Bullet threw a C++ exception, allocation failed or the simulation diverged; the message\n says which."]
 pub const PILQR_BT_ERR_INTERNAL: pilqr_bt_status = 4;
 #[doc = " Status code of every entry point (0 is success)."]
 pub type pilqr_bt_status = ::std::os::raw::c_uint;
-#[doc = " One revolute link of a fixed-base chain."]
+#[doc = " A box; size = half extents."]
+pub const PILQR_BT_BOX: pilqr_bt_shape_kind = 0;
+#[doc = " A sphere; size[0] = radius."]
+pub const PILQR_BT_SPHERE: pilqr_bt_shape_kind = 1;
+#[doc = " A capsule along its frame's z; size[0] = radius, size[1] = half length of the cylinder."]
+pub const PILQR_BT_CAPSULE: pilqr_bt_shape_kind = 2;
+#[doc = " A cylinder along its frame's z; size[0] = radius, size[1] = half length."]
+pub const PILQR_BT_CYLINDER: pilqr_bt_shape_kind = 3;
+#[doc = " The half space z <= 0 of its frame (static shapes only)."]
+pub const PILQR_BT_PLANE: pilqr_bt_shape_kind = 4;
+#[doc = " The kind of a pilqr_bt_shape."]
+pub type pilqr_bt_shape_kind = ::std::os::raw::c_uint;
+#[doc = " Rotation about the axis through the pivot, position in rad."]
+pub const PILQR_BT_REVOLUTE: pilqr_bt_joint_kind = 0;
+#[doc = " Translation along the axis, position in m."]
+pub const PILQR_BT_PRISMATIC: pilqr_bt_joint_kind = 1;
+#[doc = " The kind of a link's joint to its parent."]
+pub type pilqr_bt_joint_kind = ::std::os::raw::c_uint;
+#[doc = " World-wide settings."]
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone)]
+pub struct pilqr_bt_world_desc {
+    #[doc = " Gravity acceleration, world frame."]
+    pub gravity: [f64; 3usize],
+    #[doc = " Physics step h (positive)."]
+    pub h: f64,
+    #[doc = " Error reduction of joint-limit rows, in [0, 1]."]
+    pub limit_erp: f64,
+    #[doc = " Error reduction of contact rows, in [0, 1]."]
+    pub contact_erp: f64,
+    #[doc = " Constraint mixing of contact rows (non-negative): the row reads J v+ + (cfm / h) lambda =\n erp depth / h, lambda an impulse."]
+    pub contact_cfm: f64,
+    #[doc = " Coulomb friction coefficient of every contact (0: frictionless); the shim gives each object\n its square root, as Bullet multiplies the two."]
+    pub friction: f64,
+    #[doc = " Restitution of every contact, in [0, 1] (square root per object, as for friction)."]
+    pub restitution: f64,
+    #[doc = " Collision margin of boxes and cylinders (inside their outer size), positive."]
+    pub shape_margin: f64,
+    #[doc = " Non-zero: joint damping is implicit, inside the joint-space rows (damps qd+); zero: it is\n the explicit torque -c qd at the start of the step."]
+    pub implicit_damping: i32,
+}
+#[doc = " A collision primitive placed in its owner's frame (a link's frame, or the world)."]
+#[repr(C)]
+#[derive(Debug, Default, Copy, Clone)]
+pub struct pilqr_bt_shape {
+    #[doc = " A pilqr_bt_shape_kind."]
+    pub kind: i32,
+    #[doc = " Dimensions, see pilqr_bt_shape_kind; unused entries are ignored."]
+    pub size: [f64; 3usize],
+    #[doc = " Position of the shape frame in the owner frame."]
+    pub position: [f64; 3usize],
+    #[doc = " Orientation of the shape frame in the owner frame (x, y, z, w)."]
+    pub orientation: [f64; 4usize],
+}
+#[doc = " One link of a fixed-base tree, in Bullet's terms: its frame is centred on its centre of mass\n with the principal axes of its inertia."]
+#[repr(C)]
+#[derive(Debug, Copy, Clone)]
 pub struct pilqr_bt_link {
-    #[doc = " Index of the parent link, -1 for the base; must be less than this link's index."]
+    #[doc = " Index of the parent link, -1 for the fixed base (the world frame); less than this link's."]
     pub parent: i32,
+    #[doc = " A pilqr_bt_joint_kind."]
+    pub joint: i32,
     #[doc = " Mass in kg, positive."]
     pub mass: f64,
-    #[doc = " Principal moments of inertia about the COM, in the link frame, positive."]
+    #[doc = " Principal moments of inertia about the COM along the link axes, positive."]
     pub inertia: [f64; 3usize],
-    #[doc = " Rotation from the parent frame to this link's frame at q = 0 (x, y, z, w; normalised)."]
+    #[doc = " At q = 0: the rotation taking parent-frame coordinates to this frame's (x, y, z, w)."]
     pub rot_parent_to_this: [f64; 4usize],
     #[doc = " Joint axis in this link's frame (normalised by the shim; must be non-zero)."]
     pub axis: [f64; 3usize],
-    #[doc = " From the parent's COM (the base origin for parent -1) to the joint pivot, parent frame."]
-    pub parent_to_joint: [f64; 3usize],
-    #[doc = " From the joint pivot to this link's COM, this link's frame."]
-    pub joint_to_com: [f64; 3usize],
-    #[doc = " Viscous joint damping c (N m s/rad, non-negative): the shim applies -c qdot each step."]
+    #[doc = " From the parent's COM (the world origin for parent -1) to the joint pivot, parent frame."]
+    pub parent_com_to_pivot: [f64; 3usize],
+    #[doc = " From the joint pivot to this link's COM at q = 0, this link's frame."]
+    pub pivot_to_com: [f64; 3usize],
+    #[doc = " Viscous joint damping c (N m s/rad or N s/m, non-negative)."]
     pub damping: f64,
-    #[doc = " Radius of the link's sphere collider, centred on its COM (positive)."]
-    pub collider_radius: f64,
-    #[doc = " Friction coefficient of the collider (Bullet multiplies the two bodies' values)."]
-    pub friction: f64,
-    #[doc = " Collision filter group and mask of the collider (mask 0: collides with nothing)."]
-    pub group: i32,
-    #[doc = " See group."]
-    pub mask: i32,
+    #[doc = " Armature J_a added to the joint's diagonal of the joint-space mass matrix (non-negative)."]
+    pub armature: f64,
+    #[doc = " Non-zero: the joint is limited to [lower, upper] by a stock limit constraint."]
+    pub limited: i32,
+    #[doc = " Lower limit (rad or m)."]
+    pub lower: f64,
+    #[doc = " Upper limit (rad or m), at least lower."]
+    pub upper: f64,
+    #[doc = " The link's collision shapes in its frame (none: a collider that touches nothing)."]
+    pub shapes: *const pilqr_bt_shape,
+    #[doc = " Number of shapes."]
+    pub num_shapes: i32,
+    #[doc = " Collision bits the link has (MuJoCo contype)."]
+    pub contype: u32,
+    #[doc = " Collision bits the link accepts (MuJoCo conaffinity): two objects may touch when\n contype1 & conaffinity2 or contype2 & conaffinity1 is non-zero."]
+    pub conaffinity: u32,
 }
-#[doc = " A fixed-base btMultiBody chain of revolute links."]
-#[repr(C)]
-#[derive(Debug, Copy, Clone)]
-pub struct pilqr_bt_chain_desc {
-    #[doc = " World position of the base origin."]
-    pub base_position: [f64; 3usize],
-    #[doc = " World orientation of the base (x, y, z, w; normalised)."]
-    pub base_orientation: [f64; 4usize],
-    #[doc = " The links, in order (parents before children)."]
-    pub links: *const pilqr_bt_link,
-    #[doc = " Number of links, at least 1."]
-    pub num_links: i32,
-}
-impl Default for pilqr_bt_chain_desc {
+impl Default for pilqr_bt_link {
     fn default() -> Self {
         let mut s = ::std::mem::MaybeUninit::<Self>::uninit();
         unsafe {
@@ -78,43 +129,23 @@ impl Default for pilqr_bt_chain_desc {
         }
     }
 }
-#[doc = " A dynamic box (btRigidBody with a btBoxShape)."]
+#[doc = " A fixed-base btMultiBody tree."]
 #[repr(C)]
-#[derive(Debug, Default, Copy, Clone)]
-pub struct pilqr_bt_box_desc {
-    #[doc = " Half extents (positive)."]
-    pub half_extents: [f64; 3usize],
-    #[doc = " Mass in kg, positive (its inertia is the solid box's)."]
-    pub mass: f64,
-    #[doc = " World position of the centre."]
-    pub position: [f64; 3usize],
-    #[doc = " World orientation (x, y, z, w; normalised)."]
-    pub orientation: [f64; 4usize],
-    #[doc = " Friction coefficient."]
-    pub friction: f64,
-    #[doc = " Collision margin in m, in [0, 0.002] typically; the outer size stays half_extents."]
-    pub margin: f64,
-    #[doc = " Collision filter group."]
-    pub group: i32,
-    #[doc = " Collision filter mask."]
-    pub mask: i32,
+#[derive(Debug, Copy, Clone)]
+pub struct pilqr_bt_multibody_desc {
+    #[doc = " The links, parents before children."]
+    pub links: *const pilqr_bt_link,
+    #[doc = " Number of links, at least 1."]
+    pub num_links: i32,
 }
-#[doc = " A static plane n . x = constant (btStaticPlaneShape)."]
-#[repr(C)]
-#[derive(Debug, Default, Copy, Clone)]
-pub struct pilqr_bt_plane_desc {
-    #[doc = " Normal (normalised by the shim; must be non-zero)."]
-    pub normal: [f64; 3usize],
-    #[doc = " Plane constant."]
-    pub constant: f64,
-    #[doc = " Friction coefficient."]
-    pub friction: f64,
-    #[doc = " Collision margin in m."]
-    pub margin: f64,
-    #[doc = " Collision filter group."]
-    pub group: i32,
-    #[doc = " Collision filter mask."]
-    pub mask: i32,
+impl Default for pilqr_bt_multibody_desc {
+    fn default() -> Self {
+        let mut s = ::std::mem::MaybeUninit::<Self>::uninit();
+        unsafe {
+            ::std::ptr::write_bytes(s.as_mut_ptr(), 0, 1);
+            s.assume_init()
+        }
+    }
 }
 unsafe extern "C" {
     #[doc = " sizeof(btScalar) in the compiled shim (8: double precision)."]
@@ -125,12 +156,9 @@ unsafe extern "C" {
     pub fn pilqr_bt_last_error() -> *const ::std::os::raw::c_char;
 }
 unsafe extern "C" {
-    #[doc = " Creates a world with gravity (gx, gy, gz) and step h (positive, finite) into out."]
+    #[doc = " Creates an empty world into out."]
     pub fn pilqr_bt_world_create(
-        gx: f64,
-        gy: f64,
-        gz: f64,
-        h: f64,
+        desc: *const pilqr_bt_world_desc,
         out: *mut *mut pilqr_bt_world,
     ) -> pilqr_bt_status;
 }
@@ -139,75 +167,76 @@ unsafe extern "C" {
     pub fn pilqr_bt_world_destroy(world: *mut pilqr_bt_world) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Adds a fixed-base chain; writes its index (0, 1, ...) to out_chain."]
-    pub fn pilqr_bt_add_chain(
+    #[doc = " Adds a fixed-base tree at rest at q = 0; writes its index (0, 1, ...) to out_index."]
+    pub fn pilqr_bt_add_multibody(
         world: *mut pilqr_bt_world,
-        desc: *const pilqr_bt_chain_desc,
-        out_chain: *mut i32,
+        desc: *const pilqr_bt_multibody_desc,
+        out_index: *mut i32,
     ) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Adds a static plane."]
-    pub fn pilqr_bt_add_plane(
+    #[doc = " Adds a static shape placed in the world frame, with its collision bits."]
+    pub fn pilqr_bt_add_static(
         world: *mut pilqr_bt_world,
-        desc: *const pilqr_bt_plane_desc,
+        shape: *const pilqr_bt_shape,
+        contype: u32,
+        conaffinity: u32,
     ) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Adds a dynamic box; writes its index (0, 1, ...) to out_box."]
-    pub fn pilqr_bt_add_box(
-        world: *mut pilqr_bt_world,
-        desc: *const pilqr_bt_box_desc,
-        out_box: *mut i32,
-    ) -> pilqr_bt_status;
-}
-unsafe extern "C" {
-    #[doc = " Sets the joint torques of chain for the next step (n = its link count; cleared by the step)."]
+    #[doc = " Sets the joint torques (forces) of a multibody for the next step (n = its link count)."]
     pub fn pilqr_bt_set_joint_torques(
         world: *mut pilqr_bt_world,
-        chain: i32,
+        multibody: i32,
         tau: *const f64,
         n: i32,
     ) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Steps the world exactly once by h: stepSimulation(h, 0, h)."]
+    #[doc = " Steps the world exactly once by h (stepSimulation(h, 0, h)). Fails if a joint position or\n velocity becomes non-finite."]
     pub fn pilqr_bt_step(world: *mut pilqr_bt_world) -> pilqr_bt_status;
 }
 unsafe extern "C" {
     #[doc = " Reads the joint positions q and velocities qd (n values each; either may be null)."]
     pub fn pilqr_bt_get_joint_state(
         world: *const pilqr_bt_world,
-        chain: i32,
+        multibody: i32,
         q: *mut f64,
         qd: *mut f64,
         n: i32,
     ) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Resets the joint positions q and velocities qd (n values each) and the colliders' poses."]
+    #[doc = " Sets the joint positions q and velocities qd (n values each) and the colliders' poses."]
     pub fn pilqr_bt_set_joint_state(
         world: *mut pilqr_bt_world,
-        chain: i32,
+        multibody: i32,
         q: *const f64,
         qd: *const f64,
         n: i32,
     ) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Reads a box's position, orientation (x, y, z, w), linear and angular velocity (3, 4, 3, 3\n values; any may be null)."]
-    pub fn pilqr_bt_get_box_state(
+    #[doc = " Reads the world pose of a link's frame (its COM frame): position (3) and orientation (4, x, y,\n z, w); either may be null."]
+    pub fn pilqr_bt_get_link_pose(
         world: *const pilqr_bt_world,
-        box_: i32,
+        multibody: i32,
+        link: i32,
         position: *mut f64,
         orientation: *mut f64,
-        linear_velocity: *mut f64,
-        angular_velocity: *mut f64,
     ) -> pilqr_bt_status;
 }
 unsafe extern "C" {
-    #[doc = " Number of contact points in the world after the last step."]
+    #[doc = " Number of contact points at most margin apart after the last step."]
     pub fn pilqr_bt_contact_count(
+        world: *const pilqr_bt_world,
+        margin: f64,
+        out_count: *mut i32,
+    ) -> pilqr_bt_status;
+}
+unsafe extern "C" {
+    #[doc = " Steps whose LCP the Dantzig solver could not solve (Bullet then fell back to projected\n Gauss-Seidel iterations) since the world was created."]
+    pub fn pilqr_bt_solver_fallbacks(
         world: *const pilqr_bt_world,
         out_count: *mut i32,
     ) -> pilqr_bt_status;
