@@ -70,6 +70,21 @@ impl NiwPrior {
         lingauss::linalg::symmetrize_in_place(sigma);
     }
 
+    /// The strength scaling of a GMM's inference result (the reference's
+    /// `DynamicsPriorGMM.eval` / `PolicyPriorGMM.eval`): `n0 ← n0·strength`, `m ← m·strength`,
+    /// then `Φ ← Φ·m` with the scaled `m` ([`crate::Gmm::inference`] returns `Φ` normalised to
+    /// `m = 1`).
+    pub fn scale_strength(&mut self, strength: f64) {
+        self.n0 *= strength;
+        self.m *= strength;
+        let m = self.m;
+        for j in 0..self.Phi.ncols() {
+            for i in 0..self.Phi.nrows() {
+                self.Phi[(i, j)] *= m;
+            }
+        }
+    }
+
     /// For `n` points: the weight `n m/(n+m)` of the mean's outer product (0 when `n + m = 0`)
     /// and the posterior count `n + n0`.
     pub(crate) fn mean_weight_and_count(&self, n: f64) -> (f64, f64) {

@@ -137,15 +137,7 @@ impl DynamicsPriorGmm {
     }
 
     fn scale(&self, p: &mut NiwPrior) {
-        let s = self.params.strength;
-        p.n0 *= s;
-        p.m *= s;
-        let m = p.m;
-        for j in 0..p.Phi.ncols() {
-            for i in 0..p.Phi.nrows() {
-                p.Phi[(i, j)] *= m;
-            }
-        }
+        p.scale_strength(self.params.strength);
     }
 
     /// The NIW prior for query points `pts` (`N × D`, rows `[x_t; u_t; x_{t+1}]`):

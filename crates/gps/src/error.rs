@@ -43,6 +43,13 @@ pub enum GpsError {
     /// Building the linearised policy failed (a `lingauss` validation).
     #[error(transparent)]
     LinGauss(#[from] lingauss::LinGaussError),
+    /// The GMM of the policy prior failed ([`crate::PolicyPriorGmm`]: an initial assignment
+    /// out of range, a cluster covariance that is not positive definite, too few points).
+    #[error(transparent)]
+    DynFit(#[from] dynfit::DynFitError),
+    /// The C-step's KL-constrained LQR failed ([`crate::c_step`]).
+    #[error(transparent)]
+    KlLqr(#[from] kl_lqr::KlLqrError),
     /// The JSON text is not a network policy.
     #[error("policy JSON: {0}")]
     Json(#[from] serde_json::Error),

@@ -92,20 +92,29 @@
 pub mod adam;
 pub mod error;
 pub mod linearize;
+pub mod mdgps;
 pub mod mlp;
 pub mod policy;
+pub mod prior_gmm;
 pub mod train;
+pub mod variance;
 pub mod whitening;
 
 pub use adam::Adam;
 pub use error::{GpsError, Result};
 pub use linearize::{
-    linearize, linearize_with_priors, ConstantPolicyPrior, PolicyFitData, DEFAULT_STRENGTH,
-    PRIOR_COND, SIG_REG,
+    linearize, linearize_with_priors, ConstantPolicyPrior, PolicyFitData, PolicyPrior,
+    DEFAULT_STRENGTH, PRIOR_COND, SIG_REG,
+};
+pub use mdgps::{
+    c_step, laplace_cost, step_adjust, CStepParams, StepAdjustCondition, StepAdjustInfo,
+    StepAdjustParams, StepRule, MIN_IMPROVEMENT_GAP, NEW_MULT_CLIP,
 };
 pub use mlp::{Mlp, INIT_STD, MAX_PARAMS};
 pub use policy::NetworkPolicy;
+pub use prior_gmm::{PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SampleMode};
 pub use train::{
     normalize_weights, train, Batches, TrainConfig, TrainData, TrainReport, MEDIAN_FLOOR,
 };
+pub use variance::policy_variance;
 pub use whitening::{Whitening, MIN_STD};

@@ -117,6 +117,23 @@ impl ConstantPolicyPrior {
     }
 }
 
+impl PolicyPrior for ConstantPolicyPrior {
+    /// [`ConstantPolicyPrior::niw`] at every step.
+    fn step_priors(&self, data: &PolicyFitData<'_>) -> Result<Vec<NiwPrior>> {
+        let (_, dx, du) = data.check()?;
+        Ok(vec![self.niw(dx, du); data.horizon])
+    }
+}
+
+/// A prior of the policy linearisation: one NIW prior over `[x; u]` (`D = dX + dU`) per step
+/// for the data being fitted ([`ConstantPolicyPrior`], the reference's `PolicyPrior`, and
+/// [`crate::PolicyPriorGmm`], its `PolicyPriorGMM`).
+pub trait PolicyPrior {
+    /// The `T` priors for `data` (`priors[t]` over the points `[x_t; û_t]` of step `t`).
+    /// Errors as the data's checks in [`linearize_with_priors`], and the prior's own.
+    fn step_priors(&self, data: &PolicyFitData<'_>) -> Result<Vec<NiwPrior>>;
+}
+
 /// What the linearisation is fitted on: `N` samples of `horizon` steps, one row per sample and
 /// step, row `n·T + t` (sample-major, the layout of [`crate::TrainData`]).
 #[derive(Clone, Copy, Debug)]
@@ -133,7 +150,7 @@ pub struct PolicyFitData<'a> {
 
 impl PolicyFitData<'_> {
     /// `(N, dX, dU)` after checking the shapes and finiteness; `N ≥ 2`.
-    fn check(&self) -> Result<(usize, usize, usize)> {
+    pub(crate) fn check(&self) -> Result<(usize, usize, usize)> {
         let t_len = self.horizon;
         if t_len == 0 {
             return Err(GpsError::Invalid("policy fit: horizon must be ≥ 1".into()));
@@ -171,12 +188,15 @@ impl PolicyFitData<'_> {
     }
 }
 
-/// The linearisation with the constant prior (module doc; the reference's
-/// `PolicyPrior.fit`): [`linearize_with_priors`] with `prior.niw(dX, dU)` at every step.
-pub fn linearize(data: &PolicyFitData<'_>, prior: &ConstantPolicyPrior) -> Result<LinGaussPolicy> {
-    let (_, dx, du) = data.check()?;
-    let niw = prior.niw(dx, du);
-    let priors = vec![niw; data.horizon];
+/// The linearisation (module doc; the reference's `PolicyPrior.fit` / `PolicyPriorGMM.fit`):
+/// [`linearize_with_priors`] with the priors [`PolicyPrior::step_priors`] gives for `data`
+/// (for [`ConstantPolicyPrior`], `prior.niw(dX, dU)` at every step).
+pub fn linearize<P: PolicyPrior + ?Sized>(
+    data: &PolicyFitData<'_>,
+    prior: &P,
+) -> Result<LinGaussPolicy> {
+    data.check()?;
+    let priors = prior.step_priors(data)?;
     linearize_with_priors(data, &priors)
 }
 

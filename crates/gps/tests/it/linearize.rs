@@ -3,8 +3,9 @@
 //! crates/golden/README.md (relative 1e-6, absolute floor 1e-9), recovery of an exact linear
 //! policy, and the typed errors.
 
+use crate::common::{flat_steps, mats_of, max_rel, rows_of};
 use faer::Mat;
-use golden::{get, HyperParams, Tol, Value};
+use golden::{get, HyperParams, Tol};
 use gps::{linearize, ConstantPolicyPrior, GpsError, PolicyFitData};
 use lingauss::LinGaussPolicy;
 use rand::SeedableRng;
@@ -15,48 +16,6 @@ const TOL: Tol = Tol::Plain {
     rel: 1e-6,
     abs: 1e-9,
 };
-
-/// A nested array `[N][T][d]` as an `N·T × d` matrix (row `n·T + t`) with `(N, T)`.
-fn rows_of(v: &Value) -> (Mat<f64>, usize, usize) {
-    let (flat, shape) = golden::flat(v);
-    assert_eq!(shape.len(), 3, "expected [N][T][d], shape {shape:?}");
-    let (n, t_len, d) = (shape[0], shape[1], shape[2]);
-    (Mat::from_fn(n * t_len, d, |r, j| flat[r * d + j]), n, t_len)
-}
-
-/// A nested array `[N][T][d][d]` as `N·T` matrices (index `n·T + t`).
-fn mats_of(v: &Value) -> Vec<Mat<f64>> {
-    let (flat, shape) = golden::flat(v);
-    assert_eq!(shape.len(), 4, "expected [N][T][d][d], shape {shape:?}");
-    let (nt, r, c) = (shape[0] * shape[1], shape[2], shape[3]);
-    (0..nt)
-        .map(|k| Mat::from_fn(r, c, |i, j| flat[(k * r + i) * c + j]))
-        .collect()
-}
-
-/// `f(t)` for every step, flattened row-major (the golden layout `[T][rows][cols]`).
-fn flat_steps<'a>(t_len: usize, f: impl Fn(usize) -> faer::MatRef<'a, f64>) -> Vec<f64> {
-    let mut out = Vec::new();
-    for t in 0..t_len {
-        let m = f(t);
-        for i in 0..m.nrows() {
-            for j in 0..m.ncols() {
-                out.push(m[(i, j)]);
-            }
-        }
-    }
-    out
-}
-
-/// Largest `|a − e| / max(|e|, 1e-3)`: the relative error, measured against the tolerance's
-/// absolute floor over its relative part (`1e-9 / 1e-6`) for entries near zero.
-fn max_rel(a: &[f64], e: &Value) -> f64 {
-    let (e, _) = golden::flat(e);
-    a.iter()
-        .zip(&e)
-        .map(|(a, e)| (a - e).abs() / e.abs().max(1e-3))
-        .fold(0.0, f64::max)
-}
 
 #[test]
 fn linearization_matches_reference_on_every_constant_prior_file() {

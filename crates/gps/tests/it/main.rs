@@ -9,5 +9,6 @@ mod data_handling;
 mod gradient;
 mod linearize;
 mod loss;
+mod mdgps;
 mod persistence;
 mod training;
