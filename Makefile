@@ -73,3 +73,15 @@ valgrind: deps toolchain
 	  $$sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends valgrind; \
 	}
 	bash scripts/valgrind-worlds.sh
+
+# MuJoCo reference trajectories for the yardstick tests (crates/tasks/tests/it/mujoco_yardstick.rs):
+# a throw-away venv with MuJoCo and NumPy from PyPI, the exporter (crates/tasks/examples/export_mjcf.rs),
+# and scripts/mujoco_reference.py, which checks MuJoCo's mass matrices against ours and writes
+# crates/tasks/tests/data/mujoco/. MUJOCO_INTEGRATOR = rk4 (default) or euler. Tests never need it.
+MUJOCO_VENV ?= target/mujoco-venv
+MUJOCO_INTEGRATOR ?= rk4
+.PHONY: mujoco-reference
+mujoco-reference: deps toolchain
+	@test -x $(MUJOCO_VENV)/bin/python || python3 -m venv $(MUJOCO_VENV)
+	$(MUJOCO_VENV)/bin/pip install -q --upgrade mujoco numpy
+	$(MUJOCO_VENV)/bin/python scripts/mujoco_reference.py --integrator $(MUJOCO_INTEGRATOR)

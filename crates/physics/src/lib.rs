@@ -73,11 +73,15 @@
 //! step it with controls held over the substeps, read joint positions and velocities, site
 //! positions and body poses. A blown-up simulation is a [`PhysicsError::Diverged`], never NaN
 //! in the output. Geometry is nalgebra's.
+//!
+//! [`mjcf::to_mjcf`] writes a scene as a MuJoCo model (MJCF) that MuJoCo simulates as our
+//! engines do: the yardstick the backends are held to (docs/engines.md §3.7).
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod conformance;
 pub mod error;
+pub mod mjcf;
 pub mod model;
 pub mod scene;
 pub mod world;

@@ -1,0 +1,269 @@
+//! Writes what `scripts/mujoco_reference.py` replays through MuJoCo (docs/engines.md §3.7):
+//! for the reacher (condition 0) and each pusher condition, one JSON file with the scene's
+//! MJCF ([`physics::mjcf::to_mjcf`]), our `Model::mass_matrix` at a few configurations, and
+//! fixed control sequences from the condition's initial state:
+//!
+//! * reacher: three seeded contact-free sequences of smooth torques (sums of sines), 100
+//!   control steps (2 s);
+//! * pusher: `free`, small smooth motions about the start pose that never reach the block, and
+//!   `push`, the shoulder swung through the block and past it (the elbows and the roll held
+//!   straight) so that the arm strikes and carries it; 100 control steps (5 s) each. Both are
+//!   planned by PD control on a contact-free joint-space model and stored open loop.
+//!
+//! ```text
+//! cargo run -p tasks --example export_mjcf -- OUT_DIR [euler|rk4]
+//! ```
+//!
+//! The integrator (default `rk4`) goes into the MJCF's `option`.
+
+use std::f64::consts::PI;
+use std::path::PathBuf;
+
+use nalgebra::{DMatrix, DVector};
+use physics::mjcf::{to_mjcf, MjcfIntegrator};
+use physics::{JointState, Model};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+use tasks::pusher::{self, PusherConfig};
+use tasks::reacher::{self, ReacherConfig};
+
+/// Control steps of every sequence.
+const STEPS: usize = 100;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let out = PathBuf::from(
+        args.next()
+            .ok_or("usage: export_mjcf OUT_DIR [euler|rk4]")?,
+    );
+    let integrator = match args.next().as_deref() {
+        None | Some("rk4") => MjcfIntegrator::Rk4,
+        Some("euler") => MjcfIntegrator::Euler,
+        Some(other) => return Err(format!("unknown integrator {other:?}: euler or rk4").into()),
+    };
+    std::fs::create_dir_all(&out)?;
+
+    let task = reacher::task(&ReacherConfig::default())?;
+    let cond = &task.conditions[0];
+    let sequences = (0..3)
+        .map(|seed| {
+            let ctrl = smooth_torques(seed, 2, 0.03);
+            sequence(
+                &format!("torques-seed{seed}"),
+                "contact-free",
+                &cond.initial,
+                &ctrl,
+            )
+        })
+        .collect();
+    write_case(
+        &out,
+        "reacher",
+        0,
+        &cond.model,
+        integrator,
+        &[vec![0.0, 0.0], vec![0.7, -1.2], vec![-2.0, 2.5]],
+        sequences,
+    )?;
+
+    let task = pusher::task(&PusherConfig::default())?;
+    for (c, cond) in task.conditions.iter().enumerate() {
+        let model = &cond.model;
+        let (block, _) = pusher::CONDITIONS[c];
+        // A positive shoulder angle turns the arm from +x towards −z (docs/tasks.md §2.1).
+        let bearing = (-block[1]).atan2(block[0]);
+        let free = plan_pd(model, &cond.initial, |t| {
+            let wiggle = |j: usize, a: f64| a * (0.9 * (j as f64 + 1.0) * t + j as f64).sin();
+            [
+                wiggle(0, 0.06),
+                wiggle(1, 0.06),
+                wiggle(2, 0.06),
+                wiggle(3, 0.3),
+            ]
+        });
+        let target = bearing + 0.3 * bearing.signum();
+        let push = plan_pd(model, &cond.initial, |t| {
+            [target * min_jerk((t / 3.5).min(1.0)), 0.0, 0.0, 0.0]
+        });
+        write_case(
+            &out,
+            "pusher",
+            c,
+            model,
+            integrator,
+            &[
+                vec![0.0; 6],
+                vec![0.4, -0.8, 1.1, 0.5, 0.1, -0.2],
+                vec![-1.5, 2.0, -0.6, -2.8, 0.0, 0.0],
+            ],
+            vec![
+                sequence("free", "contact-free", &cond.initial, &free),
+                sequence("push", "contact", &cond.initial, &push),
+            ],
+        )?;
+    }
+    eprintln!(
+        "wrote the reacher and 4 pusher conditions to {}",
+        out.display()
+    );
+    Ok(())
+}
+
+/// One case file: `OUT/<task>-<condition>.json` (and the MJCF beside it).
+fn write_case(
+    out: &std::path::Path,
+    task: &str,
+    condition: usize,
+    model: &Model,
+    integrator: MjcfIntegrator,
+    configurations: &[Vec<f64>],
+    sequences: Vec<Value>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let scene = model.scene();
+    let mjcf = to_mjcf(scene, integrator)?;
+    let mass: Vec<Value> = configurations
+        .iter()
+        .map(|q| {
+            let m = model.mass_matrix(q)?;
+            let rows: Vec<Vec<f64>> = (0..m.nrows())
+                .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+                .collect();
+            Ok(json!({ "q": q, "M": rows }))
+        })
+        .collect::<physics::Result<_>>()?;
+    let joints: Vec<&str> = model.joints().map(|(_, j)| j.name.as_str()).collect();
+    let stem = format!("{task}-{condition}");
+    let case = json!({
+        "task": task,
+        "condition": condition,
+        "integrator": integrator.mjcf_name(),
+        "timestep": scene.timestep,
+        "substeps": scene.substeps,
+        "joints": joints,
+        "block_body": scene.body_index("block").map(|b| scene.bodies[b].name.clone()),
+        "mjcf": mjcf,
+        "mass_matrices": mass,
+        "sequences": sequences,
+    });
+    std::fs::write(out.join(format!("{stem}.xml")), &mjcf)?;
+    std::fs::write(
+        out.join(format!("{stem}.json")),
+        serde_json::to_string_pretty(&case)?,
+    )?;
+    Ok(())
+}
+
+fn sequence(name: &str, kind: &str, initial: &JointState, ctrl: &[Vec<f64>]) -> Value {
+    json!({ "name": name, "kind": kind, "q0": initial.q, "qd0": initial.qd, "ctrl": ctrl })
+}
+
+/// `STEPS` controls of `du` smooth torques: per actuator a sum of three sines with seeded
+/// amplitudes (up to `amplitude` each), frequencies (0.5–2 Hz) and phases.
+fn smooth_torques(seed: u64, du: usize, amplitude: f64) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let waves: Vec<Vec<(f64, f64, f64)>> = (0..du)
+        .map(|_| {
+            (0..3)
+                .map(|_| {
+                    (
+                        rng.random_range(0.3..1.0) * amplitude,
+                        2.0 * PI * rng.random_range(0.5..2.0),
+                        rng.random_range(0.0..2.0 * PI),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let dt = reacher::CONTROL_PERIOD;
+    (0..STEPS)
+        .map(|t| {
+            let t = t as f64 * dt;
+            waves
+                .iter()
+                .map(|w| w.iter().map(|(a, f, p)| a * (f * t + p).sin()).sum())
+                .collect()
+        })
+        .collect()
+}
+
+/// The minimum-jerk profile `10s³ − 15s⁴ + 6s⁵` on `s ∈ [0, 1]`.
+fn min_jerk(s: f64) -> f64 {
+    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+}
+
+/// `STEPS` controls of PD control on the four arm joints, decoupled by the arm's block of the
+/// mass matrix, `u = M(q) (ω² (q_d − q) − 2ω q̇)` with ω = 4 rad/s (critically damped; stable
+/// with the control held over 0.05 s), clamped to the actuators' range, tracking
+/// `reference(t)` on the contact-free joint-space model.
+fn plan_pd(
+    model: &Model,
+    initial: &JointState,
+    reference: impl Fn(f64) -> [f64; 4],
+) -> Vec<Vec<f64>> {
+    let omega = 4.0;
+    let scene = model.scene();
+    let dt = scene.control_period();
+    let substeps = 5;
+    let h = dt / substeps as f64;
+    let mut s = initial.clone();
+    let mut tau = vec![0.0; model.nq()];
+    (0..STEPS)
+        .map(|t| {
+            let qd = reference(t as f64 * dt);
+            let m = model.mass_matrix(&s.q).expect("finite q"); // ok: the plan stays finite
+            let acc: Vec<f64> = (0..4)
+                .map(|j| omega * omega * (qd[j] - s.q[j]) - 2.0 * omega * s.qd[j])
+                .collect();
+            let raw: Vec<f64> = (0..4)
+                .map(|i| (0..4).map(|j| m[(i, j)] * acc[j]).sum())
+                .collect();
+            let ctrl = model.applied_controls(&raw).expect("four finite controls"); // ok: the pusher has 4 actuators and the plan stays finite
+            model.joint_forces(&ctrl, &mut tau).expect("as above"); // ok: as above
+            for _ in 0..substeps {
+                joint_space_step(model, &mut s, &tau, h);
+            }
+            ctrl
+        })
+        .collect()
+}
+
+/// Semi-implicit Euler with implicit damping in joint space, contact-free and gravity-free:
+/// `(M + A + hC) q̇⁺ = (M + A) q̇ + h (τ − b)`, `q⁺ = q + h q̇⁺`, the bias
+/// `b_i = Σ_jk (∂M_ij/∂q_k − ½ ∂M_jk/∂q_i) q̇_j q̇_k` by central differences of the mass matrix.
+fn joint_space_step(model: &Model, s: &mut JointState, tau: &[f64], h: f64) {
+    let n = model.nq();
+    let mass = |q: &[f64]| model.mass_matrix(q).expect("finite q"); // ok: the plan stays finite
+    let m = mass(&s.q);
+    let eps = 1e-6;
+    let dm: Vec<DMatrix<f64>> = (0..n)
+        .map(|k| {
+            let (mut qp, mut qm) = (s.q.clone(), s.q.clone());
+            qp[k] += eps;
+            qm[k] -= eps;
+            (mass(&qp) - mass(&qm)) / (2.0 * eps)
+        })
+        .collect();
+    let mut rhs = DVector::zeros(n);
+    for i in 0..n {
+        let mut b = 0.0;
+        for j in 0..n {
+            for k in 0..n {
+                b += (dm[k][(i, j)] - 0.5 * dm[i][(j, k)]) * s.qd[j] * s.qd[k];
+            }
+        }
+        rhs[i] = (0..n).map(|j| m[(i, j)] * s.qd[j]).sum::<f64>() + h * (tau[i] - b);
+    }
+    let mut lhs = m;
+    for (j, (_, joint)) in model.joints().enumerate() {
+        lhs[(j, j)] += h * joint.damping;
+    }
+    let qd = lhs
+        .lu()
+        .solve(&rhs)
+        .expect("M + A + hC is positive definite"); // ok: a mass matrix plus a non-negative diagonal
+    for i in 0..n {
+        s.qd[i] = qd[i];
+        s.q[i] += h * qd[i];
+    }
+}

@@ -1,0 +1,222 @@
+#!/usr/bin/env python3
+"""MuJoCo reference trajectories for the backends' yardstick tests (docs/engines.md §3.7).
+
+Runs the exporter (`cargo run -p tasks --example export_mjcf`), which writes for the reacher and
+each pusher condition the scene's MJCF (`physics::mjcf::to_mjcf`), our `Model::mass_matrix` at a
+few configurations and fixed control sequences. For every case this script
+
+* loads the MJCF with MuJoCo and checks MuJoCo's joint-space mass matrix (`mj_fullM`, joints
+  matched by name, so in our model order) against ours: the largest relative error
+  `max|ΔM| / max|M|` is printed, and above 1e-6 the script fails;
+* replays every control sequence from its initial state (the control held over `substeps` physics
+  steps, as our engines do) and records per control step the joint positions and velocities, the
+  block's world position (pusher), the first control step with a MuJoCo contact and the first one
+  after which the block has moved; contact-free sequences must have no contact, contact sequences
+  must move the block, and no sequence may come within 0.05 of a joint limit (MuJoCo's limits are
+  soft, our engines' hard);
+* writes `<task>-<condition>.json` to the output folder (default
+  `crates/tasks/tests/data/mujoco/`) with the MuJoCo version, integrator, timestep, substeps and
+  the SHA-256 of the MJCF text, so a test can tell when the scene has changed.
+
+Controls are rounded to 10 significant digits before they are replayed and stored, so the tests
+replay exactly what MuJoCo did; states are stored to 10 significant digits.
+
+Usage (the Makefile's `mujoco-reference` target makes the venv with `mujoco` and `numpy`):
+
+    python scripts/mujoco_reference.py [--integrator rk4|euler] [--out DIR] [--export DIR]
+"""
+
+import argparse
+import hashlib
+import json
+import pathlib
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+MASS_TOLERANCE = 1e-6
+LIMIT_CLEARANCE = 0.05
+BLOCK_MOVED = 1e-9
+
+
+def sig(x, digits=10):
+    """x rounded to `digits` significant digits (a float that prints short)."""
+    return float(f"{x:.{digits}g}")
+
+
+def fail(msg):
+    print(f"mujoco_reference: FAILED: {msg}", file=sys.stderr)
+    sys.exit(1)
+
+
+def joint_addresses(model, names):
+    """qpos and dof addresses of our joints (model order), found by name."""
+    qadr, dadr = [], []
+    for name in names:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            fail(f"joint {name!r} not in the MJCF")
+        qadr.append(int(model.jnt_qposadr[jid]))
+        dadr.append(int(model.jnt_dofadr[jid]))
+    if len(names) != model.nq or model.nq != model.nv:
+        fail(f"our {len(names)} joints against MuJoCo's nq {model.nq}, nv {model.nv}")
+    return qadr, dadr
+
+
+def mass_matrix_error(model, data, case, qadr, dadr):
+    worst = 0.0
+    for entry in case["mass_matrices"]:
+        mujoco.mj_resetData(model, data)
+        data.qpos[qadr] = entry["q"]
+        mujoco.mj_forward(model, data)
+        full = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, full)
+        ours = np.array(entry["M"])
+        theirs = full[np.ix_(dadr, dadr)]
+        worst = max(worst, np.abs(theirs - ours).max() / np.abs(ours).max())
+    return worst
+
+
+def limit_violation(model, names, q):
+    """The first joint within LIMIT_CLEARANCE of its range, as a message, or None."""
+    for k, name in enumerate(names):
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if model.jnt_limited[jid]:
+            lo, hi = model.jnt_range[jid]
+            if q[k] < lo + LIMIT_CLEARANCE or q[k] > hi - LIMIT_CLEARANCE:
+                return f"joint {name!r} at {q[k]:.4f}, range [{lo}, {hi}]"
+    return None
+
+
+def replay(model, data, case, seq, qadr, dadr):
+    names = case["joints"]
+    substeps = case["substeps"]
+    block = None
+    if case["block_body"] is not None:
+        block = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, case["block_body"])
+    mujoco.mj_resetData(model, data)
+    data.qpos[qadr] = seq["q0"]
+    data.qvel[dadr] = seq["qd0"]
+    mujoco.mj_forward(model, data)
+    ctrl = [[sig(u) for u in row] for row in seq["ctrl"]]
+    qs, qds, blocks = [], [], []
+    first_contact, first_motion = None, None
+    block0 = data.xpos[block].copy() if block is not None else None
+
+    def record():
+        qs.append([sig(v) for v in data.qpos[qadr]])
+        qds.append([sig(v) for v in data.qvel[dadr]])
+        if block is not None:
+            blocks.append([sig(v) for v in data.xpos[block]])
+
+    record()
+    for t, u in enumerate(ctrl):
+        data.ctrl[:] = u
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+            if data.ncon > 0 and first_contact is None:
+                first_contact = t
+        if not np.all(np.isfinite(data.qpos)):
+            fail(f"{seq['name']}: MuJoCo diverged at control step {t}")
+        if block is not None and first_motion is None:
+            if np.abs(data.xpos[block] - block0).max() > BLOCK_MOVED:
+                first_motion = t
+        violation = limit_violation(model, names, data.qpos[qadr])
+        if violation:
+            fail(f"{case['task']}-{case['condition']} {seq['name']}: step {t}: {violation}")
+        record()
+    out = {
+        "name": seq["name"],
+        "kind": seq["kind"],
+        "q0": seq["q0"],
+        "qd0": seq["qd0"],
+        "ctrl": ctrl,
+        "q": qs,
+        "qd": qds,
+        "first_contact_step": first_contact,
+    }
+    if block is not None:
+        out["block_pos"] = blocks
+        out["first_block_motion_step"] = first_motion
+    label = f"{case['task']}-{case['condition']} {seq['name']}"
+    if seq["kind"] == "contact-free" and first_contact is not None:
+        fail(f"{label}: contact-free sequence touches at control step {first_contact}")
+    if seq["kind"] == "contact":
+        moved = np.linalg.norm(np.array(blocks[-1]) - block0)
+        if first_motion is None or moved < 0.05:
+            fail(f"{label}: the contact sequence moves the block only {moved:.3g} m")
+        print(
+            f"  {label}: first contact at step {first_contact}, block moves from step "
+            f"{first_motion}, {moved:.3f} m in the end"
+        )
+    else:
+        excursion = np.abs(np.array(qs) - np.array(qs[0])).max(axis=0)
+        print(f"  {label}: joint excursions {np.array2string(excursion, precision=3)}")
+    return out
+
+
+def dump(value, indent=0):
+    """JSON with every list of numbers on one line (small, readable diffs)."""
+    pad = " " * indent
+    if isinstance(value, dict):
+        items = [f'{pad} {json.dumps(k)}: {dump(v, indent + 1).lstrip()}' for k, v in value.items()]
+        return pad + "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(value, list) and any(isinstance(v, (list, dict)) for v in value):
+        return pad + "[\n" + ",\n".join(dump(v, indent + 1) for v in value) + "\n" + pad + "]"
+    return pad + json.dumps(value)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--integrator", choices=["rk4", "euler"], default="rk4")
+    parser.add_argument("--out", default=str(ROOT / "crates/tasks/tests/data/mujoco"))
+    parser.add_argument("--export", default=str(ROOT / "target/mujoco-export"))
+    args = parser.parse_args()
+    export = pathlib.Path(args.export)
+    subprocess.run(
+        ["cargo", "run", "-q", "-p", "tasks", "--example", "export_mjcf", "--", str(export),
+         args.integrator],
+        cwd=ROOT,
+        check=True,
+    )
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"MuJoCo {mujoco.__version__}, integrator {args.integrator}")
+    cases = sorted(export.glob("*.json"))
+    if not cases:
+        fail(f"the exporter wrote nothing to {export}")
+    for path in cases:
+        case = json.loads(path.read_text())
+        mjcf = case["mjcf"]
+        model = mujoco.MjModel.from_xml_string(mjcf)
+        data = mujoco.MjData(model)
+        if model.opt.timestep != case["timestep"]:
+            fail(f"{path.name}: timestep {model.opt.timestep} != {case['timestep']}")
+        qadr, dadr = joint_addresses(model, case["joints"])
+        err = mass_matrix_error(model, data, case, qadr, dadr)
+        print(f"{path.stem}: mass matrix max relative error {err:.2e} "
+              f"({len(case['mass_matrices'])} configurations)")
+        if err > MASS_TOLERANCE:
+            fail(f"{path.stem}: MuJoCo's mass matrix differs from ours by {err:.2e}")
+        sequences = [replay(model, data, case, s, qadr, dadr) for s in case["sequences"]]
+        result = {
+            "mujoco_version": mujoco.__version__,
+            "integrator": case["integrator"],
+            "timestep": case["timestep"],
+            "substeps": case["substeps"],
+            "mjcf_sha256": hashlib.sha256(mjcf.encode("utf-8")).hexdigest(),
+            "task": case["task"],
+            "condition": case["condition"],
+            "joints": case["joints"],
+            "mass_matrix_max_rel_error": sig(err, 3),
+            "sequences": sequences,
+        }
+        (out / path.name).write_text(dump(result) + "\n")
+    print(f"wrote {len(cases)} files to {out}")
+
+
+if __name__ == "__main__":
+    main()
