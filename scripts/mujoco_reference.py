@@ -8,6 +8,8 @@ few configurations and fixed control sequences. For every case this script
 * loads the MJCF with MuJoCo and checks MuJoCo's joint-space mass matrix (`mj_fullM`, joints
   matched by name, so in our model order) against ours: the largest relative error
   `max|ΔM| / max|M|` is printed, and above 1e-6 the script fails;
+* checks the MJCF's response to a held control against the values docs/tasks.md quotes from the
+  original MuJoCo models (reacher §1.1, pusher §2.1; within 1 %);
 * replays every control sequence from its initial state (the control held over `substeps` physics
   steps, as our engines do) and records per control step the joint positions and velocities, the
   block's world position (pusher), the first control step with a MuJoCo contact and the first one
@@ -158,6 +160,36 @@ def replay(model, data, case, seq, qadr, dadr):
     return out
 
 
+# Responses docs/tasks.md quotes from the original MuJoCo models ([MJ], §1.1 and §2.1): from rest
+# at q = 0, the control held for `steps` control steps, the joints `(index, value)` reached.
+MJ_RESPONSES = {
+    "reacher": ([1.0, 0.0], 1, [(0, 0.0397)], [(0, 3.956)]),
+    "pusher": ([2.0, 0.0, 0.0, 0.0], 20, [(0, 0.885), (1, -1.019), (2, -0.269)], []),
+}
+MJ_RESPONSE_TOLERANCE = 0.01
+
+
+def check_documented_response(model, data, case, qadr, dadr):
+    """The written MJCF's response against the value quoted from the original model (within 1 %)."""
+    ctrl, steps, q_want, qd_want = MJ_RESPONSES[case["task"]]
+    mujoco.mj_resetData(model, data)
+    mujoco.mj_forward(model, data)
+    data.ctrl[:] = ctrl
+    for _ in range(steps * case["substeps"]):
+        mujoco.mj_step(model, data)
+    worst = 0.0
+    for values, want in ((data.qpos[qadr], q_want), (data.qvel[dadr], qd_want)):
+        for j, w in want:
+            worst = max(worst, abs(values[j] - w) / abs(w))
+    got = [round(float(data.qpos[qadr][j]), 4) for j, _ in q_want]
+    got += [round(float(data.qvel[dadr][j]), 4) for j, _ in qd_want]
+    quoted = [w for _, w in q_want] + [w for _, w in qd_want]
+    print(f"  response to {ctrl} for {steps} control steps: {got} against the quoted {quoted} "
+          f"(worst {100 * worst:.2f} %)")
+    if worst > MJ_RESPONSE_TOLERANCE:
+        fail(f"{case['task']}: the MJCF's response is {100 * worst:.2f} % off the quoted one")
+
+
 def dump(value, indent=0):
     """JSON with every list of numbers on one line (small, readable diffs)."""
     pad = " " * indent
@@ -201,6 +233,8 @@ def main():
               f"({len(case['mass_matrices'])} configurations)")
         if err > MASS_TOLERANCE:
             fail(f"{path.stem}: MuJoCo's mass matrix differs from ours by {err:.2e}")
+        if case["condition"] == 0:
+            check_documented_response(model, data, case, qadr, dadr)
         sequences = [replay(model, data, case, s, qadr, dadr) for s in case["sequences"]]
         result = {
             "mujoco_version": mujoco.__version__,

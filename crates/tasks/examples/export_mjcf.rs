@@ -5,7 +5,8 @@
 //!
 //! * reacher: three seeded contact-free sequences of smooth torques (sums of sines), 100
 //!   control steps (2 s);
-//! * pusher: `free`, small smooth motions about the start pose that never reach the block, and
+//! * pusher: `free`, small smooth motions about the start pose that never reach the block (sines
+//!   with phases per condition), and
 //!   `push`, the shoulder swung through the block and past it (the elbows and the roll held
 //!   straight) so that the arm strikes and carries it; 100 control steps (5 s) each. Both are
 //!   planned by PD control on a contact-free joint-space model and stored open loop.
@@ -74,7 +75,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // A positive shoulder angle turns the arm from +x towards −z (docs/tasks.md §2.1).
         let bearing = (-block[1]).atan2(block[0]);
         let free = plan_pd(model, &cond.initial, |t| {
-            let wiggle = |j: usize, a: f64| a * (0.9 * (j as f64 + 1.0) * t + j as f64).sin();
+            let phase = |j: usize| (j + 2 * c) as f64;
+            let wiggle = |j: usize, a: f64| a * (0.9 * (j as f64 + 1.0) * t + phase(j)).sin();
             [
                 wiggle(0, 0.06),
                 wiggle(1, 0.06),

@@ -85,6 +85,8 @@ struct Sequence {
     q: Vec<Vec<f64>>,
     block: Option<Vec<Point3<f64>>>,
     first_block_motion: Option<usize>,
+    /// MuJoCo's first control step with a contact (within the margin, possibly before any force).
+    first_contact: Option<usize>,
 }
 
 fn data_dir() -> PathBuf {
@@ -156,6 +158,7 @@ fn read_reference(path: &Path) -> Reference {
                 .get("first_block_motion_step")
                 .and_then(Value::as_u64)
                 .map(|t| t as usize),
+            first_contact: s["first_contact_step"].as_u64().map(|t| t as usize),
         })
         .collect();
     Reference {
@@ -313,10 +316,12 @@ fn contact_figures(seq: &Sequence, ours: &Replay, dt: f64) -> (f64, f64, f64, St
     let timing = (first as f64 - mj_first as f64).abs() * dt;
     let line = format!(
         "block moved {:.4} m vs {:.4} m ({:+.1} %), direction off by {direction:.2}°, first \
-         contact at step {first} vs {mj_first} ({timing:.2} s)",
+         contact (first block motion) at step {first} vs {mj_first} ({timing:.2} s; MuJoCo's \
+         first contact at step {})",
         d.norm(),
         mj_d.norm(),
-        100.0 * (d.norm() - mj_d.norm()) / mj_d.norm()
+        100.0 * (d.norm() - mj_d.norm()) / mj_d.norm(),
+        seq.first_contact.map_or("none".into(), |t| t.to_string())
     );
     (displacement, direction, timing, line)
 }
