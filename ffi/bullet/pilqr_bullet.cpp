@@ -227,7 +227,8 @@ class JointSpaceRows : public btMultiBodyConstraint {
 // both (self contacts, limits) and puts only the global mixing on the diagonal, which turns the
 // joint-space rows hard. Here every entry is A_ij = sum over the slots of rows i and j on the same
 // multibody of jac_j . (M^-1 jac_i), and the diagonal gets each row's own mixing. Rows on a
-// static object have no second slot: static objects do not move.
+// static object have no second slot: static objects do not move. Rows that cannot act are
+// decoupled with the solution 0.
 class CorrectedMlcpSolver : public btMultiBodyMLCPConstraintSolver {
  public:
   explicit CorrectedMlcpSolver(btMLCPSolverInterface *lcp) : btMultiBodyMLCPConstraintSolver(lcp) {}
@@ -246,6 +247,18 @@ class CorrectedMlcpSolver : public btMultiBodyMLCPConstraintSolver {
       }
       const double mix = btFuzzyZero(ci.m_jacDiagABInv) ? 0.0 : ci.m_cfm / ci.m_jacDiagABInv;
       m_multiBodyA.setElem(i, i, m_multiBodyA(i, i) + mix);
+    }
+    // A row that cannot act (Bullet marks it with m_jacDiagABInv = 0: no response, e.g. friction
+    // along a direction no joint moves) would leave a zero pivot that fails Dantzig; decouple it
+    // with the solution x_i = 0, as the iterative solver skips it.
+    for (int i = 0; i < n; ++i) {
+      if (m_multiBodyAllConstraintPtrArray[i]->m_jacDiagABInv != 0) continue;
+      for (int j = 0; j < n; ++j) {
+        m_multiBodyA.setElem(i, j, 0);
+        m_multiBodyA.setElem(j, i, 0);
+      }
+      m_multiBodyA.setElem(i, i, 1);
+      m_multiBodyB[i] = 0;
     }
   }
 

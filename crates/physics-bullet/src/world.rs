@@ -109,6 +109,17 @@ pub struct BulletWorld {
 // documented as safe concurrently with each other.
 unsafe impl Send for BulletWorld {}
 
+impl std::fmt::Debug for BulletWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BulletWorld")
+            .field("scene", &self.model.scene().name)
+            .field("state", &self.state)
+            .field("physics_steps", &self.steps)
+            .field("diverged", &self.diverged)
+            .finish_non_exhaustive()
+    }
+}
+
 impl BulletWorld {
     pub(crate) fn new(model: Model, plan: Plan) -> Result<Self> {
         let handle = Handle::create(&plan)?;

@@ -2,5 +2,10 @@
 //! (armature exactly), kinematics against the model, limits, contacts, history-free and
 //! thread-independent stepping, and bad input. The reference scenes are `physics::conformance`'s.
 
+mod common;
+mod contacts;
+mod determinism;
 mod dynamics;
 mod kinematics;
+mod limits;
+mod robustness;
