@@ -170,13 +170,20 @@ MJ_RESPONSE_TOLERANCE = 0.01
 
 
 def check_documented_response(model, data, case, qadr, dadr):
-    """The written MJCF's response against the value quoted from the original model (within 1 %)."""
+    """The written MJCF's response against the value quoted from the original model (within 1 %).
+
+    The quoted values are converged ones, so the check runs with RK4 whatever the integrator (Euler's
+    first-order error alone is 10 % on the reacher's single control step, docs/tasks.md §0.6-1).
+    """
     ctrl, steps, q_want, qd_want = MJ_RESPONSES[case["task"]]
+    integrator = model.opt.integrator
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     mujoco.mj_resetData(model, data)
     mujoco.mj_forward(model, data)
     data.ctrl[:] = ctrl
     for _ in range(steps * case["substeps"]):
         mujoco.mj_step(model, data)
+    model.opt.integrator = integrator
     worst = 0.0
     for values, want in ((data.qpos[qadr], q_want), (data.qvel[dadr], qd_want)):
         for j, w in want:
