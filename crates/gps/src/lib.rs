@@ -1,9 +1,25 @@
 //! # gps — the neural-network global policy of MDGPS
 //!
-//! The first part of mirror descent guided policy search (MDGPS; the PILQR paper's §5, the
+//! The parts of mirror descent guided policy search (MDGPS; the PILQR paper's §5, the
 //! reference's semantics in docs/reference.md §8): the global policy, a neural network trained
-//! by supervised learning on the local policies' controls (the S-step), and its linearisation
-//! around the samples. The C-step, the step-size rule and the policy variance are still to come.
+//! by supervised learning on the local policies' controls (the S-step's update) with its
+//! variance after each update; its linearisation around the samples under a constant or a GMM
+//! prior; the C-step, trajectory-level LQR-FLM of each local policy against that linearisation;
+//! and the step-size rule. One MDGPS iteration per condition `m` is, in the reference's order:
+//!
+//! ```text
+//! 1. fit the dynamics F_m and the cost model c_m on the samples          (dynfit, lingauss)
+//! 2. iteration 0: train the network on the initial local policies        (train, policy_variance)
+//! 3. p̄_m = linearize(network on the samples, prior)                      (linearize, PolicyPriorGmm)
+//! 4. iteration ≥ 1: step_mult ← step_adjust(...)                         (step_adjust)
+//! 5. p_m = argmin E_p[c_m]  s.t.  Σ_t E[KL(p ‖ p̄_m)] ≤ kl_step·step_mult·T   (c_step)
+//! 6. train the network on u = K_m x + k_m with precisions Σ_m⁻¹          (train, policy_variance)
+//! ```
+//!
+//! Still to come (issue 18): the driver of that loop over the conditions (sampling on- or
+//! off-policy, the S-step targets from the new local policies, the network's variance carried
+//! in [`NetworkPolicy`] and its JSON form), the MDGPS-PILQR and MDGPS-PI² C-steps, and
+//! `pilqr train --algo mdgps-*`.
 //!
 //! * [`Mlp`] — ReLU hidden layers, a linear output, `f64`; weights `~ N(0, 0.01²)` and biases 0
 //!   from a seed (the reference's initialisation); batches with one sample per row.
@@ -32,6 +48,24 @@
 //!   (`Φ = strength·blockdiag(I, 1e-5 I)`, `m = 0`, `n0 = strength`), [`SIG_REG`] on every entry
 //!   of the state block at `t = 0`, then `K_t = (Σ_xx⁻¹ Σ_xu)ᵀ`, `k_t = μ_u − K_t μ_x`,
 //!   `S_t = Σ_uu − K_t Σ_xx K_tᵀ + mean_n Σ̂[n][t]` (equations in [`linearize`](mod@linearize)).
+//!   [`PolicyPrior`] is what a prior gives the fit: one NIW prior per step.
+//! * [`PolicyPriorGmm`] — the GMM policy prior (docs/reference.md §8, `PolicyPriorGMM`): a window
+//!   of trajectories ([`SampleMode::Add`] keeps exactly the last `max_samples`,
+//!   [`SampleMode::Replace`] the new ones), the network's mean actions recomputed on all of them
+//!   at each update, `dynfit`'s [`dynfit::Gmm`] on the `[x; û]` points of every step with
+//!   `K = max(2, min(max_clusters, ⌊N_w·T/min_samples_per_cluster⌋))` (warm-started unless `K`
+//!   changes), and per step `dynfit::Gmm::inference` on the current points scaled by the
+//!   strength (`n0 ← n0·s`, `m ← m·s`, `Φ ← Φ·m`).
+//! * [`policy_variance`] — after an update, `A = (Σ_i P_i + 2·NT·ent_reg·11ᵀ)/Σ_i w_i` over the
+//!   unweighted target precisions and the normalised weights, `var = 1/diag(A)`.
+//! * [`c_step`] — the C-step: `kl_lqr`'s trajectory-level search against `p̄`, on the augmented
+//!   cost `fCm = (Cm + η PKLm)/(η + ν)`, `fcv = (cv + η PKLv)/(η + ν)`
+//!   ([`kl_lqr::LqrProblem::augmented_cost`]), with `ε = kl_step·step_mult·T`.
+//! * [`step_adjust`] — the step rule (`'laplace'`, or `'mc'`), with [`laplace_cost`] `= Σ_t` of
+//!   the Laplace estimate: `predicted = L(p̄_prev) − L(p_prev)` under the previous model,
+//!   `actual = L(p̄_prev) − L(p̄_cur)` (the last under the current model),
+//!   `step_mult ← clip(clip(predicted/(2·max(1e-4, predicted − actual)), 0.1, 5)·step_mult,
+//!   min_step_mult, max_step_mult)`, the costs averaged over the conditions.
 //! * [`NetworkPolicy`] — the network behind its whitening, with a JSON form that round-trips
 //!   bit for bit.
 //!

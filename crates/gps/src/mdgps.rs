@@ -98,7 +98,7 @@ pub fn c_step(
 
 /// `Σ_t estimate_cost`: the Laplace estimate of the expected cost of `policy` under `dynamics`
 /// and the cost model `cost` (docs/reference.md §3, [`lingauss::estimate_cost`] on
-/// [`lingauss::forward`]). Errors: [`GpsError::LinGauss`] on sizes that disagree.
+/// [`lingauss::forward()`]). Errors: [`GpsError::LinGauss`] on sizes that disagree.
 pub fn laplace_cost(
     policy: &LinGaussPolicy,
     dynamics: &LinGaussDynamics,

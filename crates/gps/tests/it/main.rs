@@ -10,5 +10,6 @@ mod gradient;
 mod linearize;
 mod loss;
 mod mdgps;
+mod mdgps_units;
 mod persistence;
 mod training;

@@ -328,10 +328,16 @@ fn gmm_policy_prior_and_linearization_match_reference() {
                 pol_mu: pol_mu.as_ref(),
                 pol_sig: &pol_sig,
             };
-            // Iteration 0 linearises under the GMM just fitted. Later iterations' recorded
-            // linearisations are those under the GMM as it stood before the iteration's update
+            // Iteration 0 linearises under the GMM just fitted. The later iterations' recorded
+            // linearisations are those under the GMM as it stood *before* the iteration's update
             // (to round-off), not under the updated GMM the same iteration records (matched
-            // above): the file's reference ran `PolicyPriorGMM.fit` on the previous GMM there.
+            // above), although the reference's `_update_policy_fit` updates the prior before it
+            // fits. This looks like an artefact of the generator, not of the reference: a
+            // recording wrapper bound to the iteration-0 GMM object outlives the deep copy
+            // `_advance_iteration_variables` makes of `pol_info`, so the update (and the record)
+            // goes to the old object while `fit` evaluates the copy. `PolicyPriorGmm` follows the
+            // reference code (update, then fit); this test holds the file's numbers against the
+            // prior before the update and reports the other.
             let lin_prior = if i == 0 { &prior } else { &before };
             let pol = linearize(&data, lin_prior).unwrap_or_else(|e| panic!("{what}: {e}"));
             if i > 0 {
