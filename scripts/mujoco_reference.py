@@ -5,7 +5,8 @@ Runs the exporter (`cargo run -p tasks --example export_mjcf`), which writes for
 each pusher condition the scene's MJCF (`physics::mjcf::to_mjcf`), our `Model::mass_matrix` at a
 few configurations and fixed control sequences. For every case this script
 
-* loads the MJCF with MuJoCo and checks MuJoCo's joint-space mass matrix (`mj_fullM`, joints
+* loads the MJCF with MuJoCo (also that of physics' conformance scenes, exported with mass
+  matrices only) and checks MuJoCo's joint-space mass matrix (`mj_fullM`, joints
   matched by name, so in our model order) against ours: the largest relative error
   `max|ΔM| / max|M|` is printed, and above 1e-6 the script fails;
 * checks the MJCF's response to a held control against the values docs/tasks.md quotes from the
@@ -240,6 +241,8 @@ def main():
               f"({len(case['mass_matrices'])} configurations)")
         if err > MASS_TOLERANCE:
             fail(f"{path.stem}: MuJoCo's mass matrix differs from ours by {err:.2e}")
+        if not case["sequences"]:
+            continue  # a mass-matrix check only (physics' conformance scenes)
         if case["condition"] == 0:
             check_documented_response(model, data, case, qadr, dadr)
         sequences = [replay(model, data, case, s, qadr, dadr) for s in case["sequences"]]
@@ -256,7 +259,8 @@ def main():
             "sequences": sequences,
         }
         (out / path.name).write_text(dump(result) + "\n")
-    print(f"wrote {len(cases)} files to {out}")
+    written = sum(1 for path in cases if json.loads(path.read_text())["sequences"])
+    print(f"wrote {written} files to {out}")
 
 
 if __name__ == "__main__":

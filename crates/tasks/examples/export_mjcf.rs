@@ -15,6 +15,8 @@
 //! cargo run -p tasks --example export_mjcf -- OUT_DIR [euler|rk4]
 //! ```
 //!
+//! It also writes, with mass matrices only (no sequences), physics' conformance scenes
+//! (`physics::conformance`: planar arm with a welded hand, 3-D chain, hinge with slide, sweeper).
 //! The integrator (default `rk4`) goes into the MJCF's `option`.
 
 use std::f64::consts::PI;
@@ -22,7 +24,7 @@ use std::path::PathBuf;
 
 use nalgebra::{DMatrix, DVector};
 use physics::mjcf::{to_mjcf, MjcfIntegrator};
-use physics::{JointState, Model};
+use physics::{conformance, JointState, Model};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
@@ -105,8 +107,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ],
         )?;
     }
+    // Mass matrices only: physics' conformance scenes, for rotated bodies and joints, welded
+    // bodies, non-diagonal inertia and slides on rotating parents.
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for scene in [
+        conformance::planar_arm([1.0, 0.04], [0.5, 0.5]),
+        conformance::chain_3d(),
+        conformance::hinge_slide(),
+        conformance::sweeper(),
+    ] {
+        let model = Model::new(scene)?;
+        let mut configurations = vec![vec![0.0; model.nq()]];
+        for _ in 0..2 {
+            configurations.push(
+                (0..model.nq())
+                    .map(|_| rng.random_range(-0.2..0.2))
+                    .collect(),
+            );
+        }
+        let name = format!("conformance_{}", model.scene().name);
+        write_case(
+            &out,
+            &name,
+            0,
+            &model,
+            integrator,
+            &configurations,
+            Vec::new(),
+        )?;
+    }
     eprintln!(
-        "wrote the reacher and 4 pusher conditions to {}",
+        "wrote the reacher, 4 pusher conditions and 4 conformance scenes to {}",
         out.display()
     );
     Ok(())
