@@ -84,6 +84,45 @@ fn trajectory_pass_is_the_lqr_of_the_augmented_cost_at_any_eta() {
 }
 
 #[test]
+fn augmented_cost_is_the_oracle_s_and_its_lqr_is_the_trajectory_pass() {
+    // `LqrProblem::augmented_cost` (the reference's `compute_costs`, written out) is the
+    // oracle's `C/η + PKL` scaled by `η/(η+ν)`, and plain LQR on it is the trajectory-level pass
+    // at (η, ν).
+    for (seed, t_len, dx, du) in cases() {
+        let p = random_problem(seed, t_len, dx, du);
+        let mut solver = p.solver();
+        for (eta, max_ent) in [(1e-3, 0.0), (1.0, 0.0), (0.37, 0.5), (1e3, 2.0)] {
+            let what =
+                format!("seed {seed} (T {t_len}, dX {dx}, dU {du}), eta {eta}, nu {max_ent}");
+            let aug = p.lqr().augmented_cost(eta, max_ent).unwrap();
+            let (cm, cv) = augmented_cost(&p, eta);
+            let s = faer::Scale(eta / (eta + max_ent));
+            for t in 0..t_len {
+                let e = rel_err(aug.cm(t), (&cm[t] * s).as_ref());
+                assert!(e < TOL, "{what}: fCm[{t}]: {e:e}");
+                let e = rel_err_col(aug.cv(t), (&cv[t] * s).as_ref());
+                assert!(e < TOL, "{what}: fcv[{t}]: {e:e}");
+            }
+            let lqr = kl_lqr::unconstrained_lqr(&p.dynamics, &aug).unwrap();
+            let policy = solver
+                .backward_pass(Dual::Trajectory { eta, max_ent })
+                .unwrap_or_else(|e| panic!("{what}: {e}"));
+            for t in 0..t_len {
+                let e = rel_err(policy.gain(t), lqr.gain(t));
+                assert!(e < TOL, "{what}: K[{t}]: {e:e}");
+                let e = rel_err_col(policy.offset(t), lqr.offset(t));
+                assert!(e < TOL, "{what}: k[{t}]: {e:e}");
+                let e = rel_err(policy.precision(t), lqr.precision(t));
+                assert!(e < TOL, "{what}: precision[{t}]: {e:e}");
+            }
+        }
+        assert!(p.lqr().augmented_cost(0.0, 0.0).is_err());
+        assert!(p.lqr().augmented_cost(1.0, -1.0).is_err());
+        assert!(p.lqr().augmented_cost(1.0, f64::NAN).is_err());
+    }
+}
+
+#[test]
 fn unconstrained_pass_is_the_riccati_solution_of_the_raw_cost() {
     // No KL term at all: K, k are the raw cost's LQR gains and Σ_t = Q_uu⁻¹ exactly (not in a
     // limit), whether through `unconstrained_lqr` or a solver bound to a problem with a p̄
