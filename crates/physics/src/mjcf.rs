@@ -18,9 +18,10 @@
 //!
 //! **Contacts.** `solref = "τ ζ"` (time constant and damping ratio of
 //! [`crate::ContactParams`]) and `margin` on every geom; `condim = 1` (frictionless normal
-//! contact) without friction, `condim = 3` with `friction = "μ 0 0"` otherwise. MuJoCo's own
-//! filters (same body, welded groups, parent and child) are the rule of
-//! [`crate::Geom::conaffinity`]: a body jointed to the world meets static geometry in both.
+//! contact) without friction, `condim = 3` with `friction = "μ 0 0"` otherwise. Nothing more
+//! is needed for the pair filters: MuJoCo's own (geoms of one body or one welded group, and of
+//! a parent and its child unless the parent is the world) are those of our engines
+//! ([`crate::Geom::conaffinity`]; a body jointed to the world meets static geometry in both).
 //!
 //! **What MuJoCo cannot express**, and what is done instead:
 //!
@@ -36,7 +37,8 @@
 //!
 //! MuJoCo requires unique names per kind; joint names must also be non-empty, because the
 //! replay script finds joints (and so the model's joint order) by name. A violation, a body
-//! called `world`, or a scene failing [`Scene::validate`] is a [`crate::PhysicsError::InvalidScene`].
+//! called `world`, or a scene failing [`Scene::validate`] is a
+//! [`crate::PhysicsError::InvalidScene`].
 
 use std::collections::HashSet;
 use std::fmt::{self, Write as _};
@@ -68,8 +70,8 @@ impl MjcfIntegrator {
 }
 
 /// The MJCF text of `scene` with the given integrator (see the module docs for what is
-/// written and what cannot be). Fails with [`crate::PhysicsError::InvalidScene`] when the scene is
-/// invalid, has restitution, or has names MuJoCo would reject.
+/// written and what cannot be). Fails with [`crate::PhysicsError::InvalidScene`] when the
+/// scene is invalid, has restitution, or has names MuJoCo would reject.
 pub fn to_mjcf(scene: &Scene, integrator: MjcfIntegrator) -> Result<String> {
     scene.validate()?;
     check_names(scene)?;
@@ -103,48 +105,46 @@ pub fn to_mjcf(scene: &Scene, integrator: MjcfIntegrator) -> Result<String> {
 
 /// Rejects duplicate names within a kind, empty joint names and a body called `world`.
 fn check_names(scene: &Scene) -> Result<()> {
-    fn unique<'a>(kind: &str, names: impl Iterator<Item = (usize, &'a str)>) -> Result<()> {
+    /// The first `(what, name)` whose non-empty name an earlier item has too.
+    fn unique<'a>(items: impl Iterator<Item = (String, &'a str)>) -> Result<()> {
         let mut seen = HashSet::new();
-        for (i, name) in names {
+        for (what, name) in items {
             if !name.is_empty() && !seen.insert(name) {
                 return Err(invalid_scene(
-                    format!("{kind}[{i}] \"{name}\""),
+                    format!("{what} \"{name}\""),
                     "MuJoCo needs unique names: an earlier one has the same name",
                 ));
             }
         }
         Ok(())
     }
-    let bodies = scene.bodies.iter().map(|b| b.name.as_str());
-    unique("bodies", bodies.clone().enumerate())?;
-    if let Some(b) = bodies.clone().position(|n| n == "world") {
+    let bodies = scene.bodies.iter().enumerate();
+    unique(
+        bodies
+            .clone()
+            .map(|(b, body)| (format!("bodies[{b}]"), body.name.as_str())),
+    )?;
+    if let Some((b, _)) = bodies.clone().find(|(_, body)| body.name == "world") {
         return Err(invalid_scene(
             format!("bodies[{b}] \"world\""),
             "MuJoCo reserves the name of the world body",
         ));
     }
-    let joints = scene
-        .bodies
-        .iter()
-        .enumerate()
-        .filter_map(|(b, body)| body.joint.as_ref().map(|j| (b, j.name.as_str())));
-    for (b, name) in joints.clone() {
-        if name.is_empty() {
-            return Err(invalid_scene(
-                format!("bodies[{b}].joint"),
-                "needs a name: the replay script finds joints by name",
-            ));
-        }
+    let joints = bodies.filter_map(|(b, body)| {
+        let joint = body.joint.as_ref()?;
+        Some((format!("bodies[{b}].joint"), joint.name.as_str()))
+    });
+    if let Some((what, _)) = joints.clone().find(|(_, name)| name.is_empty()) {
+        return Err(invalid_scene(
+            what,
+            "needs a name: the replay script finds joints by name",
+        ));
     }
-    unique("joint of bodies", joints)?;
-    unique(
-        "actuators",
-        scene.actuators.iter().map(|a| a.name.as_str()).enumerate(),
-    )?;
-    unique(
-        "sites",
-        scene.sites.iter().map(|s| s.name.as_str()).enumerate(),
-    )
+    unique(joints)?;
+    let actuators = scene.actuators.iter().enumerate();
+    unique(actuators.map(|(i, a)| (format!("actuators[{i}]"), a.name.as_str())))?;
+    let sites = scene.sites.iter().enumerate();
+    unique(sites.map(|(i, site)| (format!("sites[{i}]"), site.name.as_str())))
 }
 
 struct Writer<'a> {
