@@ -53,7 +53,7 @@ impl AlgoName {
 pub enum BackendName {
     /// The Open Dynamics Engine (`physics-ode`).
     Ode,
-    /// Bullet (`physics-bullet`, not built yet: selecting it is an error).
+    /// Bullet (`physics-bullet`).
     Bullet,
 }
 
@@ -467,9 +467,6 @@ impl RunConfig {
         if self.samples == 0 {
             bail!("samples must be at least 1");
         }
-        if self.backend == BackendName::Bullet {
-            bail!("the Bullet backend is not built yet: use `--backend ode`");
-        }
         match self.task {
             TaskName::Pusher if self.reacher.is_some() => {
                 bail!("a [reacher] table in a pusher config")
@@ -607,7 +604,7 @@ fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
         "task" => "reacher | pusher",
         "algo" => "pilqr | lqr-flm | pi2",
-        "backend" => "ode (bullet: not built yet)",
+        "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
         "iterations" => "iterations of the algorithm",
         "samples" => "rollouts per condition and iteration (pusher 20, reacher 3 in the paper)",

@@ -9,6 +9,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use dynfit::{ClusterInit, DynamicsPriorGmm};
 use lingauss::{LinGaussPolicy, TrajectorySamples};
+use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
 use pilqr::{
     DynamicsModel, IterationReport, LqrFlm, LqrFlmState, Pi2Only, Pi2OnlyState, Pilqr, PilqrState,
@@ -17,7 +18,7 @@ use pilqr::{
 use serde::{Deserialize, Serialize};
 use tasks::Task;
 
-use crate::config::{AlgoName, DynamicsKind, RunConfig};
+use crate::config::{AlgoName, BackendName, DynamicsKind, RunConfig};
 use crate::output::{csv_opt, read_json, write_atomic, write_json};
 use crate::progress::Progress;
 
@@ -456,6 +457,7 @@ impl Run {
             let seed = iteration_seed(self.config.seed, it);
             let batches = rollouts(
                 &self.pool,
+                self.config.backend,
                 &self.task,
                 &self.conditions,
                 &policies,
@@ -535,6 +537,7 @@ impl Run {
         let n_eval = self.config.eval_samples.max(1);
         let batches = rollouts(
             &self.pool,
+            self.config.backend,
             &self.task,
             &self.conditions,
             &policies.policies,
@@ -606,18 +609,36 @@ fn log_row(
     }
 }
 
-/// `samples` rollouts per condition of `conditions` under `policies` on ODE, in parallel on `pool`
-/// (the numbers do not depend on the pool's size), one [`TrajectorySamples`] per condition.
+/// `samples` rollouts per condition of `conditions` under `policies` on `backend`, in parallel on
+/// `pool` (the numbers do not depend on the pool's size), one [`TrajectorySamples`] per
+/// condition.
 pub fn rollouts(
     pool: &rayon::ThreadPool,
+    backend: BackendName,
     task: &Task,
     conditions: &[usize],
     policies: &[LinGaussPolicy],
     samples: usize,
     seed: u64,
 ) -> Result<Vec<TrajectorySamples>> {
-    let engine = OdeEngine::default();
-    Ok(pool.install(|| tasks::sample_some(&engine, task, conditions, policies, samples, seed))?)
+    Ok(pool.install(|| match backend {
+        BackendName::Ode => tasks::sample_some(
+            &OdeEngine::default(),
+            task,
+            conditions,
+            policies,
+            samples,
+            seed,
+        ),
+        BackendName::Bullet => tasks::sample_some(
+            &BulletEngine::default(),
+            task,
+            conditions,
+            policies,
+            samples,
+            seed,
+        ),
+    })?)
 }
 
 /// A rayon pool of `threads` threads (0 = one per core).

@@ -52,9 +52,6 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// Rolls out, prints a table per condition.
 pub fn run(args: Args) -> Result<()> {
-    if args.backend == BackendName::Bullet {
-        bail!("the Bullet backend is not built yet: use --backend ode");
-    }
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
@@ -76,6 +73,7 @@ pub fn run(args: Args) -> Result<()> {
     let seed = iteration_seed(args.seed, usize::MAX - 1);
     let batches = rollouts(
         &pool(args.threads)?,
+        args.backend,
         &task,
         &conditions,
         &policies,
@@ -171,7 +169,15 @@ fn test_set(args: &Args, config: &RunConfig, train: &tasks::Task, set: &PolicySe
     }
     let conditions: Vec<usize> = (0..args.episodes).collect();
     let seed = iteration_seed(args.seed, usize::MAX - 2);
-    let batches = rollouts(&pool(args.threads)?, &test, &conditions, &policies, 1, seed)?;
+    let batches = rollouts(
+        &pool(args.threads)?,
+        args.backend,
+        &test,
+        &conditions,
+        &policies,
+        1,
+        seed,
+    )?;
     let row = distribution_row(
         "test set".to_owned(),
         &test,

@@ -10,7 +10,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use physics::Engine;
+use physics::{Engine, World};
+use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
 use serde::{Deserialize, Serialize};
 
@@ -75,13 +76,14 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => RunConfig::defaults(args.task, AlgoName::Pilqr),
     };
-    if args.backend == BackendName::Bullet {
-        bail!("the Bullet backend is not built yet: use --backend ode");
-    }
     let task = config.build_task()?;
     let cond = task.condition(args.condition)?;
     let (t_len, du) = (task.horizon, task.du());
-    let mut world = OdeEngine::default().build(cond.model.scene())?;
+    let scene = cond.model.scene();
+    let mut world: Box<dyn World> = match args.backend {
+        BackendName::Ode => Box::new(OdeEngine::default().build(scene)?),
+        BackendName::Bullet => Box::new(BulletEngine::default().build(scene)?),
+    };
     let traj = if let Some(path) = &args.actions {
         let a: Actions = read_json(path)?;
         if a.u.len() != t_len {
@@ -100,7 +102,7 @@ pub fn run(args: Args) -> Result<()> {
                 task.name
             );
         }
-        tasks::run(&mut world, &cond.initial, t_len, |t, _, u| {
+        tasks::run(&mut *world, &cond.initial, t_len, |t, _, u| {
             u.copy_from_slice(&a.u[t])
         })
     } else {
@@ -122,7 +124,7 @@ pub fn run(args: Args) -> Result<()> {
             Some(s) => tasks::noise(s, args.condition, 0, t_len, du),
             None => faer::Mat::zeros(t_len, du),
         };
-        tasks::rollout(&mut world, &cond.initial, policy, noise.as_ref())
+        tasks::rollout(&mut *world, &cond.initial, policy, noise.as_ref())
     }
     .map_err(|f| anyhow::anyhow!("the simulation failed at step {}: {}", f.t, f.error))?;
     let rows = |m: &faer::Mat<f64>| -> Vec<Vec<f64>> {

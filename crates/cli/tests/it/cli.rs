@@ -268,6 +268,68 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
 }
 
 #[test]
+fn train_rollout_and_eval_run_on_bullet_and_do_not_depend_on_threads() {
+    let dir = temp_dir("bullet");
+    let (one, two, ode) = (dir.join("one"), dir.join("two"), dir.join("ode"));
+    run_ok(tiny_train(&one, 2).args(["--backend", "bullet", "--threads", "1"]));
+    run_ok(tiny_train(&two, 2).args(["--backend", "bullet", "--threads", "2"]));
+    run_ok(&mut tiny_train(&ode, 2));
+    assert_eq!(log_numbers(&one), log_numbers(&two));
+    assert_eq!(
+        json(&one.join("policy.json")),
+        json(&two.join("policy.json"))
+    );
+    // Another engine, other numbers: the switch reaches the simulation.
+    assert_ne!(log_numbers(&one), log_numbers(&ode));
+    let eval = run_ok(
+        pilqr()
+            .args([
+                "eval",
+                "--task",
+                "pusher",
+                "--backend",
+                "bullet",
+                "--episodes",
+                "2",
+                "--policy",
+            ])
+            .arg(one.join("policy.json")),
+    );
+    assert!(String::from_utf8_lossy(&eval.stdout).contains("success rate"));
+    let states = dir.join("states.json");
+    run_ok(
+        pilqr()
+            .args([
+                "rollout",
+                "--task",
+                "pusher",
+                "--backend",
+                "bullet",
+                "--policy",
+            ])
+            .arg(one.join("policy.json"))
+            .arg("--out")
+            .arg(&states),
+    );
+    assert!(json(&states)["X"].as_array().is_some_and(|x| !x.is_empty()));
+    // The reacher too.
+    run_ok(
+        pilqr()
+            .args([
+                "train",
+                "--task",
+                "reacher",
+                "--backend",
+                "bullet",
+                "--condition",
+                "0",
+            ])
+            .args(["--iterations", "1", "--samples", "2", "--quiet", "--out"])
+            .arg(dir.join("reacher")),
+    );
+}
+
+#[test]
 fn user_errors_end_with_one_clear_message() {
     let dir = temp_dir("errors");
     // clap's own errors (unknown task or algorithm) exit non-zero with usage, never a panic.
@@ -281,12 +343,6 @@ fn user_errors_end_with_one_clear_message() {
     run_err(
         pilqr().args(["train", "--out"]).arg(dir.join("x")),
         "--task",
-    );
-    run_err(
-        pilqr()
-            .args(["train", "--task", "pusher", "--backend", "bullet", "--out"])
-            .arg(dir.join("x")),
-        "Bullet",
     );
     run_err(
         pilqr()
