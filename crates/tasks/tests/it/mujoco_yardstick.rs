@@ -16,7 +16,14 @@
 //!   step that moves the block within 0.1 s of MuJoCo's.
 //!
 //! Each figure is printed (`--nocapture`) per engine, task, condition and sequence, as the share
-//! of its tolerance used. A backend joins with one line, `yardstick!(name, engine)`.
+//! of its tolerance used; `step_sizes_against_mujoco` prints the worst shares at h = 0.002,
+//! 0.005 and 0.01 and the largest of these steps within every tolerance. A backend joins with
+//! one line, `yardstick!(bullet, physics_bullet::BulletEngine::default());` (and the crate as a
+//! dev-dependency).
+//!
+//! The stored reference is MuJoCo's RK4 at the scenes' own h = 0.002 (a converged solution of
+//! the same model); `make mujoco-reference MUJOCO_INTEGRATOR=euler` writes MuJoCo's Euler
+//! instead, the method of our engines (against it ODE agrees to about 1e-7 rad contact-free).
 
 use std::path::{Path, PathBuf};
 
