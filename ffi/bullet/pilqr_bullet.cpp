@@ -484,6 +484,11 @@ pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_
     auto w = std::make_unique<pilqr_bt_world>();
     w->desc = *desc;
     w->config = std::make_unique<btDefaultCollisionConfiguration>();
+    // A full contact manifold from the first touch (a resting box gets its corners at once,
+    // rather than one point per step as the manifold fills): perturbed re-runs of the convex
+    // and plane-convex algorithms.
+    w->config->setConvexConvexMultipointIterations();
+    w->config->setPlaneConvexMultipointIterations();
     w->dispatcher = std::make_unique<btCollisionDispatcher>(w->config.get());
     w->broadphase = std::make_unique<btDbvtBroadphase>();
     w->filter = std::make_unique<CollisionBitsFilter>();

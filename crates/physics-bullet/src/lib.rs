@@ -69,7 +69,9 @@
 //!   one compound collider, so they must share their collision bits (else
 //!   [`physics::PhysicsError::InvalidScene`]). Bullet keeps at most 4 points per pair
 //!   (`contact.max_contacts` is not used); [`physics::World::contact_count`] counts points at
-//!   most `contact.margin` apart. Boxes and cylinders carry the collision margin
+//!   most `contact.margin` apart. As on ODE, every geom grows by half the margin on each side
+//!   ([`BulletParams::inflate_margin`]), so bodies rest `margin` apart. Boxes and cylinders
+//!   carry the collision margin
 //!   [`BulletParams::shape_margin`] inside their outer size.
 //! * **Parity settings** (docs/engines.md §2): link and base damping 0, no sleeping, the
 //!   generalized velocity clamp raised to 10⁴, `stepSimulation(h, 0, h)`: exactly one step of
@@ -110,6 +112,11 @@ pub struct BulletParams {
     pub contact_cfm: f64,
     /// Collision margin of boxes and cylinders, m (inside their outer size). Default `1e-3`.
     pub shape_margin: f64,
+    /// Emulate MuJoCo's contact margin as ODE's backend does: every geom grows by half of
+    /// `contact.margin` on each side (a plane moves out by as much), so that two geoms touch
+    /// when their true surfaces are `margin` apart. `false`: contacts at overlap only.
+    /// Default `true`.
+    pub inflate_margin: bool,
 }
 
 impl Default for BulletParams {
@@ -119,6 +126,7 @@ impl Default for BulletParams {
             limit_erp: 0.2,
             contact_cfm: 1e-6,
             shape_margin: 1e-3,
+            inflate_margin: true,
         }
     }
 }

@@ -62,20 +62,26 @@ fn principal_axes(inertia: &Matrix3<f64>) -> (UnitQuaternion<f64>, Vector3<f64>)
     (rotation, eig.eigenvalues)
 }
 
-/// The shim's description of `geom`, placed by `pose` in its owner's frame.
-fn shape(geom: &Geom, pose: &Isometry3<f64>) -> pilqr_bt_shape {
-    let (kind, size) = match geom.shape {
-        Shape::Box { half_extents } => (PILQR_BT_BOX, vec3(&half_extents)),
-        Shape::Sphere { radius } => (PILQR_BT_SPHERE, [radius, 0.0, 0.0]),
+/// The shim's description of `geom`, placed by `pose` in its owner's frame and grown by `grow`
+/// on every side (a plane moves out along its normal).
+fn shape(geom: &Geom, pose: &Isometry3<f64>, grow: f64) -> pilqr_bt_shape {
+    let g = grow;
+    let (kind, size, pose) = match geom.shape {
+        Shape::Box { half_extents } => (PILQR_BT_BOX, vec3(&half_extents.add_scalar(g)), *pose),
+        Shape::Sphere { radius } => (PILQR_BT_SPHERE, [radius + g, 0.0, 0.0], *pose),
         Shape::Capsule {
             radius,
             half_length,
-        } => (PILQR_BT_CAPSULE, [radius, half_length, 0.0]),
+        } => (PILQR_BT_CAPSULE, [radius + g, half_length, 0.0], *pose),
         Shape::Cylinder {
             radius,
             half_length,
-        } => (PILQR_BT_CYLINDER, [radius, half_length, 0.0]),
-        Shape::Plane => (PILQR_BT_PLANE, [0.0; 3]),
+        } => (PILQR_BT_CYLINDER, [radius + g, half_length + g, 0.0], *pose),
+        Shape::Plane => (
+            PILQR_BT_PLANE,
+            [0.0; 3],
+            Translation3::from(pose.rotation * Vector3::z() * g) * pose,
+        ),
     };
     pilqr_bt_shape {
         kind: kind as i32,
@@ -93,6 +99,11 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
     model.body_poses(&vec![0.0; model.nq()], &mut poses)?;
     let frames = model.joint_frames(&poses);
     let groups = model.rigid_groups();
+    let grow = if params.inflate_margin {
+        0.5 * scene.contact.margin
+    } else {
+        0.0
+    };
 
     let mut trees: Vec<TreePlan> = Vec::new();
     // Per group: (multibody, link) and the link frame in the world at q = 0.
@@ -157,7 +168,7 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
                     Some(_) => {}
                     None => bits = Some((geom.contype, geom.conaffinity, label)),
                 }
-                shapes.push(shape(geom, &(in_link * geom.pose)));
+                shapes.push(shape(geom, &(in_link * geom.pose), grow));
             }
         }
         let (contype, conaffinity) = bits.map_or((0, 0), |(t, a, _)| (t, a));
@@ -194,7 +205,11 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
 
     let mut statics = Vec::with_capacity(scene.static_geoms.len());
     for geom in &scene.static_geoms {
-        statics.push((shape(geom, &geom.pose), geom.contype, geom.conaffinity));
+        statics.push((
+            shape(geom, &geom.pose, grow),
+            geom.contype,
+            geom.conaffinity,
+        ));
     }
     let body_link = (0..nb).map(|b| group_link[groups.body_group[b]]).collect();
     let link_from_body = (0..nb)

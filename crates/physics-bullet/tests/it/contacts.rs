@@ -40,7 +40,7 @@ fn collision_bits_filter_pairs() {
     for _ in 0..100 {
         w.step(&[0.0]).unwrap();
     }
-    assert!((w.body_pose(0).translation.z - HALF).abs() < 2e-3);
+    assert!((w.body_pose(0).translation.z - HALF - 0.002).abs() < 1e-4);
 }
 
 /// Pushes the box with `force` for 1 s; returns (x travelled, final height of the box).
