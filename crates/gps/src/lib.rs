@@ -55,7 +55,7 @@
 //!   at each update, `dynfit`'s [`dynfit::Gmm`] on the `[x; û]` points of every step with
 //!   `K = max(2, min(max_clusters, ⌊N_w·T/min_samples_per_cluster⌋))` (warm-started unless `K`
 //!   changes), and per step `dynfit::Gmm::inference` on the current points scaled by the
-//!   strength (`n0 ← n0·s`, `m ← m·s`, `Φ ← Φ·m`).
+//!   strength (`n0 ← n0·s`, `m ← m·s`, `Φ ← Φ·m`); a JSON form of its state for resuming.
 //! * [`policy_variance`] — after an update, `A = (Σ_i P_i + 2·NT·ent_reg·11ᵀ)/Σ_i w_i` over the
 //!   unweighted target precisions and the normalised weights, `var = 1/diag(A)`.
 //! * [`c_step`] — the C-step: `kl_lqr`'s trajectory-level search against `p̄`, on the augmented

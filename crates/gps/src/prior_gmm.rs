@@ -18,17 +18,23 @@
 //!
 //! Defaults (`POLICY_PRIOR_GMM`): `min_samples_per_cluster` 20, `max_clusters` 50,
 //! `max_samples` 20, `strength` 1.0; EM at most 100 iterations.
+//!
+//! The prior is carried across iterations; its JSON form ([`PolicyPriorGmm::to_json`]) holds
+//! the settings, the window and the GMM, so that a resumed run continues with the same numbers.
 
 use dynfit::{ClusterInit, EmInfo, EmParams, Gmm, NiwPrior};
 use faer::{Mat, MatRef};
+use lingauss::linalg::{mat_from_rows, mat_to_rows};
 use lingauss::Fidelity;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite_mat, check_len, GpsError, Result};
 use crate::linearize::{PolicyFitData, PolicyPrior};
 
 /// Which trajectories the prior's window keeps at an update (the reference's
 /// `policy_sample_mode`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SampleMode {
     /// Append the new trajectories and keep the last `max_samples` (the default of `ALG_MDGPS`).
     #[default]
@@ -38,7 +44,8 @@ pub enum SampleMode {
 }
 
 /// Settings of the [`PolicyPriorGmm`]; the defaults are the reference's.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PolicyPriorGmmParams {
     /// Points per cluster when choosing `K` (default 20).
     pub min_samples_per_cluster: usize,
@@ -117,8 +124,9 @@ pub struct PriorSamples<'a> {
 /// Method groups: [`update`](Self::update) (window, data, EM); evaluation
 /// ([`eval`](Self::eval), [`PolicyPrior::step_priors`] for [`crate::linearize()`]); inspection
 /// ([`params`](Self::params), [`gmm`](Self::gmm), [`num_trajectories`](Self::num_trajectories),
-/// [`window_states`](Self::window_states)).
-#[derive(Clone, Debug)]
+/// [`window_states`](Self::window_states)); the state carried across iterations and program
+/// calls ([`to_json`](Self::to_json), [`from_json`](Self::from_json)).
+#[derive(Clone, Debug, PartialEq)]
 pub struct PolicyPriorGmm {
     params: PolicyPriorGmmParams,
     horizon: usize,
@@ -277,6 +285,82 @@ impl PolicyPriorGmm {
         let mut p = gmm.inference(pts)?;
         p.scale_strength(self.params.strength);
         Ok(p)
+    }
+}
+
+/// The JSON form of a [`PolicyPriorGmm`].
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PriorJson {
+    params: PolicyPriorGmmParams,
+    /// `[N_w][T][dX]`.
+    states: Vec<Vec<Vec<f64>>>,
+    /// `[N_w][T][dO]`.
+    obs: Vec<Vec<Vec<f64>>>,
+    gmm: Option<Gmm>,
+}
+
+impl PolicyPriorGmm {
+    /// The JSON form, the state a resumed run needs: `{"params": {...}, "states": [N_w][T][dX],
+    /// "obs": [N_w][T][dO], "gmm": null | {"mu", "sigma", "logmass", "N"}}` (the GMM in
+    /// [`dynfit::Gmm`]'s form). Numbers read back bit for bit ([`PolicyPriorGmm::from_json`]).
+    pub fn to_json(&self) -> Result<String> {
+        let nest = |v: &[Mat<f64>]| v.iter().map(|m| mat_to_rows(m.as_ref())).collect();
+        let json = PriorJson {
+            params: self.params.clone(),
+            states: nest(&self.states),
+            obs: nest(&self.obs),
+            gmm: self.gmm.clone(),
+        };
+        Ok(serde_json::to_string(&json)?)
+    }
+
+    /// Reads [`PolicyPriorGmm::to_json`]'s form back, checking the settings, that every
+    /// trajectory has the same `T ≥ 1` and widths, finiteness, and that a GMM is there exactly
+    /// when trajectories are, of dimension greater than `dX`.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let json: PriorJson = serde_json::from_str(text)?;
+        json.params.validate()?;
+        let n_w = json.states.len();
+        check_len(
+            "policy prior GMM state: obs (trajectories)",
+            n_w,
+            json.obs.len(),
+        )?;
+        let t_len = json.states.first().map_or(0, Vec::len);
+        let width = |v: &[Vec<Vec<f64>>]| v.first().and_then(|m| m.first()).map_or(0, Vec::len);
+        let (dx, d_obs) = (width(&json.states), width(&json.obs));
+        let read = |what: &str, v: &[Vec<Vec<f64>>], cols: usize| -> Result<Vec<Mat<f64>>> {
+            v.iter()
+                .enumerate()
+                .map(|(i, m)| {
+                    let w = format!("policy prior GMM state: {what}[{i}]");
+                    let m = mat_from_rows(&w, m, t_len, cols)?;
+                    check_finite_mat(&w, m.as_ref())?;
+                    Ok(m)
+                })
+                .collect()
+        };
+        let states = read("states", &json.states, dx)?;
+        let obs = read("obs", &json.obs, d_obs)?;
+        match (&json.gmm, n_w) {
+            (None, 0) => {}
+            (Some(g), n) if n > 0 && t_len > 0 && dx > 0 && d_obs > 0 && g.dim() > dx => {}
+            _ => {
+                return Err(GpsError::Invalid(
+                    "policy prior GMM state: a GMM of dimension dX + dU > dX must come with a \
+                     window of non-empty trajectories, and only with one"
+                        .into(),
+                ))
+            }
+        }
+        Ok(Self {
+            params: json.params,
+            horizon: t_len,
+            states,
+            obs,
+            gmm: json.gmm,
+        })
     }
 }
 

@@ -153,6 +153,66 @@ fn a_weak_gmm_prior_recovers_an_exact_linear_policy() {
 }
 
 #[test]
+fn the_gmm_prior_state_round_trips_bit_for_bit_and_resumes_identically() {
+    let t_len = 4;
+    let mut prior = PolicyPriorGmm::new(params(5, SampleMode::Add)).unwrap();
+    let empty = PolicyPriorGmm::from_json(&prior.to_json().unwrap()).unwrap();
+    assert_eq!(empty, prior);
+    for seed in [21, 22] {
+        let x = random_mat(3 * t_len, 2, seed);
+        prior
+            .update(
+                &samples(&x, t_len),
+                &ClusterInit::Seeded(seed),
+                linear_action,
+            )
+            .unwrap();
+    }
+    let mut back = PolicyPriorGmm::from_json(&prior.to_json().unwrap()).unwrap();
+    assert_eq!(back, prior);
+    let x = random_mat(3 * t_len, 2, 23);
+    let a = prior
+        .update(&samples(&x, t_len), &ClusterInit::Seeded(0), linear_action)
+        .unwrap();
+    let b = back
+        .update(&samples(&x, t_len), &ClusterInit::Seeded(0), linear_action)
+        .unwrap();
+    assert_eq!((a, &back), (b, &prior));
+
+    // Malformed or inconsistent states.
+    let good: serde_json::Value = serde_json::from_str(&prior.to_json().unwrap()).unwrap();
+    let with = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = good.clone();
+        f(&mut v);
+        PolicyPriorGmm::from_json(&v.to_string())
+    };
+    assert!(matches!(
+        PolicyPriorGmm::from_json("{"),
+        Err(GpsError::Json(_))
+    ));
+    assert!(matches!(
+        with(&|v| v["extra"] = 1.into()),
+        Err(GpsError::Json(_))
+    ));
+    assert!(matches!(
+        with(&|v| v["obs"].as_array_mut().unwrap().truncate(1)),
+        Err(GpsError::Shape { .. })
+    ));
+    assert!(matches!(
+        with(&|v| v["states"][1][0] = serde_json::json!([1.0])),
+        Err(GpsError::LinGauss(_))
+    ));
+    assert!(matches!(
+        with(&|v| v["gmm"] = serde_json::Value::Null),
+        Err(GpsError::Invalid(_))
+    ));
+    assert!(matches!(
+        with(&|v| v["params"]["max_samples"] = 0.into()),
+        Err(GpsError::Invalid(_))
+    ));
+}
+
+#[test]
 fn the_gmm_prior_gives_typed_errors() {
     let t_len = 4;
     let x = random_mat(3 * t_len, 2, 11);
