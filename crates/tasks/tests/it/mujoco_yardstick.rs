@@ -61,6 +61,7 @@ macro_rules! yardstick {
 }
 
 yardstick!(ode, physics_ode::OdeEngine::default());
+yardstick!(bullet, physics_bullet::BulletEngine::default());
 
 /// Contact-free tolerance at 1 s and at the end: `(relative to the excursion, absolute)`.
 const FREE_AT_1S: (f64, f64) = (0.02, 0.002);
