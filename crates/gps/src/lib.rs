@@ -13,12 +13,12 @@
 //! 3. p̄_m = linearize(network on the samples, prior)                      (linearize, PolicyPriorGmm)
 //! 4. iteration ≥ 1: step_mult ← step_adjust(...)                         (step_adjust)
 //! 5. p_m = argmin E_p[c_m]  s.t.  Σ_t E[KL(p ‖ p̄_m)] ≤ kl_step·step_mult·T   (c_step)
-//! 6. train the network on u = K_m x + k_m with precisions Σ_m⁻¹          (train, policy_variance)
+//! 6. train the network on u = K_m x + k_m with precisions Σ_m⁻¹   (SStepTargets, train, policy_variance)
 //! ```
 //!
 //! Still to come (issue 18): the driver of that loop over the conditions (sampling on- or
-//! off-policy, the S-step targets from the new local policies, the network's variance carried
-//! in [`NetworkPolicy`] and its JSON form), the MDGPS-PILQR and MDGPS-PI² C-steps, and
+//! off-policy, the targets of all conditions stacked into one update, the network's variance
+//! carried in [`NetworkPolicy`] and its JSON form), the MDGPS-PILQR and MDGPS-PI² C-steps, and
 //! `pilqr train --algo mdgps-*`.
 //!
 //! * [`Mlp`] — ReLU hidden layers, a linear output, `f64`; weights `~ N(0, 0.01²)` and biases 0
@@ -66,6 +66,8 @@
 //!   `actual = L(p̄_prev) − L(p̄_cur)` (the last under the current model),
 //!   `step_mult ← clip(clip(predicted/(2·max(1e-4, predicted − actual)), 0.1, 5)·step_mult,
 //!   min_step_mult, max_step_mult)`, the costs averaged over the conditions.
+//! * [`SStepTargets`] — the S-step's targets from a local policy: `û = K_t x + k_t`, precision
+//!   `Σ_t⁻¹`, weight `pol_wt[t]` ([`INIT_POL_WT`]) per sample and step, as [`TrainData`].
 //! * [`NetworkPolicy`] — the network behind its whitening, with a JSON form that round-trips
 //!   bit for bit.
 //!
@@ -141,8 +143,8 @@ pub use linearize::{
     DEFAULT_STRENGTH, PRIOR_COND, SIG_REG,
 };
 pub use mdgps::{
-    c_step, laplace_cost, step_adjust, CStepParams, StepAdjustCondition, StepAdjustInfo,
-    StepAdjustParams, StepRule, MIN_IMPROVEMENT_GAP, NEW_MULT_CLIP,
+    c_step, laplace_cost, step_adjust, CStepParams, SStepTargets, StepAdjustCondition,
+    StepAdjustInfo, StepAdjustParams, StepRule, INIT_POL_WT, MIN_IMPROVEMENT_GAP, NEW_MULT_CLIP,
 };
 pub use mlp::{Mlp, INIT_STD, MAX_PARAMS};
 pub use policy::NetworkPolicy;

@@ -31,12 +31,17 @@
 //!
 //! one multiplier for all conditions. The clip `[0.1, 5]` ([`NEW_MULT_CLIP`]) is hard-coded in
 //! the reference (docs/reference.md §13 row 23).
+//!
+//! **S-step targets** ([`SStepTargets`]): the regression targets the network is trained on
+//! after the C-step (and, in iteration 0, on the initial local policies before the first
+//! linearisation), the new local policy's mean action, precision and weight per sample and step.
 
-use faer::MatRef;
+use faer::{Mat, MatRef};
 use kl_lqr::{KlLqrSolver, LqrProblem, TrajKlParams, TrajKlSolution};
 use lingauss::{estimate_cost, forward, LinGaussDynamics, LinGaussPolicy, QuadraticCost};
 
-use crate::error::{check_finite_mat, GpsError, Result};
+use crate::error::{check_finite, check_finite_mat, check_len, GpsError, Result};
+use crate::TrainData;
 
 /// The reference's clip of the step multiplier's factor, `[0.1, 5]` (hard-coded in
 /// `_set_new_mult`).
@@ -272,4 +277,76 @@ pub fn step_adjust(
         new_mult,
         step_mult: (new_mult * step_mult).clamp(lo, hi),
     })
+}
+
+/// The reference's default weight of every sample and step in the S-step (`init_pol_wt`).
+pub const INIT_POL_WT: f64 = 0.01;
+
+/// The S-step's regression targets for one condition (`AlgorithmMDGPS._update_policy`): for
+/// sample `n` at step `t` (row `n·T + t`), the local policy's mean action, its precision and the
+/// step's weight,
+///
+/// ```text
+/// target_mu[n·T + t] = K_t x_nt + k_t,   target_prc[n·T + t] = Σ_t⁻¹,   weights[n·T + t] = pol_wt[t].
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct SStepTargets {
+    /// `N·T × dU`.
+    pub target_mu: Mat<f64>,
+    /// `N·T` precisions `dU × dU` (the local policy's stored `inv_pol_covar`).
+    pub target_prc: Vec<Mat<f64>>,
+    /// `N·T` weights, before [`crate::normalize_weights`].
+    pub weights: Vec<f64>,
+}
+
+impl SStepTargets {
+    /// The targets of `policy` (the C-step's new local policy, or the initial one for
+    /// iteration 0's catch-up update) on the samples' `states` (`N·T × dX`, row `n·T + t`),
+    /// with one weight per step `pol_wt` (`T`; the reference's is [`INIT_POL_WT`] at every step).
+    ///
+    /// Errors: [`GpsError::Shape`] / [`GpsError::Invalid`] on sizes that disagree with the
+    /// policy's or no sample; [`GpsError::NonFinite`] on a NaN or infinity.
+    pub fn new(policy: &LinGaussPolicy, states: MatRef<'_, f64>, pol_wt: &[f64]) -> Result<Self> {
+        let (t_len, dx, du) = (policy.horizon(), policy.dx(), policy.du());
+        check_len("S-step targets: state width", dx, states.ncols())?;
+        check_len(
+            "S-step targets: weights (one per step)",
+            t_len,
+            pol_wt.len(),
+        )?;
+        check_finite_mat("S-step targets: states", states)?;
+        check_finite("S-step targets: weights", pol_wt)?;
+        let rows = states.nrows();
+        if rows == 0 || rows % t_len != 0 {
+            return Err(GpsError::Invalid(format!(
+                "S-step targets: {rows} state rows are not a positive whole number of samples of \
+                 {t_len} steps"
+            )));
+        }
+        let target_mu = Mat::from_fn(rows, du, |r, i| {
+            let t = r % t_len;
+            policy.offset(t)[i]
+                + (0..dx)
+                    .map(|j| policy.gain(t)[(i, j)] * states[(r, j)])
+                    .sum::<f64>()
+        });
+        Ok(Self {
+            target_mu,
+            target_prc: (0..rows)
+                .map(|r| policy.precision(r % t_len).to_owned())
+                .collect(),
+            weights: (0..rows).map(|r| pol_wt[r % t_len]).collect(),
+        })
+    }
+
+    /// The training data of these targets with the samples' raw observations `obs`
+    /// (`N·T × dO`, the rows of the states); [`crate::train()`] checks the sizes.
+    pub fn train_data<'a>(&'a self, obs: MatRef<'a, f64>) -> TrainData<'a> {
+        TrainData {
+            obs,
+            target_mu: self.target_mu.as_ref(),
+            target_prc: &self.target_prc,
+            weights: &self.weights,
+        }
+    }
 }

@@ -15,7 +15,7 @@ use faer::{Col, Mat};
 use golden::{assert_close_scalar, f64_of, get, HyperParams, Tol, Value, POLICY_KEYS};
 use gps::{
     c_step, linearize, normalize_weights, policy_variance, step_adjust, CStepParams, Mlp,
-    PolicyFitData, PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SampleMode,
+    PolicyFitData, PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SStepTargets, SampleMode,
     StepAdjustCondition, StepAdjustParams, StepRule, Whitening,
 };
 use kl_lqr::{LqrProblem, PdRetryParams, TrajKlParams};
@@ -385,13 +385,42 @@ fn policy_variance_and_update_inputs_match_reference() {
         let name = path.display().to_string();
         let s = Settings::of(&name, v);
         let mut whitening = Whitening::new();
-        for (u, (i, up)) in all_updates(v).into_iter().enumerate() {
+        let updates = all_updates(v);
+        for (u, &(i, up)) in updates.iter().enumerate() {
             let what = format!("{name}: update {u} (iteration {i})");
+            // The targets: the iteration's new local policy for its own S-step (its last
+            // update), the policy it sampled with (iteration 0: the initial controller) for
+            // the catch-up update before it.
+            let it = &iterations(v)[i];
+            let last = updates.get(u + 1).is_none_or(|&(j, _)| j != i);
+            let local = if last {
+                "new_policy"
+            } else {
+                "policy_used_for_sampling"
+            };
+            let policy: LinGaussPolicy = golden::parse(get(it, local), local);
+            let (states, ..) = rows_of(get(it, "samples/X"));
+            let pol_wt = vec![s.init_pol_wt; policy.horizon()];
+            let targets = SStepTargets::new(&policy, states.as_ref(), &pol_wt).unwrap();
+            let mu = golden::flat_mat(targets.target_mu.as_ref());
+            let prc: Vec<f64> = targets
+                .target_prc
+                .iter()
+                .flat_map(|p| golden::flat_mat(p.as_ref()))
+                .collect();
+            for (key, ours) in [
+                ("tgt_mu", mu),
+                ("tgt_prc", prc),
+                ("tgt_wt", targets.weights.clone()),
+            ] {
+                let w = format!("{what}: {key} (from {local})");
+                eprintln!(
+                    "{w}: max relative error {:.2e}",
+                    max_rel(&ours, get(up, key))
+                );
+                PLAIN.check(&w, &ours, get(up, key));
+            }
             let wt = golden::flat(get(up, "tgt_wt")).0;
-            assert!(
-                wt.iter().all(|&w| w == s.init_pol_wt),
-                "{what}: tgt_wt is init_pol_wt throughout"
-            );
             let normalized = normalize_weights(&wt).unwrap();
             PLAIN.check(
                 &format!("{what}: normalized_wt"),

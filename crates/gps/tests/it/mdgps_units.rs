@@ -5,9 +5,10 @@
 use dynfit::ClusterInit;
 use faer::{col, mat, Col, Mat, MatRef};
 use gps::{
-    c_step, linearize, policy_variance, step_adjust, CStepParams, GpsError, PolicyFitData,
-    PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SampleMode, StepAdjustCondition,
-    StepAdjustParams, StepRule, NEW_MULT_CLIP,
+    c_step, linearize, policy_variance, step_adjust, train, Adam, CStepParams, GpsError, Mlp,
+    NetworkPolicy, PolicyFitData, PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SStepTargets,
+    SampleMode, StepAdjustCondition, StepAdjustParams, StepRule, TrainConfig, INIT_POL_WT,
+    NEW_MULT_CLIP,
 };
 use lingauss::{LinGaussDynamics, LinGaussPolicy, QuadraticCost};
 
@@ -531,5 +532,68 @@ fn the_step_rule_clips_and_gives_typed_errors() {
     assert!(matches!(
         step_adjust(&[c_other], 1.0, &params),
         Err(GpsError::LinGauss(_))
+    ));
+}
+
+#[test]
+fn the_s_step_targets_feed_training_and_give_typed_errors() {
+    let t_len = 6;
+    let p = scalar(t_len);
+    let local = c_step(
+        &p.dynamics,
+        &p.cost,
+        &p.broad,
+        1.0,
+        1.0,
+        &CStepParams::default(),
+    )
+    .unwrap()
+    .policy;
+    let states = random_mat(4 * t_len, 1, 31);
+    let pol_wt = vec![INIT_POL_WT; t_len];
+    let targets = SStepTargets::new(&local, states.as_ref(), &pol_wt).unwrap();
+    for r in 0..4 * t_len {
+        let t = r % t_len;
+        let mu = local.gain(t)[(0, 0)] * states[(r, 0)] + local.offset(t)[0];
+        assert!((targets.target_mu[(r, 0)] - mu).abs() < 1e-15, "row {r}");
+        assert_eq!(targets.target_prc[r], local.precision(t).to_owned());
+        assert_eq!(targets.weights[r], INIT_POL_WT);
+    }
+    // The targets train a network directly.
+    let mut policy = NetworkPolicy::new(Mlp::new(&[1, 4, 1], 3).unwrap());
+    let mut adam = Adam::new(policy.net().params().len(), 1e-2).unwrap();
+    let cfg = TrainConfig {
+        iterations: 20,
+        batch_size: 8,
+        weight_decay: 0.0,
+        seed: 1,
+    };
+    let report = train(
+        &mut policy,
+        &mut adam,
+        &targets.train_data(states.as_ref()),
+        &cfg,
+    )
+    .unwrap();
+    assert_eq!(report.losses.len(), 20);
+
+    let wide = random_mat(4 * t_len, 2, 32);
+    assert!(matches!(
+        SStepTargets::new(&local, wide.as_ref(), &pol_wt),
+        Err(GpsError::Shape { .. })
+    ));
+    assert!(matches!(
+        SStepTargets::new(&local, states.as_ref(), &pol_wt[1..]),
+        Err(GpsError::Shape { .. })
+    ));
+    assert!(matches!(
+        SStepTargets::new(&local, states.subrows(0, 4 * t_len - 1), &pol_wt),
+        Err(GpsError::Invalid(_))
+    ));
+    let mut nan = states.clone();
+    nan[(3, 0)] = f64::NAN;
+    assert!(matches!(
+        SStepTargets::new(&local, nan.as_ref(), &pol_wt),
+        Err(GpsError::NonFinite { .. })
     ));
 }
