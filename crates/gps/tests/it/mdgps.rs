@@ -14,9 +14,9 @@
 use faer::{Col, Mat};
 use golden::{assert_close_scalar, f64_of, get, HyperParams, Tol, Value, POLICY_KEYS};
 use gps::{
-    c_step, linearize, normalize_weights, policy_variance, step_adjust, CStepParams, Mlp,
-    PolicyFitData, PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SStepTargets, SampleMode,
-    StepAdjustCondition, StepAdjustParams, StepRule, Whitening,
+    c_step, linearize, normalize_weights, policy_variance, step_adjust, CStepParams,
+    ConstantPolicyPrior, Mlp, PolicyFitData, PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples,
+    SStepTargets, SampleMode, StepAdjustCondition, StepAdjustParams, StepRule, Whitening,
 };
 use kl_lqr::{LqrProblem, PdRetryParams, TrajKlParams};
 use lingauss::{Fidelity, LinGaussDynamics, LinGaussPolicy, QuadraticCost};
@@ -40,7 +40,7 @@ const GMM: Tol = Tol::Plain {
 /// The policy prior a file runs.
 enum Prior {
     /// The constant prior (its linearisation is checked by `linearize.rs`).
-    Constant,
+    Constant(ConstantPolicyPrior),
     Gmm(PolicyPriorGmmParams),
 }
 
@@ -84,11 +84,7 @@ impl Settings {
         };
         let pp = hp.child("policy_prior");
         let prior = match pp.str("kind") {
-            "const" => {
-                // Fed into the constant prior by linearize.rs's conformance test.
-                pp.value("strength");
-                Prior::Constant
-            }
+            "const" => Prior::Constant(ConstantPolicyPrior::new(pp.f64("strength")).unwrap()),
             "gmm" => Prior::Gmm(
                 PolicyPriorGmmParams {
                     min_samples_per_cluster: pp.usize("min_samples_per_cluster"),
@@ -511,13 +507,6 @@ fn c_step_matches_reference() {
             let f = |k: &str| f64_of(get(it, k), k);
             assert_eq!(f("eta_init"), f("eta_before"), "{what}: warm start");
             let step_mult = f("step_mult_used");
-            assert_close_scalar(
-                &format!("{what}: kl_step_total"),
-                s.c_step.kl_step * step_mult * t_len as f64,
-                f("kl_step_total"),
-                1e-14,
-                0.0,
-            );
             let sol = c_step(
                 &dynamics,
                 &cost,
@@ -527,6 +516,45 @@ fn c_step_matches_reference() {
                 &s.c_step,
             )
             .unwrap_or_else(|e| panic!("{what}: {e}"));
+            // ε = kl_step · step_mult · T.
+            assert_close_scalar(
+                &format!("{what}: kl_step_total"),
+                sol.epsilon,
+                f("kl_step_total"),
+                1e-14,
+                0.0,
+            );
+            // The same search against our own linearisation with the constant prior (the GMM
+            // file's recorded one is the pre-update GMM's, see the GMM test).
+            if let Prior::Constant(prior) = &s.prior {
+                let inputs = get(it, "policy_fit_inputs");
+                let (states, _, t_len) = rows_of(get(inputs, "X"));
+                let (pol_mu, ..) = rows_of(get(inputs, "pol_mu"));
+                let pol_sig = mats_of(get(inputs, "pol_sig"));
+                let data = PolicyFitData {
+                    horizon: t_len,
+                    states: states.as_ref(),
+                    pol_mu: pol_mu.as_ref(),
+                    pol_sig: &pol_sig,
+                };
+                let ours = linearize(&data, prior).unwrap();
+                let chained =
+                    c_step(&dynamics, &cost, &ours, f("eta_init"), step_mult, &s.c_step).unwrap();
+                golden::assert_trace(
+                    &format!("{what}: lqr_dgd_trace (our linearisation)"),
+                    &chained.trace,
+                    get(it, "lqr_dgd_trace"),
+                    SEARCH_REL,
+                    1e-9,
+                );
+                golden::assert_fields(
+                    &format!("{what}: new_policy (our linearisation)"),
+                    &chained.policy,
+                    get(it, "new_policy"),
+                    POLICY_KEYS,
+                    PLAIN,
+                );
+            }
             assert!(sol.converged, "{what}: the reference's search converged");
             golden::assert_trace(
                 &format!("{what}: lqr_dgd_trace"),
