@@ -196,6 +196,11 @@ impl PolicyPriorGmm {
                  of {t_len} steps"
             )));
         }
+        if samples.states.ncols() == 0 || samples.obs.ncols() == 0 {
+            return Err(GpsError::Invalid(
+                "policy prior GMM: empty state or observation dimension".into(),
+            ));
+        }
         check_len(
             "policy prior GMM: observation rows",
             rows,

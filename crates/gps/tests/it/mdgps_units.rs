@@ -264,6 +264,12 @@ fn the_gmm_prior_gives_typed_errors() {
         ..samples(&x, t_len)
     };
     assert!(matches!(update(&mut prior, &s), Err(GpsError::Invalid(_))));
+    let no_cols = Mat::<f64>::zeros(3 * t_len, 0);
+    let s = PriorSamples {
+        states: no_cols.as_ref(),
+        ..samples(&x, t_len)
+    };
+    assert!(matches!(update(&mut prior, &s), Err(GpsError::Invalid(_))));
     let mut nan = x.clone();
     nan[(2, 1)] = f64::NAN;
     assert!(matches!(
