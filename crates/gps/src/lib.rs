@@ -1,4 +1,4 @@
-//! # gps — the neural-network global policy of MDGPS
+//! # gps — MDGPS: the neural-network global policy, its linearisation, the C-step and the step rule
 //!
 //! The parts of mirror descent guided policy search (MDGPS; the PILQR paper's §5, the
 //! reference's semantics in docs/reference.md §8): the global policy, a neural network trained

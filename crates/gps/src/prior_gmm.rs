@@ -21,6 +21,12 @@
 //!
 //! The prior is carried across iterations; its JSON form ([`PolicyPriorGmm::to_json`]) holds
 //! the settings, the window and the GMM, so that a resumed run continues with the same numbers.
+//!
+//! Conformance (`mdgps_gmm_*`): the window, the GMM after EM and the linearisation of iteration 0
+//! match; from iteration 1 on the files record the GMM after the iteration's update (matched)
+//! but the linearisation under the GMM from *before* it, which the reference code (update, then
+//! fit, as here) does not do: the conformance test explains why this is taken for an artefact of
+//! the generator and checks those linearisations against the pre-update prior.
 
 use dynfit::{ClusterInit, EmInfo, EmParams, Gmm, NiwPrior};
 use faer::{Mat, MatRef};
