@@ -32,8 +32,26 @@ static_assert(sizeof(btScalar) == sizeof(double),
 namespace {
 
 // Creation, addition, removal and destruction touch unsynchronised globals in Bullet (the
-// btRigidBody constructor's uniqueId++): serialise them process-wide. Stepping takes no lock.
+// btRigidBody constructor's uniqueId++): serialise them process-wide. Stepping takes no lock
+// but the LCP solve's (below).
 std::mutex g_mutex;
+
+// Bullet's Dantzig LCP keeps its failure flag in a process-wide global (s_error in
+// btDantzigLCP.cpp), reset and read by every solve: concurrent solves in distinct worlds see each
+// other's failures (spurious fallbacks to PGS, results that depend on thread timing). Serialise
+// the solves process-wide.
+std::mutex g_lcp_mutex;
+
+class SerialDantzigSolver : public btDantzigSolver {
+ public:
+  bool solveMLCP(const btMatrixXu &A, const btVectorXu &b, btVectorXu &x, const btVectorXu &lo,
+                 const btVectorXu &hi, const btAlignedObjectArray<int> &limitDependency,
+                 int numIterations, bool useSparsity = true) override {
+    std::lock_guard<std::mutex> lock(g_lcp_mutex);
+    return btDantzigSolver::solveMLCP(A, b, x, lo, hi, limitDependency, numIterations,
+                                      useSparsity);
+  }
+};
 
 thread_local std::string t_last_error;
 
@@ -493,7 +511,7 @@ pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_
     w->broadphase = std::make_unique<btDbvtBroadphase>();
     w->filter = std::make_unique<CollisionBitsFilter>();
     w->broadphase->getOverlappingPairCache()->setOverlapFilterCallback(w->filter.get());
-    w->lcp = std::make_unique<btDantzigSolver>();
+    w->lcp = std::make_unique<SerialDantzigSolver>();
     w->solver = std::make_unique<CorrectedMlcpSolver>(w->lcp.get());
     w->world = std::make_unique<btMultiBodyDynamicsWorld>(w->dispatcher.get(), w->broadphase.get(),
                                                          w->solver.get(), w->config.get());

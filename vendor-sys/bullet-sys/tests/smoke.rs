@@ -1064,6 +1064,55 @@ fn link_poses_follow_the_frame_conventions() {
     );
 }
 
+/// Regression: Bullet keeps the Dantzig LCP's failure flag in a process-wide global (`s_error` in
+/// btDantzigLCP.cpp, reset and read by every solve), so a world whose LCP fails (the singular
+/// friction LCP of `fallbacks_count_a_singular_friction_lcp`) made concurrent solves in other
+/// worlds report failure too: spurious fallbacks to PGS and results that depended on thread
+/// timing. The shim serialises the solves; an armature-dominated arm stepped beside the failing
+/// world has no fallback and the bits of its serial run.
+#[test]
+fn dantzig_failure_flag_does_not_leak_across_threads() {
+    let arm = || {
+        let world = World::new(&world_desc([0.0, 0.0, -G], 0.002));
+        let y = [0.0, 1.0, 0.0];
+        let mut links = [
+            revolute(-1, 0.04, [3e-5; 3], y, [0.0; 3], [0.0, 0.0, -0.05]),
+            revolute(0, 0.04, [3e-5; 3], y, [0.0, 0.0, -0.05], [0.0, 0.0, -0.06]),
+        ];
+        links[0].armature = 1.0;
+        links[1].armature = 0.04;
+        let a = world.add(&links);
+        world.set_state(a, &[0.5, -0.3], &[0.0, 0.0]);
+        let mut bits = Vec::new();
+        for k in 0..3000 {
+            world.torques(a, &[(k as f64 * 0.01).sin(), 0.1]);
+            world.step();
+            let (q, qd) = world.state(a, 2);
+            bits.extend(q.iter().chain(&qd).map(|v| v.to_bits()));
+        }
+        bits
+    };
+    let serial = arm();
+    let beside = std::thread::scope(|s| {
+        let failing = s.spawn(|| {
+            let mut desc = world_desc([0.0, 0.0, -G], 0.002);
+            desc.friction = 0.5;
+            for _ in 0..2 {
+                let mut world = World::new(&desc);
+                world.allow_fallbacks = true;
+                hinge_on_the_floor(&world, 0.0);
+            }
+        });
+        let clean = s.spawn(arm);
+        failing.join().unwrap();
+        clean.join().unwrap()
+    });
+    assert!(
+        beside == serial,
+        "the arm beside a failing world left its serial bits"
+    );
+}
+
 /// Calls `f` and checks its status and that the last error contains every one of `parts`.
 fn expect_error(status: pilqr_bt_status, code: pilqr_bt_status, parts: &[&str]) {
     let msg = last_error();
