@@ -12,59 +12,97 @@
 //! provenance in its header), so a build needs no libclang. The `bindgen` feature regenerates them
 //! into `OUT_DIR` and the `bindings_up_to_date` test compares the two; `regenerate.sh` rewrites the
 //! checked-in file. The opaque [`pilqr_bt_world`] is written by hand so that it is neither `Send`,
-//! `Sync` nor `Unpin`: the safe layer (`crates/physics-bullet`, to come) decides that.
+//! `Sync` nor `Unpin`: the safe layer, `crates/physics-bullet`, decides that.
 //!
 //! ## What the shim does
 //!
-//! A world (opaque handle) owns Bullet's collision configuration, dispatcher, `btDbvtBroadphase`,
-//! `btMultiBodyConstraintSolver`, `btMultiBodyDynamicsWorld` and every object in it, and removes
-//! each object from the world before deleting it. It holds fixed-base `btMultiBody` chains of
-//! revolute links (each link with a `btMultiBodyLinkCollider` sphere and a collision group and
-//! mask), static planes and dynamic boxes. Parity settings (docs/engines.md §2): link and base
-//! damping 0, no sleeping, the generalized velocity clamp raised to 10⁴, margins and friction as
-//! given (Bullet multiplies the two bodies' friction coefficients). Joint damping `c` is applied
-//! as a torque −c·q̇ before each step. [`pilqr_bt_step`] is `stepSimulation(h, 0, h)`: exactly
-//! one step of `h`. Torques set by [`pilqr_bt_set_joint_torques`] act for one step.
+//! A world (opaque handle, [`pilqr_bt_world_create`] from a [`pilqr_bt_world_desc`]: gravity, step
+//! `h`, limit and contact ERP, contact CFM, friction, restitution, shape margin, implicit or
+//! explicit joint damping) owns Bullet's collision configuration, dispatcher, `btDbvtBroadphase`,
+//! solver, `btMultiBodyDynamicsWorld` and every object in it, and removes each object from the
+//! world before deleting it. It holds:
+//!
+//! * fixed-base `btMultiBody` trees ([`pilqr_bt_add_multibody`]) of revolute and prismatic links
+//!   ([`pilqr_bt_link`]), parents before children, in Bullet's `setupRevolute` / `setupPrismatic`
+//!   terms: each link frame sits on the link's COM along its principal axes;
+//!   `rot_parent_to_this` maps parent-frame coordinates to this frame's at q = 0,
+//!   `parent_com_to_pivot` is in the parent frame (the world for parent −1), `pivot_to_com` and
+//!   `axis` in this frame. So, with `Z` the matrix of `rot_parent_to_this`, a revolute link's
+//!   world frame is `R = R_parent Zᵀ Rot(axis, q)` with its COM at
+//!   `p_parent + R_parent parent_com_to_pivot + R pivot_to_com`; a prismatic link keeps
+//!   `R = R_parent Zᵀ` and moves its COM by `q R axis`;
+//! * per link a compound collider of boxes, spheres, capsules and cylinders ([`pilqr_bt_shape`],
+//!   in the link frame) with MuJoCo's collision bits: two objects may touch when
+//!   `contype₁ & conaffinity₂` or `contype₂ & conaffinity₁` is non-zero (parent and child never);
+//! * static boxes, spheres, capsules, cylinders and planes (the half space z ≤ 0 of the shape
+//!   frame) with their bits ([`pilqr_bt_add_static`]).
+//!
+//! Every joint with armature or implicit damping gets one row of a joint-space constraint, solved
+//! with the joint limits (stock `btMultiBodyJointLimitConstraint`) and contacts as one LCP by
+//! Bullet's Dantzig MLCP solver with the shim's corrected matrix (docs/engines.md §3.4), so that
+//! one step is `(M + A)(q̇⁺ − q̇) = h (τ − c q̇⁺ − bias)` under implicit damping and
+//! `(M + A)(q̇⁺ − q̇) = h (τ − c q̇ − bias)` under explicit damping, then `q⁺ = q + h q̇⁺`.
+//! Steps whose LCP Dantzig cannot solve fall back to Bullet's projected Gauss-Seidel and are
+//! counted ([`pilqr_bt_solver_fallbacks`]). Parity settings (docs/engines.md §2): link and base
+//! damping 0, no sleeping, the generalized velocity clamp raised to 10⁴, √μ and √e per object
+//! (Bullet multiplies the two). [`pilqr_bt_step`] is `stepSimulation(h, 0, h)`: exactly one step
+//! of `h`; torques set by [`pilqr_bt_set_joint_torques`] act for that step only. Link poses
+//! ([`pilqr_bt_get_link_pose`]) are the COM frames' (x, y, z and a Hamilton quaternion x, y, z,
+//! w); [`pilqr_bt_contact_count`] counts the contact points at most `margin` apart after the last
+//! step.
+//!
+//! Joint-limit rows act from the step after a limit is crossed, and a compound child gets
+//! contacts once its bounding box overlaps the other object's (planes: ahead of time), so a first
+//! impact may overshoot by one step's travel `h |q̇|` before the ERP brings the joint back.
+//! Friction rows get no mixing: frictional contacts on a tree with fewer degrees of freedom than
+//! contact rows make a singular LCP that Dantzig may not solve (a fallback).
+//!
+//! `tests/smoke.rs` checks all of this against analytic values: the armature rows to ≈ 1e-12 of
+//! `M + A` on reacher-like links, the damping recursions and link poses to rounding.
 //!
 //! ## Errors and threads
 //!
 //! Every entry point but [`pilqr_bt_scalar_size`] and [`pilqr_bt_last_error`] returns a
 //! [`pilqr_bt_status`] ([`PILQR_BT_OK`] = 0, or [`PILQR_BT_ERR_NULL`], [`PILQR_BT_ERR_INVALID`],
-//! [`PILQR_BT_ERR_RANGE`], [`PILQR_BT_ERR_INTERNAL`]); the message, naming the argument and the
-//! problem, is then [`last_error`] (thread-local). A catch-all handler in each entry point keeps
-//! C++ exceptions from crossing into Rust. Input is validated before Bullet is touched: a failed
-//! call leaves the world as it was. Creation, addition and destruction hold one process-wide
-//! mutex (Bullet bumps an unsynchronised global when it creates a rigid body); stepping and
-//! reading take no lock. Distinct worlds may be stepped on distinct threads (with bit-identical
-//! results to serial stepping); one world must not be used by two threads at once.
+//! [`PILQR_BT_ERR_RANGE`], [`PILQR_BT_ERR_INTERNAL`]); the message, prefixed with the function's
+//! name and naming the argument (`links[1].mass`, `tau[0]`, `shape.kind`, …) and the problem,
+//! is then [`last_error`] (thread-local). A catch-all handler in each entry point keeps C++
+//! exceptions from crossing into Rust. Input is validated before Bullet is touched: a failed call
+//! leaves the world as it was. Creation, addition and destruction hold one process-wide mutex
+//! (Bullet bumps an unsynchronised global when it creates a rigid body); stepping and reading take
+//! no lock but a second process-wide mutex around each Dantzig solve (Bullet keeps the solver's
+//! failure flag in a global, which concurrent solves would share). Distinct worlds may be stepped
+//! on distinct threads (with bit-identical results to serial stepping); one world must not be
+//! used by two threads at once.
 //!
 //! ## Safety contract, function by function
 //!
 //! In every function, `world` must be null (reported as [`PILQR_BT_ERR_NULL`]) or a live handle
-//! from [`pilqr_bt_world_create`] not yet destroyed and not in use on another thread. Chain and
-//! box indices and lengths are checked by the shim; the pointers cannot be.
+//! from [`pilqr_bt_world_create`] not yet destroyed and not in use on another thread. Multibody
+//! and link indices, counts, kinds and values are checked by the shim; the pointers cannot be,
+//! beyond null.
 //!
 //! | function | the caller guarantees |
 //! | --- | --- |
 //! | [`pilqr_bt_scalar_size`], [`pilqr_bt_last_error`] | nothing (the message pointer is valid until the next shim call on this thread) |
-//! | [`pilqr_bt_world_create`] | `out` is null or valid for one pointer write |
+//! | [`pilqr_bt_world_create`] | `desc` is null or valid for one read; `out` is null or valid for one pointer write |
 //! | [`pilqr_bt_world_destroy`] | `world` is not used again (null is a no-op) |
-//! | [`pilqr_bt_add_chain`] | `desc` is null or valid, its `links` null or valid for `num_links` reads; `out_chain` null or writable |
-//! | [`pilqr_bt_add_plane`] | `desc` is null or valid |
-//! | [`pilqr_bt_add_box`] | `desc` is null or valid; `out_box` null or writable |
+//! | [`pilqr_bt_add_multibody`] | `desc` is null or valid; its `links` null or valid for `num_links` reads, and each link's `shapes` null or valid for `num_shapes` reads (for the call only: the shim copies them); `out_index` null or writable |
+//! | [`pilqr_bt_add_static`] | `shape` is null or valid for one read |
 //! | [`pilqr_bt_set_joint_torques`] | `tau` is null or valid for `n` reads |
 //! | [`pilqr_bt_step`] | only the rule for `world` |
 //! | [`pilqr_bt_get_joint_state`] | `q` and `qd` are each null or valid for `n` writes |
-//! | [`pilqr_bt_set_joint_state`] | `q` and `qd` are null or valid for `n` reads |
-//! | [`pilqr_bt_get_box_state`] | each output is null or valid for 3, 4, 3 and 3 writes |
-//! | [`pilqr_bt_contact_count`] | `out_count` is null or writable |
+//! | [`pilqr_bt_set_joint_state`] | `q` and `qd` are each null or valid for `n` reads |
+//! | [`pilqr_bt_get_link_pose`] | `position` and `orientation` are each null or valid for 3 and 4 writes |
+//! | [`pilqr_bt_contact_count`], [`pilqr_bt_solver_fallbacks`] | `out_count` is null or writable |
 //!
-//! `n` must equal the chain's link count ([`PILQR_BT_ERR_RANGE`] otherwise).
+//! `n` must equal the multibody's link count ([`PILQR_BT_ERR_RANGE`] otherwise).
 //!
 //! ## Example
 //!
-//! A pendulum (one link, 1 kg at 0.5 m below a hinge about y) released from 0.1 rad, stepped for
-//! 0.1 s at h = 0.002 s: it swings back towards the vertical.
+//! A pendulum (one revolute link, 1 kg at 0.5 m below a hinge about y, armature 0.1) released
+//! from 0.1 rad and stepped for 0.1 s at h = 0.002 s swings back towards the vertical; then one
+//! step of a torque τ from rest gives `q̇ = h τ / (I_yy + m L² + J_a)`.
 //!
 //! ```
 //! use bullet_sys::*;
@@ -72,43 +110,62 @@
 //!
 //! // SAFETY: takes no arguments and has no preconditions.
 //! assert_eq!(unsafe { pilqr_bt_scalar_size() }, 8); // btScalar is double
+//! let desc = pilqr_bt_world_desc {
+//!     gravity: [0.0, 0.0, -9.81],
+//!     h: 0.002,
+//!     limit_erp: 0.2,
+//!     contact_erp: 0.2,
+//!     shape_margin: 1e-3,
+//!     implicit_damping: 1,
+//!     ..Default::default() // no contact CFM, frictionless, no restitution
+//! };
 //! let link = pilqr_bt_link {
-//!     parent: -1,
+//!     parent: -1, // the fixed base: the world frame
+//!     joint: PILQR_BT_REVOLUTE as i32,
 //!     mass: 1.0,
 //!     inertia: [1e-3; 3],
 //!     rot_parent_to_this: [0.0, 0.0, 0.0, 1.0],
 //!     axis: [0.0, 1.0, 0.0],
-//!     joint_to_com: [0.0, 0.0, -0.5],
-//!     collider_radius: 0.02,
-//!     group: 1,
-//!     mask: 0, // collides with nothing
-//!     ..Default::default()
+//!     parent_com_to_pivot: [0.0, 0.0, 1.0],
+//!     pivot_to_com: [0.0, 0.0, -0.5],
+//!     armature: 0.1,
+//!     ..Default::default() // no damping, no limit, no shapes (touches nothing)
 //! };
-//! let chain = pilqr_bt_chain_desc {
-//!     base_position: [0.0, 0.0, 1.0],
-//!     base_orientation: [0.0, 0.0, 0.0, 1.0],
-//!     links: &link,
-//!     num_links: 1,
-//! };
+//! let tree = pilqr_bt_multibody_desc { links: &link, num_links: 1 };
 //! let mut world = ptr::null_mut();
-//! let (mut index, mut q, mut qd) = (0, [0.0], [0.0]);
+//! let (mut index, mut q, mut qd) = (-1, [0.0], [0.0]);
+//! let (mut position, mut fallbacks) = ([0.0; 3], -1);
 //! // SAFETY: every pointer passed is valid for the reads and writes the contract of each
-//! // function names (one link, one joint); the world is created, used and destroyed here, on
-//! // this thread.
+//! // function names (one link, one joint, three coordinates); the world is created, used and
+//! // destroyed here, on this thread.
 //! unsafe {
-//!     assert_eq!(pilqr_bt_world_create(0.0, 0.0, -9.81, 0.002, &mut world), PILQR_BT_OK);
-//!     assert_eq!(pilqr_bt_add_chain(world, &chain, &mut index), PILQR_BT_OK);
-//!     assert_eq!(pilqr_bt_set_joint_state(world, index, [0.1].as_ptr(), [0.0].as_ptr(), 1), PILQR_BT_OK);
+//!     assert_eq!(pilqr_bt_world_create(&desc, &mut world), PILQR_BT_OK, "{}", last_error());
+//!     assert_eq!(pilqr_bt_add_multibody(world, &tree, &mut index), PILQR_BT_OK);
+//!     assert_eq!(pilqr_bt_set_joint_state(world, index, [0.1].as_ptr(), [0.0].as_ptr(), 1), 0);
 //!     for _ in 0..50 {
 //!         assert_eq!(pilqr_bt_step(world), PILQR_BT_OK, "{}", last_error());
 //!     }
-//!     assert_eq!(
-//!         pilqr_bt_get_joint_state(world, index, q.as_mut_ptr(), qd.as_mut_ptr(), 1),
-//!         PILQR_BT_OK
-//!     );
+//!     assert_eq!(pilqr_bt_get_joint_state(world, index, q.as_mut_ptr(), qd.as_mut_ptr(), 1), 0);
+//!     assert!(q[0] < 0.1 && qd[0] < 0.0, "q = {}, qd = {}", q[0], qd[0]);
+//!
+//!     // One step of 0.01 N m from rest at the bottom: the armature joins the link's inertia
+//!     // about the hinge, I_yy + m L² = 0.251.
+//!     assert_eq!(pilqr_bt_set_joint_state(world, index, [0.0].as_ptr(), [0.0].as_ptr(), 1), 0);
+//!     assert_eq!(pilqr_bt_set_joint_torques(world, index, [0.01].as_ptr(), 1), PILQR_BT_OK);
+//!     assert_eq!(pilqr_bt_step(world), PILQR_BT_OK);
+//!     assert_eq!(pilqr_bt_get_joint_state(world, index, q.as_mut_ptr(), qd.as_mut_ptr(), 1), 0);
+//!     let expected = 0.002 * 0.01 / (0.251 + 0.1);
+//!     assert!((qd[0] - expected).abs() < 1e-12 * expected, "{} against {expected}", qd[0]);
+//!
+//!     // The COM hangs 0.5 m below the pivot (turned by q about y).
+//!     let s = pilqr_bt_get_link_pose(world, index, 0, position.as_mut_ptr(), ptr::null_mut());
+//!     assert_eq!(s, PILQR_BT_OK);
+//!     assert!((position[0] + 0.5 * q[0].sin()).abs() < 1e-12);
+//!     assert!((position[2] - (1.0 - 0.5 * q[0].cos())).abs() < 1e-12);
+//!     assert_eq!(pilqr_bt_solver_fallbacks(world, &mut fallbacks), PILQR_BT_OK);
+//!     assert_eq!(fallbacks, 0);
 //!     assert_eq!(pilqr_bt_world_destroy(world), PILQR_BT_OK);
 //! }
-//! assert!(q[0] < 0.1 && qd[0] < 0.0, "q = {}, qd = {}", q[0], qd[0]);
 //!
 //! // Bad input is an error code and a message, never a crash.
 //! // SAFETY: a null world is allowed (and reported).
@@ -128,8 +185,14 @@ compile_error!(
     "bullet-sys: the checked-in bindings are for x86_64 Linux; regenerate them (regenerate.sh)"
 );
 
-/// The generated declarations (re-exported at the crate root).
-#[allow(missing_docs, clippy::all, clippy::undocumented_unsafe_blocks)]
+/// The generated declarations (re-exported at the crate root). The header's C comments become
+/// their docs, where `size[0]` is an index, not an intra-doc link.
+#[allow(
+    missing_docs,
+    clippy::all,
+    clippy::undocumented_unsafe_blocks,
+    rustdoc::broken_intra_doc_links
+)]
 mod bindings {
     include!("bindings.rs");
 }

@@ -9,7 +9,8 @@
 //!   analytic two-link mass matrix, with and without armature, with rotated link frames and a
 //!   pivot offset;
 //! * a prismatic link gets `Δv = h (F + m g·u) / (m + J_a)`;
-//! * damped joints decay as `q̇⁺ = J q̇ / (J + c h)` (implicit) or `q̇⁺ = q̇ (1 − c h / J)` (explicit);
+//! * damped joints decay as `q̇⁺ = J q̇ / (J + c h)` (implicit) or `q̇⁺ = q̇ (1 − c h / J)`
+//!   (explicit);
 //! * a joint limit holds a joint driven into it and lets it leave;
 //! * sphere colliders do not pass through a static plane or box when the collision bits match by
 //!   MuJoCo's OR rule, and do when they do not; contacts are counted;
@@ -17,7 +18,8 @@
 //!   them;
 //!
 //! and the contract: the scalar size, every entry point's errors and messages, bit-identical
-//! results on two threads, and no fallback of the Dantzig solver (checked when each world drops).
+//! results on two threads (also beside a world whose LCP fails), and no fallback of the Dantzig
+//! solver (checked when each world drops) but where one is provoked.
 //! No test is timed.
 
 use bullet_sys::*;
