@@ -1,10 +1,12 @@
-//! Physics and rollout throughput on the ODE backend: control steps of each task's world
-//! (reported as physics steps per second), and whole-batch rollouts of the tasks' initial
-//! controllers (samples per second) on 1 and 2 rayon threads. The share of rollout time spent
-//! inside libode is measured with `perf` on the `rollout` group (benches/README.md).
+//! Physics and rollout throughput on both backends (ODE and Bullet, measured in one run so that
+//! their ratio is meaningful): control steps of each task's world (reported as physics steps
+//! per second), and whole-batch rollouts of the tasks' initial controllers (samples per second)
+//! on 1 and 2 rayon threads. The share of rollout time spent inside the engine is measured
+//! with `perf` on the `rollout` group (benches/README.md).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use physics::{Engine, World};
+use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
 use tasks::{pusher, reacher, sample_conditions, Task};
 
@@ -16,9 +18,20 @@ fn tasks_under_test() -> Vec<Task> {
 }
 
 fn bench_steps(c: &mut Criterion) {
-    let engine = OdeEngine::default();
     let mut group = c.benchmark_group("physics_step");
     for task in tasks_under_test() {
+        steps(&mut group, &OdeEngine::default(), &task);
+        steps(&mut group, &BulletEngine::default(), &task);
+    }
+    group.finish();
+}
+
+fn steps<E: Engine>(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    engine: &E,
+    task: &Task,
+) {
+    {
         let cond = &task.conditions[0];
         let mut world = engine.build(cond.model.scene()).expect("world");
         let substeps = cond.model.scene().substeps;
@@ -26,7 +39,7 @@ fn bench_steps(c: &mut Criterion) {
         // A fixed, moderately exciting control: the worlds stay well inside their limits.
         let ctrl: Vec<f64> = (0..task.du()).map(|i| 0.3 * (i as f64 + 1.0)).collect();
         let zero = vec![0.0; task.du()];
-        group.bench_function(format!("ode/{}", task.name), |b| {
+        group.bench_function(format!("{}/{}", engine.name(), task.name), |b| {
             let mut n = 0u64;
             b.iter(|| {
                 // Reset every full episode so the arm never drifts into a limit or diverges.
@@ -39,14 +52,24 @@ fn bench_steps(c: &mut Criterion) {
             })
         });
     }
-    group.finish();
 }
 
 fn bench_rollouts(c: &mut Criterion) {
-    let engine = OdeEngine::default();
     let mut group = c.benchmark_group("rollout");
     group.sample_size(10);
     for task in tasks_under_test() {
+        rollouts(&mut group, &OdeEngine::default(), &task);
+        rollouts(&mut group, &BulletEngine::default(), &task);
+    }
+    group.finish();
+}
+
+fn rollouts<E: Engine>(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    engine: &E,
+    task: &Task,
+) {
+    {
         let policies: Vec<_> = (0..task.conditions.len())
             .map(|c| task.init_policy(c).expect("policy"))
             .collect();
@@ -57,15 +80,15 @@ fn bench_rollouts(c: &mut Criterion) {
                 .num_threads(threads)
                 .build()
                 .expect("pool");
-            group.bench_function(format!("ode/{}/threads{threads}", task.name), |b| {
+            let name = format!("{}/{}/threads{threads}", engine.name(), task.name);
+            group.bench_function(name, |b| {
                 b.iter(|| {
-                    pool.install(|| sample_conditions(&engine, &task, &policies, samples, 7))
+                    pool.install(|| sample_conditions(engine, task, &policies, samples, 7))
                         .expect("rollouts")
                 })
             });
         }
     }
-    group.finish();
 }
 
 criterion_group!(benches, bench_steps, bench_rollouts);

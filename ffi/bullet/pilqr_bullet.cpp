@@ -501,7 +501,13 @@ pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_
     std::lock_guard<std::mutex> lock(g_mutex);
     auto w = std::make_unique<pilqr_bt_world>();
     w->desc = *desc;
-    w->config = std::make_unique<btDefaultCollisionConfiguration>();
+    // Small pools: the defaults (4096 manifolds and algorithms) make creating a world cost about a
+    // millisecond of memset, and a reset recreates the world; Bullet allocates from the heap
+    // beyond a pool.
+    btDefaultCollisionConstructionInfo pools;
+    pools.m_defaultMaxPersistentManifoldPoolSize = 64;
+    pools.m_defaultMaxCollisionAlgorithmPoolSize = 64;
+    w->config = std::make_unique<btDefaultCollisionConfiguration>(pools);
     // A full contact manifold from the first touch (a resting box gets its corners at once,
     // rather than one point per step as the manifold fills): perturbed re-runs of the convex
     // and plane-convex algorithms.
@@ -521,7 +527,7 @@ pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_
     info.m_erp2 = desc->contact_erp;  // contacts
     info.m_globalCfm = desc->contact_cfm;
     info.m_frictionERP = 0;
-    info.m_frictionCFM = 0;
+    info.m_frictionCFM = desc->contact_cfm;  // regularises friction rows as the normal ones
     info.m_splitImpulse = false;
     info.m_numIterations = 100;  // only for Bullet's fallback to projected Gauss-Seidel
     info.m_solverMode &= ~SOLVER_USE_WARMSTARTING;

@@ -11,8 +11,9 @@
  * Conventions: every entry point returns a pilqr_bt_status; on an error the message is read by
  * pilqr_bt_last_error() on the same thread. No C++ exception crosses this ABI. Vectors are
  * x, y, z; quaternions x, y, z, w (Hamilton, normalised). Units SI. Joint torques set for a step
- * are cleared by it. Creation, addition and destruction are serialised by a process-wide mutex;
- * stepping and reading one world take no lock, and distinct worlds may be used on distinct
+ * are cleared by it. Creation, addition and destruction are serialised by a process-wide mutex,
+ * and so is the Dantzig LCP solve inside a step (Bullet keeps its failure flag in a global);
+ * the rest of stepping and reading takes no lock. Distinct worlds may be used on distinct
  * threads, but one world must not be used by two threads at once. */
 #ifndef PILQR_BULLET_H
 #define PILQR_BULLET_H
@@ -74,8 +75,8 @@ typedef struct pilqr_bt_world_desc {
   double limit_erp;
   /** Error reduction of contact rows, in [0, 1]. */
   double contact_erp;
-  /** Constraint mixing of contact rows (non-negative): the row reads J v+ + (cfm / h) lambda =
-   * erp depth / h, lambda an impulse. */
+  /** Constraint mixing of contact rows, normal and friction (non-negative): a normal row reads
+   * J v+ + (cfm / h) lambda = erp depth / h, lambda an impulse. */
   double contact_cfm;
   /** Coulomb friction coefficient of every contact (0: frictionless); the shim gives each object
    * its square root, as Bullet multiplies the two. */

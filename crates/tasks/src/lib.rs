@@ -61,6 +61,7 @@ pub mod pusher;
 pub mod reacher;
 pub mod rollout;
 pub mod task;
+pub mod yardstick;
 
 pub use error::{Result, TaskError};
 pub use fk_cost::CostSites;

@@ -57,7 +57,7 @@ pub struct pilqr_bt_world_desc {
     pub limit_erp: f64,
     #[doc = " Error reduction of contact rows, in [0, 1]."]
     pub contact_erp: f64,
-    #[doc = " Constraint mixing of contact rows (non-negative): the row reads J v+ + (cfm / h) lambda =\n erp depth / h, lambda an impulse."]
+    #[doc = " Constraint mixing of contact rows, normal and friction (non-negative): a normal row reads\n J v+ + (cfm / h) lambda = erp depth / h, lambda an impulse."]
     pub contact_cfm: f64,
     #[doc = " Coulomb friction coefficient of every contact (0: frictionless); the shim gives each object\n its square root, as Bullet multiplies the two."]
     pub friction: f64,
