@@ -14,7 +14,7 @@ help:
 	@echo "make lint   - formatting, clippy and rustdoc only"
 	@echo "make bench  - criterion benchmarks (benches/)"
 	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
-	@echo "make valgrind - leak check: 1,000 ODE worlds created, stepped and dropped under valgrind"
+	@echo "make valgrind - leak check: 1,000 worlds per engine (ODE, Bullet) created, stepped and dropped under valgrind"
 
 # Install the Debian packages that are missing (apt-get, through sudo when not root).
 deps:
@@ -64,7 +64,7 @@ bench: deps toolchain
 fuzz: deps toolchain
 	FUZZ_SECONDS=$(FUZZ_SECONDS) bash fuzz/run.sh
 
-# Leak check of the ODE backend (scripts/valgrind-worlds.sh); installs valgrind when missing.
+# Leak check of both physics backends (scripts/valgrind-worlds.sh); installs valgrind when missing.
 valgrind: deps toolchain
 	@command -v valgrind >/dev/null || { \
 	  sudo=""; [ "$$(id -u)" -ne 0 ] && sudo="sudo"; \

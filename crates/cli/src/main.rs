@@ -30,6 +30,9 @@ enum Command {
     Train(cmd::train::Args),
     /// The paper's comparison: several algorithms, same budget, seeds and initial controller.
     Compare(cmd::compare::Args),
+    /// The same actions or policy noise on every physics engine (and MuJoCo's stored
+    /// trajectories), side by side: state differences, contacts, throughput.
+    CompareBackends(cmd::compare_backends::Args),
     /// One offline iteration on samples logged elsewhere (the real-robot workflow).
     Update(cmd::update::Args),
     /// Run an action sequence or a policy from a condition and write the states.
@@ -45,6 +48,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Train(a) => cmd::train::run(a),
         Command::Compare(a) => cmd::compare::run(a),
+        Command::CompareBackends(a) => cmd::compare_backends::run(a),
         Command::Update(a) => cmd::update::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),
         Command::Eval(a) => cmd::eval::run(a),

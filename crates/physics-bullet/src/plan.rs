@@ -121,7 +121,7 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
             ));
         };
         let (axes, moments) = principal_axes(&gr.inertia);
-        if moments.iter().any(|&m| !(m > 0.0)) {
+        if moments.iter().any(|&m| m.is_nan() || m <= 0.0) {
             return Err(invalid(
                 format!("bodies[{root}] \"{}\".inertial.inertia", body.name),
                 format!("the rigid group's principal moments {moments:?} are not all positive"),

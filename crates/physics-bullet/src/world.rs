@@ -211,7 +211,11 @@ impl BulletWorld {
                     qd.len() as i32,
                 )
             })?;
-            if let Some((l, v)) = qd.iter().enumerate().find(|(_, v)| !(v.abs() <= max_speed)) {
+            if let Some((l, v)) = qd
+                .iter()
+                .enumerate()
+                .find(|(_, v)| v.is_nan() || v.abs() > max_speed)
+            {
                 return Err(PhysicsError::Diverged {
                     step: self.steps,
                     what: format!(
@@ -316,7 +320,7 @@ impl World for BulletWorld {
         let velocities = self.model.body_velocities(&self.state)?;
         for (b, (v, w)) in velocities.iter().enumerate() {
             let speed = v.norm().max(w.norm());
-            if !(speed <= max_speed) {
+            if speed.is_nan() || speed > max_speed {
                 self.diverged = true;
                 return Err(PhysicsError::Diverged {
                     step: self.steps,

@@ -414,3 +414,85 @@ pub fn controls(n: usize, nu: usize, amp: f64) -> Vec<Vec<f64>> {
         })
         .collect()
 }
+
+/// A small contact scene for leak checks (`make valgrind`): an arm with armature, damping and
+/// a stop beyond π swinging about a vertical axis, and a box on slides on the ground that it
+/// pushes; friction 0.5, gravity on.
+pub fn create_drop() -> Scene {
+    let mut s = Scene::new("create-drop", H, 5);
+    s.gravity = Vector3::new(0.0, 0.0, -9.81);
+    s.contact.friction = Some(0.5);
+    // An arm swinging about a vertical axis, with armature, damping and a stop beyond π.
+    s.add_body(
+        Body::new(
+            "arm",
+            None,
+            Isometry3::translation(0.0, 0.0, 0.05),
+            Inertial::diagonal(
+                1.0,
+                Vector3::new(0.2, 0.0, 0.0),
+                Vector3::new(1e-3, 0.013, 0.013),
+            ),
+        )
+        .with_joint(
+            Joint::hinge("swing", Vector3::z())
+                .with_damping_armature(0.5, 0.04)
+                .with_range(-3.3, 3.3),
+        )
+        .with_geom(Geom::capsule_between(
+            Point3::origin(),
+            Point3::new(0.4, 0.0, 0.0),
+            0.03,
+        )),
+    );
+    // A box on the ground: a light carrier on a vertical slide, the box on a slide along y.
+    s.add_body(
+        Body::new(
+            "carrier",
+            None,
+            Isometry3::translation(0.3, 0.2, 0.06),
+            Inertial::diagonal(1e-3, Vector3::zeros(), Vector3::repeat(1e-7)),
+        )
+        .with_joint(Joint::slide("z", Vector3::z())),
+    );
+    s.add_body(
+        Body::new(
+            "box",
+            Some(1),
+            Isometry3::identity(),
+            Inertial::diagonal(0.2, Vector3::zeros(), Vector3::repeat(3e-4)),
+        )
+        .with_joint(Joint::slide("y", Vector3::y()).with_damping_armature(0.07, 0.04))
+        .with_geom(Geom::new(
+            Shape::Box {
+                half_extents: Vector3::repeat(0.05),
+            },
+            Isometry3::identity(),
+        )),
+    );
+    s.static_geoms
+        .push(Geom::new(Shape::Plane, Isometry3::identity()));
+    s.actuators.push(Actuator {
+        name: "swing".into(),
+        joint: 0,
+        gear: 1.0,
+        ctrl_range: Some((-2.0, 2.0)),
+    });
+    s
+}
+
+/// Creates `count` worlds of [`create_drop`] with `engine`, steps each 10 control steps with the
+/// arm driven and drops it; returns the contacts seen in all (a leak check runs this under
+/// valgrind: `make valgrind`).
+pub fn create_step_drop<E: crate::Engine>(engine: &E, count: usize) -> Result<usize> {
+    let scene = create_drop();
+    let mut contacts = 0;
+    for _ in 0..count {
+        let mut world = engine.build(&scene)?;
+        for _ in 0..10 {
+            world.step(&[2.0])?;
+            contacts += world.contact_count();
+        }
+    }
+    Ok(contacts)
+}

@@ -66,5 +66,8 @@ pub mod yardstick;
 pub use error::{Result, TaskError};
 pub use fk_cost::CostSites;
 pub use layout::StateLayout;
-pub use rollout::{noise, rollout, run, sample_conditions, sample_some, StepFailure, Trajectory};
+pub use rollout::{
+    noise, rollout, rollout_observed, run, run_observed, sample_conditions, sample_some,
+    StepFailure, Trajectory,
+};
 pub use task::{Condition, CostTerm, Metric, Task, TaskCost};

@@ -55,7 +55,19 @@ pub fn run<W: World + ?Sized>(
     world: &mut W,
     initial: &JointState,
     horizon: usize,
+    control: impl FnMut(usize, &[f64], &mut [f64]),
+) -> std::result::Result<Trajectory, StepFailure> {
+    run_observed(world, initial, horizon, control, |_, _| {})
+}
+
+/// [`run`], and `observe(t, world)` after the reset (`t = 0`) and after every step (the world
+/// then holds `x_t`): contact counts, body poses, anything the state vector does not carry.
+pub fn run_observed<W: World + ?Sized>(
+    world: &mut W,
+    initial: &JointState,
+    horizon: usize,
     mut control: impl FnMut(usize, &[f64], &mut [f64]),
+    mut observe: impl FnMut(usize, &W),
 ) -> std::result::Result<Trajectory, StepFailure> {
     let model = world.model();
     let layout = StateLayout::of(model);
@@ -70,6 +82,7 @@ pub fn run<W: World + ?Sized>(
     let mut sites: Vec<_> = (0..ns).map(|s| world.site_position(s)).collect();
     let mut prev = sites.clone();
     layout.write(world.joint_state(), &sites, None, dt, &mut xt);
+    observe(0, world);
     for t in 0..horizon {
         for (j, &v) in xt.iter().enumerate() {
             x[(t, j)] = v;
@@ -85,6 +98,7 @@ pub fn run<W: World + ?Sized>(
                 *p = world.site_position(s);
             }
             layout.write(world.joint_state(), &sites, Some(&prev), dt, &mut xt);
+            observe(t + 1, world);
         }
     }
     Ok(Trajectory { x, u })
@@ -97,9 +111,20 @@ pub fn rollout<W: World + ?Sized>(
     policy: &LinGaussPolicy,
     eps: MatRef<'_, f64>,
 ) -> std::result::Result<Trajectory, StepFailure> {
+    rollout_observed(world, initial, policy, eps, |_, _| {})
+}
+
+/// [`rollout`] with an observer, as [`run_observed`].
+pub fn rollout_observed<W: World + ?Sized>(
+    world: &mut W,
+    initial: &JointState,
+    policy: &LinGaussPolicy,
+    eps: MatRef<'_, f64>,
+    observe: impl FnMut(usize, &W),
+) -> std::result::Result<Trajectory, StepFailure> {
     let mut xc = Col::zeros(policy.dx());
     let mut uc = Col::zeros(policy.du());
-    run(world, initial, policy.horizon(), |t, x, u| {
+    let control = |t: usize, x: &[f64], u: &mut [f64]| {
         for (j, &v) in x.iter().enumerate() {
             xc[j] = v;
         }
@@ -107,7 +132,8 @@ pub fn rollout<W: World + ?Sized>(
         for (i, v) in u.iter_mut().enumerate() {
             *v = uc[i];
         }
-    })
+    };
+    run_observed(world, initial, policy.horizon(), control, observe)
 }
 
 /// `samples` rollouts of `policies[c]` for every condition `c`, rayon-parallel across all

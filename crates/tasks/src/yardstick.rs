@@ -21,6 +21,16 @@ use crate::error::{invalid, Result};
 
 /// A block displaced by more than this (m) has been touched.
 pub const BLOCK_MOVED: f64 = 1e-9;
+/// Contact-free tolerance over the first second: `(share of the excursion, absolute)`.
+pub const FREE_AT_1S: (f64, f64) = (0.02, 0.002);
+/// Contact-free tolerance over the whole sequence.
+pub const FREE_AT_END: (f64, f64) = (0.05, 0.005);
+/// Contact outcomes: the block's displacement within this share of MuJoCo's…
+pub const DISPLACEMENT: f64 = 0.30;
+/// …its direction within this many degrees…
+pub const DIRECTION_DEG: f64 = 20.0;
+/// …and the first control step that moves it within this time, s.
+pub const FIRST_CONTACT_S: f64 = 0.1;
 
 /// One reference file: MuJoCo's trajectories of fixed control sequences on one task condition.
 #[derive(Clone, Debug, Deserialize)]

@@ -1,6 +1,7 @@
 //! One module per subcommand: its arguments and a `run` that calls the library crates.
 
 pub mod compare;
+pub mod compare_backends;
 pub mod config;
 pub mod eval;
 pub mod rollout;

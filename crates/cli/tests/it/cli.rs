@@ -330,6 +330,63 @@ fn train_rollout_and_eval_run_on_bullet_and_do_not_depend_on_threads() {
 }
 
 #[test]
+fn compare_backends_reports_both_engines_against_mujoco_and_each_other() {
+    let dir = temp_dir("compare-backends");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tasks/tests/data/mujoco");
+    let out = run_ok(
+        pilqr()
+            .args([
+                "compare-backends",
+                "--task",
+                "pusher",
+                "--condition",
+                "1",
+                "--repeats",
+                "1",
+            ])
+            .arg("--mujoco")
+            .arg(data.join("pusher-1.json"))
+            .arg("--out")
+            .arg(&dir),
+    );
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let md = std::fs::read_to_string(dir.join("compare-backends.md")).unwrap();
+    assert!(text.contains(&md), "the report printed is the one written");
+    for needle in [
+        "| ode ",
+        "| bullet ",
+        "free (MuJoCo",
+        "push (MuJoCo",
+        "block ",
+    ] {
+        assert!(md.contains(needle), "report lacks `{needle}`:\n{md}");
+    }
+    assert!(dir.join("compare-backends.svg").exists());
+    // The policy mode: the initial controller with seeded noise, ODE the reference.
+    let out = run_ok(pilqr().args([
+        "compare-backends",
+        "--task",
+        "reacher",
+        "--seed",
+        "2",
+        "--repeats",
+        "1",
+    ]));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("largest joint difference from ode") && text.contains("| bullet "),
+        "{text}"
+    );
+    // A reference of another condition is refused.
+    run_err(
+        pilqr()
+            .args(["compare-backends", "--task", "pusher", "--mujoco"])
+            .arg(data.join("pusher-1.json")),
+        "condition 1",
+    );
+}
+
+#[test]
 fn user_errors_end_with_one_clear_message() {
     let dir = temp_dir("errors");
     // clap's own errors (unknown task or algorithm) exit non-zero with usage, never a panic.

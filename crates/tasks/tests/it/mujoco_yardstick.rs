@@ -33,7 +33,8 @@ use sha2::{Digest, Sha256};
 use tasks::pusher::{self, PusherConfig};
 use tasks::reacher::{self, ReacherConfig};
 use tasks::yardstick::{
-    self, block_outcome, worst_joint, MujocoReference, ReferenceSequence, Replay,
+    self, block_outcome, worst_joint, MujocoReference, ReferenceSequence, Replay, DIRECTION_DEG,
+    DISPLACEMENT, FIRST_CONTACT_S, FREE_AT_1S, FREE_AT_END,
 };
 
 macro_rules! yardstick {
@@ -64,14 +65,6 @@ macro_rules! yardstick {
 
 yardstick!(ode, physics_ode::OdeEngine::default());
 yardstick!(bullet, physics_bullet::BulletEngine::default());
-
-/// Contact-free tolerance at 1 s and at the end: `(relative to the excursion, absolute)`.
-const FREE_AT_1S: (f64, f64) = (0.02, 0.002);
-const FREE_AT_END: (f64, f64) = (0.05, 0.005);
-/// Contact outcomes: relative displacement, direction (degrees), first contact (s).
-const DISPLACEMENT: f64 = 0.30;
-const DIRECTION_DEG: f64 = 20.0;
-const FIRST_CONTACT_S: f64 = 0.1;
 
 /// One reference file of `tests/data/mujoco/` with its file name and integrator.
 struct Reference {
