@@ -50,6 +50,25 @@ pub enum GpsError {
     /// The C-step's KL-constrained LQR failed ([`crate::c_step`]).
     #[error(transparent)]
     KlLqr(#[from] kl_lqr::KlLqrError),
+    /// The dynamics fit of an MDGPS iteration failed ([`crate::Mdgps::iterate`], through
+    /// `pilqr`'s [`pilqr::DynamicsModel`]).
+    #[error("dynamics fit of condition {condition}: {source}")]
+    Dynamics {
+        /// The condition (index into the driver's conditions).
+        condition: usize,
+        /// What failed.
+        source: pilqr::PilqrError,
+    },
+    /// A step of an MDGPS iteration failed for one condition (policy fit, C-step, targets).
+    #[error("{stage} of condition {condition}: {source}")]
+    Condition {
+        /// The stage (`policy linearisation`, `C-step`, …).
+        stage: &'static str,
+        /// The condition (index into the driver's conditions).
+        condition: usize,
+        /// What failed.
+        source: Box<GpsError>,
+    },
     /// The JSON text is not a network policy.
     #[error("policy JSON: {0}")]
     Json(#[from] serde_json::Error),

@@ -16,10 +16,15 @@
 //! 6. train the network on u = K_m x + k_m with precisions Σ_m⁻¹   (SStepTargets, train, policy_variance)
 //! ```
 //!
-//! Still to come (issue 18): the driver of that loop over the conditions (sampling on- or
-//! off-policy, the targets of all conditions stacked into one update, the network's variance
-//! carried in [`NetworkPolicy`] and its JSON form), the MDGPS-PILQR and MDGPS-PI² C-steps, and
-//! `pilqr train --algo mdgps-*`.
+//! [`Mdgps`] runs that loop over all conditions (MDGPS-LQR-FLM): one [`Mdgps::iterate`] on
+//! the samples of every condition from any source, the targets of all conditions stacked into
+//! one S-step, the state carried across iterations and serialisable ([`MdgpsState`]) so that a
+//! run resumes bit for bit. Sampling is the caller's: off-policy from the local policies, or
+//! on-policy from the network ([`NetworkPolicy::state_feedback`], the control of a
+//! `tasks::run` rollout, with `tasks::sample_some_with`).
+//!
+//! Still to come (issue 18): the MDGPS-PILQR and MDGPS-PI² C-steps, the reacher's Fig. 4 run
+//! on 300 test episodes in `docs/RESULTS.md`, the door, and the S-step benchmarks.
 //!
 //! * [`Mlp`] — ReLU hidden layers, a linear output, `f64`; weights `~ N(0, 0.01²)` and biases 0
 //!   from a seed (the reference's initialisation); batches with one sample per row.
@@ -68,8 +73,15 @@
 //!   min_step_mult, max_step_mult)`, the costs averaged over the conditions.
 //! * [`SStepTargets`] — the S-step's targets from a local policy: `û = K_t x + k_t`, precision
 //!   `Σ_t⁻¹`, weight `pol_wt[t]` ([`INIT_POL_WT`]) per sample and step, as [`TrainData`].
-//! * [`NetworkPolicy`] — the network behind its whitening, with a JSON form that round-trips
-//!   bit for bit.
+//! * [`NetworkPolicy`] — the network behind its whitening with its diagonal variance
+//!   ([`INIT_VAR`] until the first update), sampled as `u = û(o) + diag(√var)·ε`, with a JSON
+//!   (and serde) form that round-trips bit for bit.
+//! * [`Mdgps`] — the iteration driver ([`driver`](mod@driver)): dynamics fit per condition
+//!   (`pilqr`'s [`pilqr::DynamicsModel`], GMM prior kept), the catch-up update at iteration 0,
+//!   the linearisation under the constant or a per-condition GMM prior
+//!   ([`PolicyPriorConfig`]), the step rule from iteration 1, the C-step per condition, one
+//!   S-step on every condition's targets and the variance; settings in [`MdgpsConfig`]
+//!   (the reference's defaults, the paper's 32-32 network).
 //!
 //! Every entry point checks its input and returns a typed [`GpsError`] (shapes, non-finite
 //! values, precisions that are not symmetric positive definite, bad settings) rather than
@@ -126,6 +138,7 @@
 #![deny(missing_docs)]
 
 pub mod adam;
+pub mod driver;
 pub mod error;
 pub mod linearize;
 pub mod mdgps;
@@ -137,6 +150,10 @@ pub mod variance;
 pub mod whitening;
 
 pub use adam::Adam;
+pub use driver::{
+    state_rows, update_seed, ConditionBatch, ConditionReport, Mdgps, MdgpsConfig, MdgpsReport,
+    MdgpsState, PolicyPriorConfig, PreviousCondition,
+};
 pub use error::{GpsError, Result};
 pub use linearize::{
     linearize, linearize_with_priors, ConstantPolicyPrior, PolicyFitData, PolicyPrior,
@@ -147,7 +164,7 @@ pub use mdgps::{
     StepAdjustInfo, StepAdjustParams, StepRule, INIT_POL_WT, MIN_IMPROVEMENT_GAP, NEW_MULT_CLIP,
 };
 pub use mlp::{Mlp, INIT_STD, MAX_PARAMS};
-pub use policy::NetworkPolicy;
+pub use policy::{NetworkPolicy, INIT_VAR};
 pub use prior_gmm::{PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, SampleMode};
 pub use train::{
     normalize_weights, train, Batches, TrainConfig, TrainData, TrainReport, MEDIAN_FLOOR,

@@ -51,7 +51,8 @@ pub const NEW_MULT_CLIP: (f64, f64) = (0.1, 5.0);
 pub const MIN_IMPROVEMENT_GAP: f64 = 1e-4;
 
 /// Settings of the C-step.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CStepParams {
     /// The base KL step `kl_step` (per time step; default 0.2, `ALG_MDGPS`'s; the MDGPS
     /// examples use 1.0).
@@ -115,7 +116,8 @@ pub fn laplace_cost(
 }
 
 /// Which costs the step rule compares (the reference's `step_rule`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum StepRule {
     /// The Laplace estimates of the network's linearisations (the reference's default).
     #[default]
@@ -126,7 +128,8 @@ pub enum StepRule {
 
 /// Settings of the step rule; the defaults are `ALG_MDGPS`'s (the MDGPS examples use
 /// `[0.5, 3]`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct StepAdjustParams {
     /// The rule (default [`StepRule::Laplace`]).
     pub rule: StepRule,
@@ -172,7 +175,7 @@ pub struct StepAdjustCondition<'a> {
 }
 
 /// What the step rule computed (module doc), every cost averaged over the conditions.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepAdjustInfo {
     /// The previous linearisation's Laplace cost under the previous model.
     pub prev_laplace: f64,

@@ -316,21 +316,27 @@ impl PolicyPriorGmm {
     /// "obs": [N_w][T][dO], "gmm": null | {"mu", "sigma", "logmass", "N"}}` (the GMM in
     /// [`dynfit::Gmm`]'s form). Numbers read back bit for bit ([`PolicyPriorGmm::from_json`]).
     pub fn to_json(&self) -> Result<String> {
+        Ok(serde_json::to_string(&self.to_raw())?)
+    }
+
+    fn to_raw(&self) -> PriorJson {
         let nest = |v: &[Mat<f64>]| v.iter().map(|m| mat_to_rows(m.as_ref())).collect();
-        let json = PriorJson {
+        PriorJson {
             params: self.params.clone(),
             states: nest(&self.states),
             obs: nest(&self.obs),
             gmm: self.gmm.clone(),
-        };
-        Ok(serde_json::to_string(&json)?)
+        }
     }
 
     /// Reads [`PolicyPriorGmm::to_json`]'s form back, checking the settings, that every
     /// trajectory has the same `T ≥ 1` and widths, finiteness, and that a GMM is there exactly
     /// when trajectories are, of dimension greater than `dX`.
     pub fn from_json(text: &str) -> Result<Self> {
-        let json: PriorJson = serde_json::from_str(text)?;
+        Self::from_raw(serde_json::from_str(text)?)
+    }
+
+    fn from_raw(json: PriorJson) -> Result<Self> {
         json.params.validate()?;
         let n_w = json.states.len();
         check_len(
@@ -372,6 +378,20 @@ impl PolicyPriorGmm {
             obs,
             gmm: json.gmm,
         })
+    }
+}
+
+/// The serde form is [`PolicyPriorGmm::to_json`]'s (for embedding in a checkpoint).
+impl Serialize for PolicyPriorGmm {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> core::result::Result<S::Ok, S::Error> {
+        self.to_raw().serialize(s)
+    }
+}
+
+/// Reads [`PolicyPriorGmm::to_json`]'s form with [`PolicyPriorGmm::from_json`]'s checks.
+impl<'de> Deserialize<'de> for PolicyPriorGmm {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> core::result::Result<Self, D::Error> {
+        Self::from_raw(PriorJson::deserialize(d)?).map_err(serde::de::Error::custom)
     }
 }
 

@@ -124,7 +124,8 @@ pub struct TrainData<'a> {
 
 /// The settings of one update (the reference's defaults: 5,000 iterations, batch 25, weight
 /// decay 0.005; its learning rate 0.001 is [`Adam`]'s).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     /// Adam iterations (one batch each).
     pub iterations: usize,

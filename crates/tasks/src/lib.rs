@@ -68,6 +68,6 @@ pub use fk_cost::CostSites;
 pub use layout::StateLayout;
 pub use rollout::{
     noise, rollout, rollout_observed, run, run_observed, sample_conditions, sample_some,
-    StepFailure, Trajectory,
+    sample_some_with, StepFailure, Trajectory,
 };
 pub use task::{Condition, CostTerm, Metric, Task, TaskCost};

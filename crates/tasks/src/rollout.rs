@@ -190,6 +190,46 @@ pub fn sample_some<E: Engine>(
             ));
         }
     }
+    sample_some_with(
+        engine,
+        task,
+        conditions,
+        samples,
+        seed,
+        |world, initial, i, eps| rollout(world, initial, &policies[i], eps),
+    )
+}
+
+/// [`sample_some`] with any controller: `run_one(world, initial, i, eps)` runs one episode of
+/// `conditions[i]` from `initial` with the stored noise `eps` (`T × dU`, from [`noise`]),
+/// e.g. [`run`] with a closure around a global policy. The same parallel schedule, noise
+/// streams and errors as [`sample_some`] (the caller checks its controller's sizes); the noise
+/// is stored with the samples.
+pub fn sample_some_with<E, F>(
+    engine: &E,
+    task: &Task,
+    conditions: &[usize],
+    samples: usize,
+    seed: u64,
+    run_one: F,
+) -> Result<Vec<TrajectorySamples>>
+where
+    E: Engine,
+    F: Fn(
+            &mut E::World,
+            &JointState,
+            usize,
+            MatRef<'_, f64>,
+        ) -> std::result::Result<Trajectory, StepFailure>
+        + Sync,
+{
+    if samples == 0 {
+        return Err(invalid("samples", "need at least one sample per condition"));
+    }
+    for &c in conditions {
+        task.condition(c)?;
+    }
+    let (t_len, du) = (task.horizon, task.du());
     let jobs: Vec<(usize, usize)> = (0..conditions.len())
         .flat_map(|i| (0..samples).map(move |n| (i, n)))
         .collect();
@@ -205,15 +245,14 @@ pub fn sample_some<E: Engine>(
                     slot => slot.insert(engine.build(cond.model.scene())?),
                 };
                 let eps = noise(seed, c, n, t_len, du);
-                let traj =
-                    rollout(world, &cond.initial, &policies[i], eps.as_ref()).map_err(|f| {
-                        TaskError::Rollout {
-                            condition: c,
-                            sample: n,
-                            t: f.t,
-                            source: f.error,
-                        }
-                    })?;
+                let traj = run_one(world, &cond.initial, i, eps.as_ref()).map_err(|f| {
+                    TaskError::Rollout {
+                        condition: c,
+                        sample: n,
+                        t: f.t,
+                        source: f.error,
+                    }
+                })?;
                 Ok((traj, eps))
             },
         )

@@ -6,6 +6,7 @@
 mod adam;
 mod common;
 mod data_handling;
+mod driver;
 mod gradient;
 mod linearize;
 mod loss;

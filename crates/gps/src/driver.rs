@@ -1,0 +1,771 @@
+//! The MDGPS iteration driver (docs/reference.md §8; the reference's
+//! `AlgorithmMDGPS.iteration` with `TrajOptLQRPython`, trajectory-level KL): MDGPS-LQR-FLM over
+//! `M` conditions, from samples of any source.
+//!
+//! One [`Mdgps::iterate`] on the batches of all conditions (samples, cost derivatives along
+//! them, the observations the network acts on), in the reference's order:
+//!
+//! ```text
+//! 1. per condition m: F_m, (c_m, cs_m) = fit + expand                   (pilqr::DynamicsModel)
+//! 2. iteration 0 only: S-step on the current local policies (catch-up)  (SStepTargets, train)
+//! 3. per m: p̄_m = linearize(network on the samples, prior_m)            (linearize, PolicyPriorGmm)
+//! 4. iteration ≥ 1: step_mult ← step_adjust(previous and current)       (step_adjust)
+//! 5. per m: p_m, η_m = c_step(F_m, c_m, p̄_m, η_m, step_mult)           (c_step)
+//! 6. one S-step on the targets of every condition stacked                (SStepTargets, train)
+//!    and the network's variance from their precisions                   (policy_variance)
+//! 7. advance: local policies ← p_m; keep p̄_m, F_m, c_m, cs_m for step 4
+//! ```
+//!
+//! The driver holds everything that is carried across iterations ([`MdgpsState`]: the network
+//! with its whitening and variance, Adam's moments, the local policies, the duals `η_m`, the
+//! step multiplier, the dynamics models with their GMM priors, the policy priors and the
+//! previous iteration's linearisations, models and sampled costs); its serde (JSON) form
+//! restores a run bit for bit ([`Mdgps::from_state`]). An iteration that fails leaves the
+//! driver as it was.
+//!
+//! **Sampling** is the caller's: off-policy from [`Mdgps::local_policies`] (the TVLG
+//! controllers, e.g. `tasks::sample_some`), or on-policy from the network
+//! ([`Mdgps::network`], [`NetworkPolicy::state_feedback`] as the control of a rollout) once
+//! [`Mdgps::samples_from_network`] says so (with `sample_on_policy`, every iteration after the
+//! first, as the reference). The iteration itself does not depend on where the samples came
+//! from.
+//!
+//! Every random draw of the driver is seeded: the network's initial weights by
+//! [`MdgpsConfig::network_seed`], the shuffle of update `k` (0 the catch-up, `i + 1` the S-step of
+//! iteration `i`) by [`update_seed`]`(train.seed, k)`, the GMMs' first EM by the caller's
+//! [`ClusterInit`] per condition.
+
+use dynfit::{ClusterInit, FitParams};
+use faer::{Mat, MatRef};
+use lingauss::{
+    CostDerivatives, LinGaussDynamics, LinGaussPolicy, QuadraticCost, TrajectorySamples,
+};
+use pilqr::{DynamicsModel, SampleBatch};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_len, GpsError, Result};
+use crate::mdgps::{
+    c_step, laplace_cost, step_adjust, CStepParams, SStepTargets, StepAdjustCondition,
+    StepAdjustInfo, StepAdjustParams, INIT_POL_WT,
+};
+use crate::{
+    linearize, policy_variance, train, Adam, ConstantPolicyPrior, Mlp, NetworkPolicy,
+    PolicyFitData, PolicyPriorGmm, PolicyPriorGmmParams, PriorSamples, TrainConfig, TrainData,
+    DEFAULT_STRENGTH,
+};
+
+/// Which prior the policy linearisation uses (docs/reference.md §8 "Priors").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum PolicyPriorConfig {
+    /// The constant prior of the given strength ([`ConstantPolicyPrior`], the reference's
+    /// `PolicyPrior`; default strength `1e-4`).
+    Constant {
+        /// `Φ = strength·blockdiag(I, 1e-5 I)`, `n0 = strength`.
+        strength: f64,
+    },
+    /// A GMM policy prior per condition, kept across iterations ([`PolicyPriorGmm`], the
+    /// reference's `PolicyPriorGMM`).
+    Gmm(PolicyPriorGmmParams),
+}
+
+impl Default for PolicyPriorConfig {
+    /// The constant prior of strength [`DEFAULT_STRENGTH`] (`ALG_MDGPS`'s default; the
+    /// reference's MDGPS examples use the GMM prior).
+    fn default() -> Self {
+        Self::Constant {
+            strength: DEFAULT_STRENGTH,
+        }
+    }
+}
+
+/// Settings of the MDGPS driver. The defaults are the reference's (`ALG_MDGPS`,
+/// `POLICY_OPT_TF`, `POLICY_PRIOR_GMM`) with the paper's network for the reacher (two hidden
+/// layers of 32, appendix 8.3) and the MDGPS default of 4,000 Adam iterations per update.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MdgpsConfig {
+    /// Hidden layer widths (default `[32, 32]`; the door's `[100, 100]`).
+    pub hidden: Vec<usize>,
+    /// Seed of the network's initial weights (default 1, the reference's `random_seed`).
+    pub network_seed: u64,
+    /// Adam's learning rate (default 0.001).
+    pub learning_rate: f64,
+    /// One update's Adam iterations, batch size, weight decay and the base seed of its shuffles
+    /// (default 4,000, 25, 0.005, 0; update `k` shuffles with [`update_seed`]`(seed, k)`).
+    pub train: TrainConfig,
+    /// The entropy regulariser of the policy variance (default 0).
+    pub ent_reg: f64,
+    /// The weight of every sample and step in the S-step (`init_pol_wt`, default 0.01).
+    pub pol_wt: f64,
+    /// The C-step (`kl_step`, default 0.2, and the trajectory-level search).
+    pub c_step: CStepParams,
+    /// The step rule (`laplace`, multiplier in `[0.01, 10]`).
+    pub step_adjust: StepAdjustParams,
+    /// The first step multiplier (default 1).
+    pub initial_step_mult: f64,
+    /// The first C-step's dual `η` (default 1).
+    pub initial_eta: f64,
+    /// The policy linearisation's prior (default the constant prior, `ALG_MDGPS`'s).
+    pub policy_prior: PolicyPriorConfig,
+    /// The per-step dynamics fit (`dynfit`'s defaults).
+    pub fit: FitParams,
+    /// Sample the network rather than the local policies after the first iteration
+    /// (`sample_on_policy`, default false); read by [`Mdgps::samples_from_network`].
+    pub sample_on_policy: bool,
+}
+
+impl Default for MdgpsConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![32, 32],
+            network_seed: 1,
+            learning_rate: 1e-3,
+            train: TrainConfig {
+                iterations: 4000,
+                ..TrainConfig::default()
+            },
+            ent_reg: 0.0,
+            pol_wt: INIT_POL_WT,
+            c_step: CStepParams::default(),
+            step_adjust: StepAdjustParams::default(),
+            initial_step_mult: 1.0,
+            initial_eta: 1.0,
+            policy_prior: PolicyPriorConfig::default(),
+            fit: FitParams::default(),
+            sample_on_policy: false,
+        }
+    }
+}
+
+impl MdgpsConfig {
+    /// Checks what the stages do not check before work starts: non-empty positive hidden
+    /// widths, finite positive learning rate, `pol_wt`, `initial_eta`, `initial_step_mult`
+    /// and `kl_step`, at least one Adam iteration and a positive batch size, a finite
+    /// non-negative `ent_reg`, and the prior's settings.
+    pub fn validate(&self) -> Result<()> {
+        if self.hidden.contains(&0) {
+            return Err(GpsError::Invalid(
+                "MDGPS: hidden layer widths must be positive".into(),
+            ));
+        }
+        for (name, v) in [
+            ("learning_rate", self.learning_rate),
+            ("pol_wt", self.pol_wt),
+            ("initial_eta", self.initial_eta),
+            ("initial_step_mult", self.initial_step_mult),
+            ("c_step.kl_step", self.c_step.kl_step),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(GpsError::Invalid(format!(
+                    "MDGPS: {name} must be finite and positive, got {v}"
+                )));
+            }
+        }
+        if !(self.ent_reg.is_finite() && self.ent_reg >= 0.0) {
+            return Err(GpsError::Invalid(format!(
+                "MDGPS: ent_reg must be finite and non-negative, got {}",
+                self.ent_reg
+            )));
+        }
+        if self.train.iterations == 0 || self.train.batch_size == 0 {
+            return Err(GpsError::Invalid(
+                "MDGPS: train.iterations and train.batch_size must be at least 1".into(),
+            ));
+        }
+        match &self.policy_prior {
+            PolicyPriorConfig::Constant { strength } => {
+                ConstantPolicyPrior::new(*strength)?;
+            }
+            PolicyPriorConfig::Gmm(p) => p.validate()?,
+        }
+        Ok(())
+    }
+}
+
+/// The shuffle seed of update `k` (0: iteration 0's catch-up update, `i + 1`: the S-step of
+/// iteration `i`) from the base seed (splitmix64 of both).
+pub fn update_seed(seed: u64, k: u64) -> u64 {
+    fn mix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    mix(seed ^ mix(k.wrapping_add(0x6D64_6770)))
+}
+
+/// The states of `samples` as one `N·T × dX` matrix, row `n·T + t` (the observations of the
+/// low-dimensional tasks, whose network acts on the state).
+pub fn state_rows(samples: &TrajectorySamples) -> Mat<f64> {
+    let t_len = samples.horizon();
+    Mat::from_fn(samples.len() * t_len, samples.dx(), |r, j| {
+        samples.x(r / t_len)[(r % t_len, j)]
+    })
+}
+
+/// One condition's batch for [`Mdgps::iterate`].
+#[derive(Clone, Copy, Debug)]
+pub struct ConditionBatch<'a> {
+    /// The samples (`N ≥ 2` of `T` steps) with the cost derivatives along each.
+    pub batch: SampleBatch<'a>,
+    /// The observations the network acts on, `N·T × dO`, row `n·T + t` (for state-based tasks
+    /// [`state_rows`] of the samples).
+    pub obs: MatRef<'a, f64>,
+}
+
+impl<'a> ConditionBatch<'a> {
+    /// A batch whose observations are `obs` (e.g. [`state_rows`]).
+    pub fn new(
+        samples: &'a TrajectorySamples,
+        derivs: &'a [CostDerivatives],
+        obs: MatRef<'a, f64>,
+    ) -> Self {
+        Self {
+            batch: SampleBatch { samples, derivs },
+            obs,
+        }
+    }
+}
+
+/// What one condition's previous iteration leaves for the step rule.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PreviousCondition {
+    /// The network's linearisation `p̄_prev`.
+    pub nn: LinGaussPolicy,
+    /// The dynamics fitted then.
+    pub dynamics: LinGaussDynamics,
+    /// The cost model expanded then.
+    pub cost: QuadraticCost,
+    /// The sampled costs then, `[N][T]`.
+    pub cs: Vec<Vec<f64>>,
+}
+
+/// Everything the driver carries from one iteration to the next (serde / JSON form; numbers
+/// read back bit for bit).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MdgpsState {
+    /// Iterations done.
+    pub iteration: usize,
+    /// The global policy (network, whitening, variance).
+    pub network: NetworkPolicy,
+    /// Adam's state (moments carried across updates, as the reference's TF optimiser).
+    pub adam: Adam,
+    /// The local policies, one per condition (the next off-policy samplers).
+    pub local: Vec<LinGaussPolicy>,
+    /// The C-step's dual per condition (the next warm start).
+    pub eta: Vec<f64>,
+    /// The step multiplier, the same for every condition.
+    pub step_mult: f64,
+    /// The dynamics model per condition (with its GMM prior's state).
+    pub dynamics: Vec<DynamicsModel>,
+    /// The GMM policy prior per condition (empty with the constant prior).
+    pub policy_priors: Vec<PolicyPriorGmm>,
+    /// The previous iteration per condition (empty before the first).
+    pub previous: Vec<PreviousCondition>,
+}
+
+/// One condition's figures of an iteration.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConditionReport {
+    /// Mean over samples of the total sampled cost.
+    pub sampled_cost_mean: f64,
+    /// Its standard deviation (ddof 0).
+    pub sampled_cost_std: f64,
+    /// The new local policy's Laplace cost under the fitted model.
+    pub predicted_cost: f64,
+    /// The network linearisation's Laplace cost under the fitted model.
+    pub nn_cost: f64,
+    /// `Σ_t KL(p ‖ p̄)` of the C-step's new policy.
+    pub kl: f64,
+    /// The C-step's bound `kl_step·step_mult·T`.
+    pub epsilon: f64,
+    /// The C-step's dual (the next warm start).
+    pub eta: f64,
+}
+
+/// What one iteration did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MdgpsReport {
+    /// Iteration index (0-based).
+    pub iteration: usize,
+    /// Per condition.
+    pub conditions: Vec<ConditionReport>,
+    /// The step multiplier used by this iteration's C-step.
+    pub step_mult: f64,
+    /// The step rule's figures (iterations ≥ 1).
+    pub step_adjust: Option<StepAdjustInfo>,
+    /// Mean batch loss of the first and the last (up to) 50 Adam steps of iteration 0's
+    /// catch-up update.
+    pub catch_up_loss: Option<(f64, f64)>,
+    /// The same of this iteration's S-step.
+    pub s_step_loss: (f64, f64),
+    /// The network's variance after the S-step.
+    pub variance: Vec<f64>,
+    /// Wall time of the dynamics fits and cost expansions, s (not reproducible).
+    pub fit_seconds: f64,
+    /// Wall time of the updates (catch-up and S-step), s (not reproducible).
+    pub train_seconds: f64,
+}
+
+/// The MDGPS-LQR-FLM driver (module doc).
+///
+/// Method groups: construction ([`new`](Self::new), [`from_state`](Self::from_state));
+/// sampling ([`local_policies`](Self::local_policies), [`network`](Self::network),
+/// [`samples_from_network`](Self::samples_from_network)); the iteration
+/// ([`iterate`](Self::iterate)); the state ([`state`](Self::state),
+/// [`iteration`](Self::iteration), [`config`](Self::config)).
+#[derive(Clone, Debug)]
+pub struct Mdgps {
+    config: MdgpsConfig,
+    state: MdgpsState,
+    obs_dim: usize,
+}
+
+impl Mdgps {
+    /// A driver for `initial.len()` conditions starting from the local policies `initial`
+    /// (all of the same `T`, `dX`, `dU`), one dynamics model per condition, and a fresh
+    /// network `dO → hidden → dU` for observations of width `obs_dim`.
+    ///
+    /// Errors: [`GpsError::Invalid`] on no condition, settings out of their domain
+    /// ([`MdgpsConfig::validate`]), or local policies of different sizes;
+    /// [`GpsError::Shape`] on a count of dynamics models other than the conditions'.
+    pub fn new(
+        config: MdgpsConfig,
+        initial: Vec<LinGaussPolicy>,
+        dynamics: Vec<DynamicsModel>,
+        obs_dim: usize,
+    ) -> Result<Self> {
+        config.validate()?;
+        let Some(first) = initial.first() else {
+            return Err(GpsError::Invalid("MDGPS: no condition".into()));
+        };
+        let du = first.du();
+        let mut sizes = vec![obs_dim];
+        sizes.extend_from_slice(&config.hidden);
+        sizes.push(du);
+        let net = Mlp::new(&sizes, config.network_seed)?;
+        let adam = Adam::new(net.params().len(), config.learning_rate)?;
+        let m = initial.len();
+        let policy_priors = match &config.policy_prior {
+            PolicyPriorConfig::Constant { .. } => Vec::new(),
+            PolicyPriorConfig::Gmm(p) => (0..m)
+                .map(|_| PolicyPriorGmm::new(p.clone()))
+                .collect::<Result<_>>()?,
+        };
+        let state = MdgpsState {
+            iteration: 0,
+            network: NetworkPolicy::new(net),
+            adam,
+            eta: vec![config.initial_eta; m],
+            step_mult: config.initial_step_mult,
+            local: initial,
+            dynamics,
+            policy_priors,
+            previous: Vec::new(),
+        };
+        Self::from_state(config, state)
+    }
+
+    /// A driver continuing from `state` with `config`, after checking that they agree: one
+    /// local policy, dual, dynamics model (and GMM policy prior with that prior) per
+    /// condition, every local policy of the same sizes, a network from `dO` to their `dU`,
+    /// Adam's state for its parameters, a previous iteration for every condition or none.
+    pub fn from_state(config: MdgpsConfig, state: MdgpsState) -> Result<Self> {
+        config.validate()?;
+        let m = state.local.len();
+        let Some(first) = state.local.first() else {
+            return Err(GpsError::Invalid("MDGPS: no condition".into()));
+        };
+        let dims = (first.horizon(), first.dx(), first.du());
+        for (i, p) in state.local.iter().enumerate() {
+            if (p.horizon(), p.dx(), p.du()) != dims {
+                return Err(GpsError::Invalid(format!(
+                    "MDGPS: local policy {i} has T, dX, dU = {:?}, policy 0 has {dims:?}",
+                    (p.horizon(), p.dx(), p.du())
+                )));
+            }
+        }
+        check_len("MDGPS: duals (one per condition)", m, state.eta.len())?;
+        check_len(
+            "MDGPS: dynamics models (one per condition)",
+            m,
+            state.dynamics.len(),
+        )?;
+        let priors = match config.policy_prior {
+            PolicyPriorConfig::Constant { .. } => 0,
+            PolicyPriorConfig::Gmm(_) => m,
+        };
+        check_len(
+            "MDGPS: GMM policy priors (one per condition with the GMM prior)",
+            priors,
+            state.policy_priors.len(),
+        )?;
+        if !state.previous.is_empty() {
+            check_len(
+                "MDGPS: previous iterations (one per condition)",
+                m,
+                state.previous.len(),
+            )?;
+        }
+        if state.iteration > 0 && state.previous.is_empty() {
+            return Err(GpsError::Invalid(
+                "MDGPS: a state after an iteration needs the previous iteration".into(),
+            ));
+        }
+        for (name, v) in [("step_mult", state.step_mult)]
+            .into_iter()
+            .chain(state.eta.iter().map(|&e| ("eta", e)))
+        {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(GpsError::Invalid(format!(
+                    "MDGPS: {name} must be finite and positive, got {v}"
+                )));
+            }
+        }
+        let net = state.network.net();
+        check_len("MDGPS: network output (dU)", dims.2, net.output_dim())?;
+        state.adam.check_state(net.params().len())?;
+        let obs_dim = net.input_dim();
+        Ok(Self {
+            config,
+            state,
+            obs_dim,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &MdgpsConfig {
+        &self.config
+    }
+
+    /// The state to save (see [`MdgpsState`]).
+    pub fn state(&self) -> &MdgpsState {
+        &self.state
+    }
+
+    /// Iterations done.
+    pub fn iteration(&self) -> usize {
+        self.state.iteration
+    }
+
+    /// The local policies, one per condition: the off-policy samplers of the next iteration.
+    pub fn local_policies(&self) -> &[LinGaussPolicy] {
+        &self.state.local
+    }
+
+    /// The global policy.
+    pub fn network(&self) -> &NetworkPolicy {
+        &self.state.network
+    }
+
+    /// Whether the next iteration's samples should come from the network (with
+    /// `sample_on_policy`, every iteration after the first) rather than the local policies.
+    pub fn samples_from_network(&self) -> bool {
+        self.config.sample_on_policy && self.state.iteration > 0
+    }
+
+    /// One MDGPS iteration (module doc) on one batch per condition, `inits[m]` seeding the
+    /// first EM of condition `m`'s GMMs (dynamics and policy prior). On error the driver is
+    /// left as it was.
+    ///
+    /// Errors: [`GpsError::Shape`] on a count of batches or inits other than the conditions',
+    /// observations of the wrong width or rows, samples of other sizes than the local
+    /// policies'; [`GpsError::Dynamics`] from a dynamics fit; [`GpsError::Condition`] from a
+    /// condition's linearisation, C-step or targets; the errors of [`train()`],
+    /// [`policy_variance`] and [`step_adjust`].
+    pub fn iterate(
+        &mut self,
+        batches: &[ConditionBatch<'_>],
+        inits: &[ClusterInit],
+    ) -> Result<MdgpsReport> {
+        let mut next = self.state.clone();
+        let report = self.iterate_on(&mut next, batches, inits)?;
+        self.state = next;
+        Ok(report)
+    }
+
+    fn check_batches(&self, batches: &[ConditionBatch<'_>], inits: &[ClusterInit]) -> Result<()> {
+        let m = self.state.local.len();
+        check_len("MDGPS: batches (one per condition)", m, batches.len())?;
+        check_len("MDGPS: EM inits (one per condition)", m, inits.len())?;
+        let p = &self.state.local[0];
+        for (i, b) in batches.iter().enumerate() {
+            let s = b.batch.samples;
+            let what = |x: &str| format!("MDGPS: condition {i} {x}");
+            check_len(&what("horizon"), p.horizon(), s.horizon())?;
+            check_len(&what("state width"), p.dx(), s.dx())?;
+            check_len(&what("action width"), p.du(), s.du())?;
+            check_len(&what("observation width"), self.obs_dim, b.obs.ncols())?;
+            check_len(
+                &what("observation rows (N·T)"),
+                s.len() * s.horizon(),
+                b.obs.nrows(),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn iterate_on(
+        &self,
+        st: &mut MdgpsState,
+        batches: &[ConditionBatch<'_>],
+        inits: &[ClusterInit],
+    ) -> Result<MdgpsReport> {
+        self.check_batches(batches, inits)?;
+        let cfg = &self.config;
+        let t_len = st.local[0].horizon();
+        let m = batches.len();
+
+        // 1. Dynamics and cost models.
+        let fit_start = std::time::Instant::now();
+        let mut models = Vec::with_capacity(m);
+        for (i, b) in batches.iter().enumerate() {
+            let fitted = st.dynamics[i]
+                .fit_and_expand(&b.batch, &cfg.fit, &inits[i])
+                .map_err(|source| GpsError::Dynamics {
+                    condition: i,
+                    source,
+                })?;
+            models.push(fitted);
+        }
+        let fit_seconds = fit_start.elapsed().as_secs_f64();
+        let states: Vec<Mat<f64>> = batches
+            .iter()
+            .map(|b| state_rows(b.batch.samples))
+            .collect();
+        let pol_wt = vec![cfg.pol_wt; t_len];
+
+        // 2. Iteration 0: the catch-up update on the initial local policies.
+        let train_start = std::time::Instant::now();
+        let catch_up_loss = if st.iteration == 0 {
+            let initial = st.local.clone();
+            Some(self.s_step(st, &initial, &states, batches, &pol_wt, 0)?)
+        } else {
+            None
+        };
+        let mut train_seconds = train_start.elapsed().as_secs_f64();
+
+        // 3. The network's linearisation per condition.
+        let mut nn_lin = Vec::with_capacity(m);
+        for (i, b) in batches.iter().enumerate() {
+            let cond = |source| GpsError::Condition {
+                stage: "policy linearisation",
+                condition: i,
+                source: Box::new(source),
+            };
+            let lin = self
+                .linearize_condition(st, i, &states[i], b, t_len, &inits[i])
+                .map_err(cond)?;
+            nn_lin.push(lin);
+        }
+
+        // 4. The step rule.
+        let step_adjust_info = if st.iteration > 0 {
+            let prev_cs: Vec<Mat<f64>> = st
+                .previous
+                .iter()
+                .map(|p| {
+                    let n = p.cs.len();
+                    let t = p.cs.first().map_or(0, Vec::len);
+                    lingauss::linalg::mat_from_rows("MDGPS: previous cs", &p.cs, n, t)
+                })
+                .collect::<std::result::Result<_, _>>()?;
+            let conditions: Vec<StepAdjustCondition<'_>> = (0..m)
+                .map(|i| StepAdjustCondition {
+                    prev_nn: &st.previous[i].nn,
+                    prev_lg: &st.local[i],
+                    prev_dynamics: &st.previous[i].dynamics,
+                    prev_cost: &st.previous[i].cost,
+                    prev_cs: prev_cs[i].as_ref(),
+                    cur_nn: &nn_lin[i],
+                    cur_dynamics: &models[i].0,
+                    cur_cost: &models[i].1.cost,
+                    cur_cs: models[i].1.cs.as_ref(),
+                })
+                .collect();
+            let info = step_adjust(&conditions, st.step_mult, &cfg.step_adjust)?;
+            st.step_mult = info.step_mult;
+            Some(info)
+        } else {
+            None
+        };
+
+        // 5. The C-step per condition.
+        let mut new_local = Vec::with_capacity(m);
+        let mut reports = Vec::with_capacity(m);
+        for i in 0..m {
+            let cond = |stage| {
+                move |source| GpsError::Condition {
+                    stage,
+                    condition: i,
+                    source: Box::new(source),
+                }
+            };
+            let (dynamics, expansion) = &models[i];
+            let sol = c_step(
+                dynamics,
+                &expansion.cost,
+                &nn_lin[i],
+                st.eta[i],
+                st.step_mult,
+                &cfg.c_step,
+            )
+            .map_err(cond("C-step"))?;
+            let predicted_cost =
+                laplace_cost(&sol.policy, dynamics, &expansion.cost).map_err(cond("C-step"))?;
+            let nn_cost =
+                laplace_cost(&nn_lin[i], dynamics, &expansion.cost).map_err(cond("C-step"))?;
+            let (mean, std) = cost_stats(expansion.cs.as_ref());
+            reports.push(ConditionReport {
+                sampled_cost_mean: mean,
+                sampled_cost_std: std,
+                predicted_cost,
+                nn_cost,
+                kl: sol.kl_per_t.iter().sum(),
+                epsilon: cfg.c_step.kl_step * st.step_mult * t_len as f64,
+                eta: sol.eta,
+            });
+            st.eta[i] = sol.eta;
+            new_local.push(sol.policy);
+        }
+
+        // 6. The S-step on every condition's targets.
+        let t2 = std::time::Instant::now();
+        let k = st.iteration as u64 + 1;
+        let s_step_loss = self.s_step(st, &new_local, &states, batches, &pol_wt, k)?;
+        train_seconds += t2.elapsed().as_secs_f64();
+
+        // 7. Advance.
+        st.previous = (0..m)
+            .map(|i| {
+                let (dynamics, expansion) = &models[i];
+                PreviousCondition {
+                    nn: nn_lin[i].clone(),
+                    dynamics: dynamics.clone(),
+                    cost: expansion.cost.clone(),
+                    cs: lingauss::linalg::mat_to_rows(expansion.cs.as_ref()),
+                }
+            })
+            .collect();
+        st.local = new_local;
+        let iteration = st.iteration;
+        st.iteration += 1;
+        Ok(MdgpsReport {
+            iteration,
+            conditions: reports,
+            step_mult: st.step_mult,
+            step_adjust: step_adjust_info,
+            catch_up_loss,
+            s_step_loss,
+            variance: st.network.variance().to_vec(),
+            fit_seconds,
+            train_seconds,
+        })
+    }
+
+    /// The linearisation of condition `i` (after updating its GMM prior, if any).
+    fn linearize_condition(
+        &self,
+        st: &mut MdgpsState,
+        i: usize,
+        states: &Mat<f64>,
+        b: &ConditionBatch<'_>,
+        t_len: usize,
+        init: &ClusterInit,
+    ) -> Result<LinGaussPolicy> {
+        let network = &st.network;
+        let pol_mu = network.act(b.obs)?;
+        let pol_sig = network.covariances(b.obs.nrows());
+        let data = PolicyFitData {
+            horizon: t_len,
+            states: states.as_ref(),
+            pol_mu: pol_mu.as_ref(),
+            pol_sig: &pol_sig,
+        };
+        match &self.config.policy_prior {
+            PolicyPriorConfig::Constant { strength } => {
+                linearize(&data, &ConstantPolicyPrior::new(*strength)?)
+            }
+            PolicyPriorConfig::Gmm(_) => {
+                let prior = &mut st.policy_priors[i];
+                let samples = PriorSamples {
+                    horizon: t_len,
+                    states: states.as_ref(),
+                    obs: b.obs,
+                };
+                prior.update(&samples, init, |o| network.act(o))?;
+                linearize(&data, prior)
+            }
+        }
+    }
+
+    /// One update of the network on the targets of `policies` (one per condition) on the
+    /// samples, shuffle seed of update `k`; then the variance. Returns the mean batch loss of
+    /// the first and last (up to) 50 Adam steps.
+    fn s_step(
+        &self,
+        st: &mut MdgpsState,
+        policies: &[LinGaussPolicy],
+        states: &[Mat<f64>],
+        batches: &[ConditionBatch<'_>],
+        pol_wt: &[f64],
+        k: u64,
+    ) -> Result<(f64, f64)> {
+        let mut targets = Vec::with_capacity(policies.len());
+        for (i, (p, x)) in policies.iter().zip(states).enumerate() {
+            targets.push(SStepTargets::new(p, x.as_ref(), pol_wt).map_err(|source| {
+                GpsError::Condition {
+                    stage: "S-step targets",
+                    condition: i,
+                    source: Box::new(source),
+                }
+            })?);
+        }
+        let rows: usize = batches.iter().map(|b| b.obs.nrows()).sum();
+        let (d_obs, du) = (self.obs_dim, policies[0].du());
+        let mut obs = Mat::<f64>::zeros(rows, d_obs);
+        let mut mu = Mat::<f64>::zeros(rows, du);
+        let mut prc = Vec::with_capacity(rows);
+        let mut wt = Vec::with_capacity(rows);
+        let mut r0 = 0;
+        for (b, tg) in batches.iter().zip(&targets) {
+            let n = b.obs.nrows();
+            obs.subrows_mut(r0, n).copy_from(b.obs);
+            mu.subrows_mut(r0, n).copy_from(tg.target_mu.as_ref());
+            prc.extend(tg.target_prc.iter().cloned());
+            wt.extend_from_slice(&tg.weights);
+            r0 += n;
+        }
+        let data = TrainData {
+            obs: obs.as_ref(),
+            target_mu: mu.as_ref(),
+            target_prc: &prc,
+            weights: &wt,
+        };
+        let tc = TrainConfig {
+            seed: update_seed(self.config.train.seed, k),
+            ..self.config.train.clone()
+        };
+        let report = train(&mut st.network, &mut st.adam, &data, &tc)?;
+        let var = policy_variance(&prc, &report.weights, self.config.ent_reg)?;
+        st.network.set_variance(var)?;
+        let l = &report.losses;
+        let w = l.len().min(50);
+        let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+        Ok((mean(&l[..w]), mean(&l[l.len() - w..])))
+    }
+}
+
+/// Mean and standard deviation (ddof 0) over samples (rows) of the summed costs.
+fn cost_stats(cs: MatRef<'_, f64>) -> (f64, f64) {
+    let totals: Vec<f64> = (0..cs.nrows())
+        .map(|n| (0..cs.ncols()).map(|t| cs[(n, t)]).sum())
+        .collect();
+    let n = totals.len().max(1) as f64;
+    let mean = totals.iter().sum::<f64>() / n;
+    let var = totals.iter().map(|c| (c - mean) * (c - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
