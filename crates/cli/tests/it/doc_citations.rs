@@ -20,9 +20,10 @@ const SKIPPED_DIRS: &[&str] = &[
 /// Generated files that are not documentation, and this file (its examples are not citations).
 const SKIPPED_FILES: &[&str] = &["bindings.rs", "doc_citations.rs"];
 
-/// Files the programs write (`pilqr compare`'s table, `make reproduce`'s results): cited as
+/// Files the programs write (`pilqr compare`'s table, `pilqr compare-backends`' report, `make
+/// reproduce`'s results): cited as
 /// outputs, not documents of the repository.
-const OUTPUTS: &[&str] = &["table.md", "RESULTS.md"];
+const OUTPUTS: &[&str] = &["table.md", "RESULTS.md", "compare-backends.md"];
 
 /// Extensions (and file names) of the files whose citations are checked.
 const SCANNED: &[&str] = &[
