@@ -34,6 +34,9 @@ pub enum AlgoName {
     LqrFlm,
     /// PI² alone (model-free).
     Pi2,
+    /// MDGPS with trajectory-level LQR-FLM as the C-step: one neural-network policy for every
+    /// condition, trained on the local controllers (the `gps` crate).
+    MdgpsLqrFlm,
 }
 
 impl AlgoName {
@@ -43,7 +46,13 @@ impl AlgoName {
             AlgoName::Pilqr => "pilqr",
             AlgoName::LqrFlm => "lqr-flm",
             AlgoName::Pi2 => "pi2",
+            AlgoName::MdgpsLqrFlm => "mdgps-lqr-flm",
         }
+    }
+
+    /// Whether the algorithm trains a global (network) policy.
+    pub fn is_mdgps(self) -> bool {
+        matches!(self, AlgoName::MdgpsLqrFlm)
     }
 }
 
@@ -147,6 +156,8 @@ pub struct PusherOptions {
     pub log_hessian: Hessian,
     /// `explicit` (arm angles and their velocities) or `contiguous` (the reference's layout).
     pub init_layout: Layout,
+    /// Physics steps per 0.05 s control step.
+    pub substeps: usize,
 }
 
 /// Loss shape of the pusher's site terms.
@@ -185,6 +196,7 @@ impl Default for PusherOptions {
             cost_shape: Shape::Log,
             log_hessian: Hessian::Exact,
             init_layout: Layout::Explicit,
+            substeps: PusherConfig::default().substeps,
         }
     }
 }
@@ -205,6 +217,7 @@ impl PusherOptions {
                 Layout::Explicit => InitLayout::Explicit,
                 Layout::Contiguous => InitLayout::Contiguous,
             },
+            substeps: self.substeps,
         }
     }
 }
@@ -295,6 +308,107 @@ pub struct LqrFlmOptions {
     pub lqr: StepKlParams,
 }
 
+/// MDGPS settings (the `gps` crate's [`gps::MdgpsConfig`] without the dynamics fit, which is
+/// `dynamics.fit`): the reference's `mjc_mdgps_example` (`kl_step` 1, the GMM policy prior with
+/// the dynamics prior's 20 / 40 / 20) with the paper's reacher network (two hidden layers of
+/// 32) and 4,000 Adam iterations per update, but the step rule `const` (the reference's
+/// `laplace` with the example's `[0.5, 3]` shrank the step on the reacher and stalled the run
+/// at about 0.15 m; `const` with `kl_step` 1 reached 0.057 m on the test set, docs/tasks.md
+/// §1.4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MdgpsOptions {
+    /// Hidden layer widths.
+    pub hidden: Vec<usize>,
+    /// Seed of the network's initial weights.
+    pub network_seed: u64,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// One update: Adam iterations, batch size, weight decay, base seed of the shuffles.
+    pub train: gps::TrainConfig,
+    /// Entropy regulariser of the policy variance.
+    pub ent_reg: f64,
+    /// Weight of every sample and step in the S-step (`init_pol_wt`).
+    pub pol_wt: f64,
+    /// The C-step (`kl_step` per time step, the trajectory-level search).
+    pub c_step: gps::CStepParams,
+    /// The step rule.
+    pub step_adjust: gps::StepAdjustParams,
+    /// The policy linearisation's prior.
+    pub policy_prior: PolicyPriorOptions,
+    /// Sample the network instead of the local controllers after the first iteration.
+    pub sample_on_policy: bool,
+}
+
+impl Default for MdgpsOptions {
+    fn default() -> Self {
+        let d = gps::MdgpsConfig::default();
+        Self {
+            hidden: d.hidden,
+            network_seed: d.network_seed,
+            learning_rate: d.learning_rate,
+            train: d.train,
+            ent_reg: d.ent_reg,
+            pol_wt: d.pol_wt,
+            c_step: gps::CStepParams {
+                kl_step: 1.0,
+                ..d.c_step
+            },
+            step_adjust: gps::StepAdjustParams {
+                rule: gps::StepRule::Const,
+                min_step_mult: 0.5,
+                max_step_mult: 3.0,
+            },
+            policy_prior: PolicyPriorOptions {
+                kind: PolicyPriorKind::Gmm,
+                strength: gps::DEFAULT_STRENGTH,
+                gmm: gps::PolicyPriorGmmParams {
+                    max_clusters: 20,
+                    min_samples_per_cluster: 40,
+                    max_samples: 20,
+                    ..gps::PolicyPriorGmmParams::default()
+                },
+            },
+            sample_on_policy: d.sample_on_policy,
+        }
+    }
+}
+
+/// The policy linearisation's prior: one table holding both priors' settings, `kind` choosing
+/// (so that a TOML file can override any key of the defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyPriorOptions {
+    /// `gmm` (a GMM policy prior per condition, kept across iterations) or `constant`.
+    pub kind: PolicyPriorKind,
+    /// The constant prior's strength.
+    pub strength: f64,
+    /// The GMM prior's settings.
+    pub gmm: gps::PolicyPriorGmmParams,
+}
+
+/// Which policy prior.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PolicyPriorKind {
+    /// The GMM policy prior.
+    Gmm,
+    /// The constant prior.
+    Constant,
+}
+
+impl PolicyPriorOptions {
+    /// The driver's prior setting.
+    pub fn to_driver(&self) -> gps::PolicyPriorConfig {
+        match self.kind {
+            PolicyPriorKind::Gmm => gps::PolicyPriorConfig::Gmm(self.gmm.clone()),
+            PolicyPriorKind::Constant => gps::PolicyPriorConfig::Constant {
+                strength: self.strength,
+            },
+        }
+    }
+}
+
 /// The PI² settings of the tasks' configs: dual temperature with ε = 1, covariance damping 10.
 fn task_pi2() -> Pi2Params {
     Pi2Params {
@@ -344,6 +458,9 @@ pub struct RunConfig {
     pub lqr_flm: LqrFlmOptions,
     /// PI².
     pub pi2: Pi2Params,
+    /// MDGPS (present for the MDGPS algorithms).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mdgps: Option<MdgpsOptions>,
 }
 
 impl RunConfig {
@@ -384,6 +501,7 @@ impl RunConfig {
                 lqr: StepKlParams::default(),
             },
             pi2,
+            mdgps: algo.is_mdgps().then(MdgpsOptions::default),
         }
     }
 
@@ -409,6 +527,10 @@ impl RunConfig {
         self.pilqr.update = self.pilqr.update.with_fidelity(fidelity);
         self.lqr_flm.lqr = self.lqr_flm.lqr.with_fidelity(fidelity);
         self.pi2 = self.pi2.with_fidelity(fidelity);
+        if let Some(m) = &mut self.mdgps {
+            m.c_step.search = m.c_step.search.clone().with_fidelity(fidelity);
+            m.policy_prior.gmm = m.policy_prior.gmm.clone().with_fidelity(fidelity);
+        }
         if let Some(p) = &mut self.pusher {
             p.log_hessian = match LogHessian::for_fidelity(fidelity) {
                 LogHessian::Exact => Hessian::Exact,
@@ -443,7 +565,9 @@ impl RunConfig {
         let algo = match (pick(&value, "algo")?, algo) {
             (Some(s), _) => parse_enum::<AlgoName>(&s, "algo")?,
             (None, Some(a)) => a,
-            (None, None) => bail!("the config names no `algo` (pilqr, lqr-flm or pi2)"),
+            (None, None) => {
+                bail!("the config names no `algo` (pilqr, lqr-flm, pi2 or mdgps-lqr-flm)")
+            }
         };
         let fidelity = match pick(&value, "fidelity")? {
             Some(s) => Fidelity::deserialize(toml::Value::String(s.clone())).map_err(|_| {
@@ -466,6 +590,17 @@ impl RunConfig {
         }
         if self.samples == 0 {
             bail!("samples must be at least 1");
+        }
+        if self.algo.is_mdgps() != self.mdgps.is_some() {
+            bail!(
+                "an [mdgps] table belongs to the MDGPS algorithms only (algo {})",
+                self.algo.as_str()
+            );
+        }
+        if let Some(m) = &self.mdgps {
+            m.to_driver_config(&self.dynamics.fit)
+                .validate()
+                .context("invalid [mdgps] settings")?;
         }
         match self.task {
             TaskName::Pusher if self.reacher.is_some() => {
@@ -557,6 +692,26 @@ impl RunConfig {
     }
 }
 
+impl MdgpsOptions {
+    /// The driver's settings, with the dynamics fit `fit`.
+    pub fn to_driver_config(&self, fit: &FitParams) -> gps::MdgpsConfig {
+        gps::MdgpsConfig {
+            hidden: self.hidden.clone(),
+            network_seed: self.network_seed,
+            learning_rate: self.learning_rate,
+            train: self.train.clone(),
+            ent_reg: self.ent_reg,
+            pol_wt: self.pol_wt,
+            c_step: self.c_step.clone(),
+            step_adjust: self.step_adjust,
+            policy_prior: self.policy_prior.to_driver(),
+            fit: fit.clone(),
+            sample_on_policy: self.sample_on_policy,
+            ..gps::MdgpsConfig::default()
+        }
+    }
+}
+
 /// The task whose table (`[reacher]` or `[pusher]`) a config has, when it has exactly one.
 fn task_table(value: &toml::Table) -> Option<TaskName> {
     let mut found = [("reacher", TaskName::Reacher), ("pusher", TaskName::Pusher)]
@@ -603,7 +758,7 @@ const HEADER: &str = "\
 fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
         "task" => "reacher | pusher",
-        "algo" => "pilqr | lqr-flm | pi2",
+        "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm",
         "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
         "iterations" => "iterations of the algorithm",
@@ -621,6 +776,7 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "pusher.cost_shape" => "log (the released config) | sqrt (the paper's Eq. 8)",
         "pusher.log_hessian" => "exact | reference (the reference's missing factor 2)",
         "pusher.init_layout" => "explicit | contiguous (init_lqr indices; contiguous = the reference)",
+        "pusher.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s; both engines pass the MuJoCo tests down to 5)",
         "dynamics.model" => "gmm (regression under a GMM prior kept across iterations) | lr",
         "dynamics.prior.max_clusters" => "GMM clusters at most",
         "dynamics.prior.min_samples_per_cluster" => "points per cluster at least when choosing K",
@@ -631,6 +787,17 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "pilqr.ratio_inc" => "res_percent rule: double it below this",
         "pilqr.bounds.kl_step" => "base per-step KL bound, linear from t = 0 to t = T-1",
         "lqr_flm.bounds.kl_step" => "base per-step KL bound, linear from t = 0 to t = T-1",
+        "mdgps.hidden" => "hidden layer widths of the global policy (the paper: 32, 32 for the reacher; 100, 100 for the door)",
+        "mdgps.learning_rate" => "Adam's learning rate",
+        "mdgps.sample_on_policy" => "sample the network instead of the local controllers after the first iteration",
+        "mdgps.train.iterations" => "Adam iterations per network update",
+        "mdgps.train.batch_size" => "minibatch size",
+        "mdgps.c_step.kl_step" => "C-step KL bound per time step: sum_t KL(p || p_nn) <= kl_step * step_mult * T",
+        "mdgps.policy_prior.kind" => "gmm (a GMM policy prior per condition, kept across iterations) | constant",
+        "mdgps.policy_prior.strength" => "the constant prior's strength",
+        "mdgps.step_adjust.rule" => "const (keep the step multiplier) | laplace (the reference's default) | mc",
+        "mdgps.step_adjust.min_step_mult" => "lower bound of the step multiplier",
+        "mdgps.step_adjust.max_step_mult" => "upper bound of the step multiplier",
         "pi2.min_temperature" => "lower bound of the dual's temperature",
         "pi2.max_retries" => "temperature increases at most per step on a singular covariance",
         _ => return None,

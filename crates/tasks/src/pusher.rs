@@ -37,9 +37,9 @@ use crate::error::Result;
 use crate::fk_cost::CostSites;
 use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
 
-/// Physics step, s.
-pub const TIMESTEP: f64 = 0.002;
-/// Physics steps per control step (dt = 0.05 s).
+/// The control period `dt`, s.
+pub const CONTROL_PERIOD: f64 = 0.05;
+/// Default physics steps per control step ([`PusherConfig::substeps`]): h = 0.002 s.
 pub const SUBSTEPS: usize = 25;
 /// Episode length.
 pub const HORIZON: usize = 100;
@@ -78,7 +78,7 @@ pub enum InitLayout {
 }
 
 /// Pusher settings (defaults = the released config with the log-Hessian fixed).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PusherConfig {
     /// Shape of the site terms.
     pub shape: PusherCostShape,
@@ -86,6 +86,21 @@ pub struct PusherConfig {
     pub log_hessian: LogHessian,
     /// The initial controller's index layout.
     pub init_layout: InitLayout,
+    /// Physics steps per 0.05 s control step. Default 25 (h = 0.002 s). Both backends stay
+    /// within the MuJoCo yardstick's tolerances up to 5 (h = 0.01 s, 63 % of the contact-free
+    /// budget; docs/engines.md §3.7), five times fewer steps per episode.
+    pub substeps: usize,
+}
+
+impl Default for PusherConfig {
+    fn default() -> Self {
+        Self {
+            shape: PusherCostShape::default(),
+            log_hessian: LogHessian::default(),
+            init_layout: InitLayout::default(),
+            substeps: SUBSTEPS,
+        }
+    }
 }
 
 fn capsule(a: [f64; 3], b: [f64; 3], r: f64) -> Geom {
@@ -94,9 +109,9 @@ fn capsule(a: [f64; 3], b: [f64; 3], r: f64) -> Geom {
 }
 
 /// The scene with the block centre at `block` and the goal site for the goal centre at `goal`
-/// (both `(x, z)`).
-pub fn scene(block: [f64; 2], goal: [f64; 2]) -> Scene {
-    let mut s = Scene::new("pusher", TIMESTEP, SUBSTEPS);
+/// (both `(x, z)`), `substeps` physics steps per control step.
+pub fn scene(block: [f64; 2], goal: [f64; 2], substeps: usize) -> Scene {
+    let mut s = Scene::new("pusher", CONTROL_PERIOD / substeps as f64, substeps);
     s.static_geoms
         .push(capsule([0.0, -0.1, 0.0], [0.0, 0.1, 0.0], 0.12));
     let link_inertial = || {
@@ -224,7 +239,7 @@ pub fn task(config: &PusherConfig) -> Result<Task> {
     let conditions = CONDITIONS
         .iter()
         .map(|&(block, goal)| {
-            let model = Arc::new(Model::new(scene(block, goal))?);
+            let model = Arc::new(Model::new(scene(block, goal, config.substeps))?);
             let goal_target = Vector3::new(goal[0], 0.0, goal[1]) + Vector3::repeat(GOAL_SITE);
             let to_goal: CostTerm = Arc::new(
                 CostSites::new(model.clone(), vec![(2, 1.0)], goal_target, loss)?
