@@ -1,6 +1,6 @@
 //! The training loop shared by `train` and `compare`: sample every condition's controller on
-//! the backend, cost the samples, run one iteration of the algorithm per condition, log, and
-//! checkpoint. Every random draw is seeded by `(seed, iteration, condition, sample)`, so a run
+//! the backend, cost the samples, run one iteration of the algorithm per condition (MDGPS: one
+//! iteration over all conditions, `gps::Mdgps`), log, and checkpoint. Every random draw is seeded by `(seed, iteration, condition, sample)`, so a run
 //! resumed from its last checkpoint gives the numbers of an uninterrupted one.
 
 use std::path::{Path, PathBuf};
@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use dynfit::{ClusterInit, DynamicsPriorGmm};
+use gps::{ConditionBatch, Mdgps, MdgpsState, NetworkPolicy};
 use lingauss::{LinGaussPolicy, TrajectorySamples};
 use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
@@ -60,6 +61,11 @@ impl Optimizer {
                 config.lqr_flm_config(t_len),
             ))),
             AlgoName::Pi2 => Self::Pi2(Box::new(Pi2Only::new(initial, config.pi2.clone()))),
+            AlgoName::MdgpsLqrFlm => bail!(
+                "{} trains every condition together and has no per-condition optimiser: use \
+                 `pilqr train`",
+                config.algo.as_str()
+            ),
         })
     }
 
@@ -209,6 +215,10 @@ pub struct Checkpoint {
     pub log: Vec<LogRow>,
     /// Time spent so far.
     pub timing: Timing,
+    /// The MDGPS driver after the last completed iteration (MDGPS runs; `optimizers` is then
+    /// empty).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mdgps: Option<MdgpsState>,
 }
 
 /// The controllers of a run, one per trained condition (`policy.json`, `policy-NNN.json`).
@@ -358,6 +368,8 @@ pub struct Run {
     /// Conditions trained.
     pub conditions: Vec<usize>,
     optimizers: Vec<Optimizer>,
+    /// The MDGPS driver (MDGPS runs, whose `optimizers` are empty).
+    mdgps: Option<Box<Mdgps>>,
     /// Log rows so far.
     pub log: Vec<LogRow>,
     /// Time so far.
@@ -379,10 +391,29 @@ impl Run {
             );
         }
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        let optimizers = conditions
-            .iter()
-            .map(|&c| Optimizer::new(&config, task.init_policy(c)?))
-            .collect::<Result<Vec<_>>>()?;
+        let (optimizers, mdgps) = if let Some(m) = &config.mdgps {
+            let initial = conditions
+                .iter()
+                .map(|&c| Ok(task.init_policy(c)?))
+                .collect::<Result<Vec<_>>>()?;
+            let dynamics = conditions
+                .iter()
+                .map(|_| dynamics_model(&config))
+                .collect::<Result<Vec<_>>>()?;
+            let alg = Mdgps::new(
+                m.to_driver_config(&config.dynamics.fit),
+                initial,
+                dynamics,
+                task.dx(),
+            )?;
+            (Vec::new(), Some(Box::new(alg)))
+        } else {
+            let optimizers = conditions
+                .iter()
+                .map(|&c| Optimizer::new(&config, task.init_policy(c)?))
+                .collect::<Result<Vec<_>>>()?;
+            (optimizers, None)
+        };
         let text = config.to_commented_toml()?;
         write_atomic(&out.join("config.toml"), text.as_bytes())?;
         let pool = pool(config.threads)?;
@@ -392,6 +423,7 @@ impl Run {
             out: out.to_owned(),
             conditions,
             optimizers,
+            mdgps,
             log: Vec::new(),
             timing: Timing::default(),
             iterations_done: 0,
@@ -417,6 +449,14 @@ impl Run {
             .into_iter()
             .map(|s| Optimizer::from_state(&config, s))
             .collect::<Result<Vec<_>>>()?;
+        let mdgps = match (&config.mdgps, ck.mdgps) {
+            (Some(m), Some(state)) => Some(Box::new(Mdgps::from_state(
+                m.to_driver_config(&config.dynamics.fit),
+                state,
+            )?)),
+            (None, None) => None,
+            _ => bail!("the checkpoint's MDGPS state does not fit its algorithm"),
+        };
         let pool = pool(config.threads)?;
         Ok(Self {
             config,
@@ -424,6 +464,7 @@ impl Run {
             out: out.to_owned(),
             conditions: ck.conditions,
             optimizers,
+            mdgps,
             log: ck.log,
             timing: ck.timing,
             iterations_done: ck.iterations_done,
@@ -436,13 +477,22 @@ impl Run {
         self.iterations_done
     }
 
-    /// The current controllers.
+    /// The current controllers (MDGPS: the local ones).
     pub fn policies(&self) -> PolicySet {
+        let policies = match &self.mdgps {
+            Some(alg) => alg.local_policies().to_vec(),
+            None => self.optimizers.iter().map(|o| o.policy().clone()).collect(),
+        };
         PolicySet {
             task: self.task.name.clone(),
             conditions: self.conditions.clone(),
-            policies: self.optimizers.iter().map(|o| o.policy().clone()).collect(),
+            policies,
         }
+    }
+
+    /// The global policy of an MDGPS run.
+    pub fn network(&self) -> Option<&NetworkPolicy> {
+        self.mdgps.as_deref().map(Mdgps::network)
     }
 
     /// Runs the remaining iterations, checkpointing after each.
@@ -450,6 +500,10 @@ impl Run {
         // Wall time continues from the checkpoint's (an `Instant` cannot reach before boot).
         let start = (Instant::now(), self.log.last().map_or(0.0, |r| r.wall_time));
         while self.iterations_done < self.config.iterations {
+            if self.mdgps.is_some() {
+                self.mdgps_iteration(progress, start)?;
+                continue;
+            }
             let it = self.iterations_done;
             let policies: Vec<LinGaussPolicy> =
                 self.optimizers.iter().map(|o| o.policy().clone()).collect();
@@ -505,13 +559,110 @@ impl Run {
         Ok(())
     }
 
-    /// Writes the checkpoint, the log and the current policies (`policy-NNN.json`).
+    /// One MDGPS iteration over all conditions: sample the local controllers (or the network,
+    /// on-policy), cost, [`Mdgps::iterate`], log a row per condition, checkpoint.
+    fn mdgps_iteration(&mut self, progress: &mut Progress, start: (Instant, f64)) -> Result<()> {
+        let it = self.iterations_done;
+        let Some(alg) = self.mdgps.as_deref_mut() else {
+            bail!("not an MDGPS run");
+        };
+        let t0 = Instant::now();
+        let seed = iteration_seed(self.config.seed, it);
+        let (backend, samples) = (self.config.backend, self.config.samples);
+        let batches = if alg.samples_from_network() {
+            let net = alg.network();
+            network_rollouts(
+                &self.pool,
+                backend,
+                &self.task,
+                &self.conditions,
+                net,
+                samples,
+                seed,
+                true,
+            )?
+        } else {
+            let local = alg.local_policies();
+            rollouts(
+                &self.pool,
+                backend,
+                &self.task,
+                &self.conditions,
+                local,
+                samples,
+                seed,
+            )?
+        };
+        self.timing.simulation += t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let mut derivs = Vec::with_capacity(batches.len());
+        let mut stats = Vec::with_capacity(batches.len());
+        for (i, &c) in self.conditions.iter().enumerate() {
+            let d = self.task.cost_derivatives(c, &batches[i])?;
+            let totals: Vec<f64> = d.iter().map(|d| d.l().iter().sum()).collect();
+            stats.push(batch_stats(&self.task, &batches[i], &totals)?);
+            derivs.push(d);
+        }
+        let obs: Vec<_> = batches.iter().map(gps::state_rows).collect();
+        self.timing.cost += t1.elapsed().as_secs_f64();
+        let input: Vec<ConditionBatch<'_>> = (0..batches.len())
+            .map(|i| ConditionBatch::new(&batches[i], &derivs[i], obs[i].as_ref()))
+            .collect();
+        let inits: Vec<ClusterInit> = self
+            .conditions
+            .iter()
+            .map(|&c| ClusterInit::Seeded(em_seed(self.config.seed, it, c)))
+            .collect();
+        let t2 = Instant::now();
+        let report = self
+            .pool
+            .install(|| alg.iterate(&input, &inits))
+            .with_context(|| format!("MDGPS iteration {it}"))?;
+        let elapsed = t2.elapsed().as_secs_f64();
+        if std::env::var_os("MDGPS_DEBUG").is_some() {
+            eprintln!("{}", serde_json::to_string(&report)?);
+        }
+        self.timing.dynamics_fit += report.fit_seconds;
+        self.timing.update += elapsed - report.fit_seconds;
+        for (i, &c) in self.conditions.iter().enumerate() {
+            let r = &report.conditions[i];
+            let s = &stats[i];
+            let row = LogRow {
+                iteration: it,
+                condition: c,
+                episodes: (it + 1) * samples,
+                cost_mean: s.cost.0,
+                cost_std: s.cost.1,
+                metric_mean: s.metric.0,
+                metric_std: s.metric.1,
+                success_rate: s.success_rate,
+                predicted_cost: r.predicted_cost,
+                kl: Some(r.kl),
+                eta: r.eta,
+                step_mult: report.step_mult,
+                residual_ratio: None,
+                wall_time: start.1 + start.0.elapsed().as_secs_f64(),
+            };
+            progress.row(&row, self.config.iterations);
+            self.log.push(row);
+        }
+        self.iterations_done += 1;
+        self.save()?;
+        progress.iteration_done();
+        Ok(())
+    }
+
+    /// Writes the checkpoint, the log and the current policies (`policy-NNN.json`; MDGPS also
+    /// `network-NNN.json`).
     fn save(&self) -> Result<()> {
         let n = self.iterations_done;
         write_json(
             &self.out.join(format!("policy-{n:03}.json")),
             &self.policies(),
         )?;
+        if let Some(net) = self.network() {
+            write_json(&self.out.join(format!("network-{n:03}.json")), net)?;
+        }
         let mut csv = String::from(CSV_HEADER);
         for row in &self.log {
             csv.push_str(&row.csv());
@@ -524,26 +675,34 @@ impl Run {
             optimizers: self.optimizers.iter().map(Optimizer::state).collect(),
             log: self.log.clone(),
             timing: self.timing.clone(),
+            mdgps: self.mdgps.as_deref().map(|m| m.state().clone()),
         };
         write_json(&self.out.join("checkpoint.json"), &ck)
     }
 
-    /// Evaluates the final controllers (`eval_samples` rollouts each, noise as in training) and
-    /// writes `policy.json` and `summary.json`.
+    /// Evaluates the final controllers (`eval_samples` rollouts each, noise as in training;
+    /// MDGPS: the network, one noise-free rollout per condition, as the reference's policy
+    /// samples) and writes `policy.json` (MDGPS: also `network.json`) and `summary.json`.
     pub fn finish(&mut self) -> Result<Summary> {
         let policies = self.policies();
         let seed = iteration_seed(self.config.seed, usize::MAX);
         let t0 = Instant::now();
         let n_eval = self.config.eval_samples.max(1);
-        let batches = rollouts(
-            &self.pool,
-            self.config.backend,
-            &self.task,
-            &self.conditions,
-            &policies.policies,
-            n_eval,
-            seed,
-        )?;
+        let (backend, task, conditions) = (self.config.backend, &self.task, &self.conditions);
+        let batches = match self.network() {
+            Some(net) => {
+                network_rollouts(&self.pool, backend, task, conditions, net, 1, seed, false)?
+            }
+            None => rollouts(
+                &self.pool,
+                backend,
+                task,
+                conditions,
+                &policies.policies,
+                n_eval,
+                seed,
+            )?,
+        };
         self.timing.simulation += t0.elapsed().as_secs_f64();
         let mut conditions = Vec::new();
         for (i, &c) in self.conditions.iter().enumerate() {
@@ -570,6 +729,9 @@ impl Run {
             timing: self.timing.clone(),
         };
         write_json(&self.out.join("policy.json"), &policies)?;
+        if let Some(net) = self.network() {
+            write_json(&self.out.join("network.json"), net)?;
+        }
         write_json(&self.out.join("summary.json"), &summary)?;
         Ok(summary)
     }
@@ -637,6 +799,67 @@ pub fn rollouts(
             policies,
             samples,
             seed,
+        ),
+    })?)
+}
+
+/// `samples` rollouts per condition of `conditions` under the network policy `net` on
+/// `backend` (its observation is the state), in parallel on `pool` with the seeded noise
+/// streams of [`rollouts`]: `u = û(x) + diag(√var)·ε` when `noisy`, the mean action `û(x)`
+/// otherwise (the noise is stored either way).
+#[allow(clippy::too_many_arguments)]
+pub fn network_rollouts(
+    pool: &rayon::ThreadPool,
+    backend: BackendName,
+    task: &Task,
+    conditions: &[usize],
+    net: &NetworkPolicy,
+    samples: usize,
+    seed: u64,
+    noisy: bool,
+) -> Result<Vec<TrajectorySamples>> {
+    let (d_in, d_out) = (net.net().input_dim(), net.net().output_dim());
+    if (d_in, d_out) != (task.dx(), task.du()) {
+        bail!(
+            "the network maps {d_in} observations to {d_out} actions; task {} has dX = {}, dU = {}",
+            task.name,
+            task.dx(),
+            task.du()
+        );
+    }
+    let t_len = task.horizon;
+    let zero = faer::Mat::<f64>::zeros(t_len, d_out);
+    fn run_net<W: physics::World + ?Sized>(
+        world: &mut W,
+        x0: &physics::JointState,
+        t_len: usize,
+        net: &NetworkPolicy,
+        eps: faer::MatRef<'_, f64>,
+    ) -> std::result::Result<tasks::Trajectory, tasks::StepFailure> {
+        // The sizes are checked above: a failure here gives NaN actions, which the world
+        // rejects with its own error.
+        let mut control = net.state_feedback(eps).ok();
+        tasks::run(world, x0, t_len, |t, x, u| match control.as_mut() {
+            Some(c) => c(t, x, u),
+            None => u.fill(f64::NAN),
+        })
+    }
+    Ok(pool.install(|| match backend {
+        BackendName::Ode => tasks::sample_some_with(
+            &OdeEngine::default(),
+            task,
+            conditions,
+            samples,
+            seed,
+            |w, x0, _, eps| run_net(w, x0, t_len, net, if noisy { eps } else { zero.as_ref() }),
+        ),
+        BackendName::Bullet => tasks::sample_some_with(
+            &BulletEngine::default(),
+            task,
+            conditions,
+            samples,
+            seed,
+            |w, x0, _, eps| run_net(w, x0, t_len, net, if noisy { eps } else { zero.as_ref() }),
         ),
     })?)
 }

@@ -29,7 +29,7 @@
 //! step_mult ← clip(new_mult · step_mult, min_step_mult, max_step_mult)
 //! ```
 //!
-//! one multiplier for all conditions. The clip `[0.1, 5]` ([`NEW_MULT_CLIP`]) is hard-coded in
+//! one multiplier for all conditions (`'const'`: `new_mult = 1`, the multiplier only clipped). The clip `[0.1, 5]` ([`NEW_MULT_CLIP`]) is hard-coded in
 //! the reference (docs/reference.md §13 row 23).
 //!
 //! **S-step targets** ([`SStepTargets`]): the regression targets the network is trained on
@@ -124,6 +124,9 @@ pub enum StepRule {
     Laplace,
     /// The sampled costs for the previous and actual costs.
     Mc,
+    /// Keep the step multiplier (the reference's `'const'`, which its door experiment uses);
+    /// the costs are still computed and reported.
+    Const,
 }
 
 /// Settings of the step rule; the defaults are `ALG_MDGPS`'s (the MDGPS examples use
@@ -258,7 +261,9 @@ pub fn step_adjust(
     }
     let [prev_laplace, prev_mc, prev_predicted, cur_laplace, cur_mc] = sums.map(|s| s / m);
     let (predicted_impr, actual_impr) = match params.rule {
-        StepRule::Laplace => (prev_laplace - prev_predicted, prev_laplace - cur_laplace),
+        StepRule::Laplace | StepRule::Const => {
+            (prev_laplace - prev_predicted, prev_laplace - cur_laplace)
+        }
         StepRule::Mc => (prev_mc - prev_predicted, prev_mc - cur_mc),
     };
     if !(predicted_impr.is_finite() && actual_impr.is_finite()) {
@@ -268,7 +273,10 @@ pub fn step_adjust(
         )));
     }
     let raw = predicted_impr / (2.0 * (predicted_impr - actual_impr).max(MIN_IMPROVEMENT_GAP));
-    let new_mult = raw.clamp(NEW_MULT_CLIP.0, NEW_MULT_CLIP.1);
+    let new_mult = match params.rule {
+        StepRule::Const => 1.0,
+        _ => raw.clamp(NEW_MULT_CLIP.0, NEW_MULT_CLIP.1),
+    };
     Ok(StepAdjustInfo {
         prev_laplace,
         prev_mc,

@@ -3,15 +3,17 @@
 //! reacher with `--test-set`, of the seeded test set (docs/tasks.md §1.4: draws from the reset
 //! distribution with the test seed), each test episode run by the controller of the training
 //! condition whose target is nearest. A TVLG controller is only meant for its own condition, so
-//! this measures how far the local controllers generalise; the paper's test-set figure is that
-//! of the MDGPS global policy.
+//! this measures how far the local controllers generalise. A run's `network.json` (MDGPS) is
+//! the global policy: it runs every episode itself, on the conditions or the test set (the
+//! paper's Fig. 4 figure), with its mean action (the reference's policy samples) or, with
+//! `--noisy`, sampled with its variance.
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 
 use crate::config::{AlgoName, BackendName, RunConfig, TaskName};
-use crate::experiment::{iteration_seed, mean_std, pool, rollouts, PolicySet};
+use crate::experiment::{iteration_seed, mean_std, network_rollouts, pool, rollouts, PolicySet};
 
 /// Evaluate a policy.
 #[derive(clap::Args, Debug)]
@@ -19,8 +21,8 @@ pub struct Args {
     /// The task.
     #[arg(long, value_enum)]
     pub task: TaskName,
-    /// A run's policy.json (one controller per condition) or a single lingauss policy (use
-    /// --condition).
+    /// A run's policy.json (one controller per condition), a single lingauss policy (use
+    /// --condition), or an MDGPS run's network.json (the global policy).
     #[arg(long)]
     pub policy: PathBuf,
     /// Episodes per condition.
@@ -43,6 +45,9 @@ pub struct Args {
     /// training condition's controller) instead of the policy's own conditions.
     #[arg(long)]
     pub test_set: bool,
+    /// A network policy: sample its actions with its variance instead of taking its mean.
+    #[arg(long)]
+    pub noisy: bool,
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -57,6 +62,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     let config = RunConfig::defaults(args.task, AlgoName::Pilqr);
     let task = config.build_task()?;
+    let text = std::fs::read_to_string(&args.policy)
+        .with_context(|| format!("cannot read {}", args.policy.display()))?;
+    if let Ok(net) = gps::NetworkPolicy::from_json(&text) {
+        return network(&args, &config, &task, &net);
+    }
     let set = PolicySet::read(&args.policy)?;
     if args.test_set {
         return test_set(&args, &config, &task, &set);
@@ -190,6 +200,84 @@ fn test_set(args: &Args, config: &RunConfig, train: &tasks::Task, set: &PolicySe
         ),
         &test,
         &[row],
+    );
+    Ok(())
+}
+
+/// The global policy on its conditions (every condition of the task unless --condition) or on
+/// the test set, every episode run by the network itself.
+fn network(
+    args: &Args,
+    config: &RunConfig,
+    train: &tasks::Task,
+    net: &gps::NetworkPolicy,
+) -> Result<()> {
+    let how = if args.noisy {
+        "sampled with its variance"
+    } else {
+        "mean action"
+    };
+    let threads = pool(args.threads)?;
+    if args.test_set {
+        if args.task != TaskName::Reacher {
+            bail!("--test-set exists for the reacher only (the pusher has its 4 conditions)");
+        }
+        let options = config.reacher.clone().unwrap_or_default().to_task_config();
+        let test = tasks::reacher::test_task(&options, args.episodes)?;
+        let conditions: Vec<usize> = (0..args.episodes).collect();
+        let seed = iteration_seed(args.seed, usize::MAX - 2);
+        let batches = network_rollouts(
+            &threads,
+            args.backend,
+            &test,
+            &conditions,
+            net,
+            1,
+            seed,
+            args.noisy,
+        )?;
+        let row = distribution_row(
+            "test set".to_owned(),
+            &test,
+            final_metrics(&test, &batches)?,
+        );
+        print_table(
+            &format!(
+                "{} test episodes (seed {}), the network policy ({how})",
+                args.episodes, options.test_seed
+            ),
+            &test,
+            &[row],
+        );
+        return Ok(());
+    }
+    let conditions = match &args.condition {
+        Some(c) if !c.0.is_empty() => c.0.clone(),
+        _ => (0..train.conditions.len()).collect(),
+    };
+    let seed = iteration_seed(args.seed, usize::MAX - 1);
+    let batches = network_rollouts(
+        &threads,
+        args.backend,
+        train,
+        &conditions,
+        net,
+        args.episodes,
+        seed,
+        args.noisy,
+    )?;
+    let mut rows = Vec::new();
+    for (i, &c) in conditions.iter().enumerate() {
+        let metrics = final_metrics(train, std::slice::from_ref(&batches[i]))?;
+        rows.push(distribution_row(c.to_string(), train, metrics));
+    }
+    print_table(
+        &format!(
+            "{} episodes per condition, the network policy ({how})",
+            args.episodes
+        ),
+        train,
+        &rows,
     );
     Ok(())
 }

@@ -5,5 +5,6 @@
 
 mod cli;
 mod doc_citations;
+mod mdgps;
 mod offline_example;
 mod readme;

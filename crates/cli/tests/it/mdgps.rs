@@ -1,0 +1,246 @@
+//! `pilqr train --algo mdgps-lqr-flm` end to end on the reacher at a tiny budget (2 conditions,
+//! 2 samples, a small network, few Adam steps): every output, resume bit-identical, the same
+//! numbers on 1 and 2 threads, on-policy sampling, `pilqr eval` running the network, and the
+//! user errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn pilqr() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pilqr"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pilqr-mdgps-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed:\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn run_err(cmd: &mut Command, needle: &str) {
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{cmd:?} should fail");
+    assert!(err.contains("error"), "no error line: {err}");
+    assert!(err.contains(needle), "message lacks `{needle}`: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+}
+
+/// A tiny MDGPS config: a 16-8-8-2 network, 60 Adam steps per update.
+fn tiny_config(dir: &Path, on_policy: bool) -> PathBuf {
+    let path = dir.join(format!("tiny-{on_policy}.toml"));
+    let text = format!(
+        "task = \"reacher\"\nalgo = \"mdgps-lqr-flm\"\nconditions = [0, 3]\nsamples = 2\n\
+         seed = 4\n[mdgps]\nhidden = [8, 8]\nsample_on_policy = {on_policy}\n\
+         [mdgps.train]\niterations = 60\n"
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn train(config: &Path, out: &Path, iterations: usize, threads: usize) -> Output {
+    run_ok(
+        pilqr()
+            .args(["train", "--quiet", "--config"])
+            .arg(config)
+            .args(["--iterations", &iterations.to_string()])
+            .args(["--threads", &threads.to_string(), "--out"])
+            .arg(out),
+    )
+}
+
+fn text(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap()
+}
+
+/// `log.csv` without the wall-time column.
+fn log_numbers(dir: &Path) -> Vec<String> {
+    text(&dir.join("log.csv"))
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_owned())
+        .collect()
+}
+
+fn summary_conditions(dir: &Path) -> serde_json::Value {
+    let v: serde_json::Value = serde_json::from_str(&text(&dir.join("summary.json"))).unwrap();
+    v["conditions"].clone()
+}
+
+#[test]
+fn mdgps_train_resume_threads_and_eval() {
+    let dir = temp_dir("train");
+    let cfg = tiny_config(&dir, false);
+    let straight = dir.join("straight");
+    train(&cfg, &straight, 3, 1);
+    for f in [
+        "config.toml",
+        "log.csv",
+        "summary.json",
+        "policy.json",
+        "network.json",
+        "network-000.json",
+        "network-003.json",
+        "policy-003.json",
+        "checkpoint.json",
+    ] {
+        assert!(straight.join(f).exists(), "missing {f}");
+    }
+    assert_eq!(
+        log_numbers(&straight).len(),
+        1 + 3 * 2,
+        "header + 3 × 2 rows"
+    );
+
+    // Two threads: the same numbers.
+    let two = dir.join("two");
+    train(&cfg, &two, 3, 2);
+    assert_eq!(
+        text(&straight.join("network.json")),
+        text(&two.join("network.json"))
+    );
+    assert_eq!(log_numbers(&straight), log_numbers(&two));
+
+    // Two iterations, then resume to three: the same numbers.
+    let resumed = dir.join("resumed");
+    train(&cfg, &resumed, 2, 1);
+    run_ok(
+        pilqr()
+            .args(["train", "--resume", "--iterations", "3", "--quiet", "--out"])
+            .arg(&resumed),
+    );
+    for f in ["network.json", "policy.json"] {
+        assert!(
+            text(&straight.join(f)) == text(&resumed.join(f)),
+            "{f} differs"
+        );
+    }
+    let state = |d: &Path| -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(&text(&d.join("checkpoint.json"))).unwrap()
+            ["mdgps"]
+            .clone()
+    };
+    assert!(
+        state(&straight) == state(&resumed),
+        "the MDGPS state differs"
+    );
+    assert_eq!(log_numbers(&straight), log_numbers(&resumed));
+    assert_eq!(summary_conditions(&straight), summary_conditions(&resumed));
+
+    // The network runs the test set and its own conditions.
+    let net = straight.join("network.json");
+    let out = run_ok(
+        pilqr()
+            .args([
+                "eval",
+                "--task",
+                "reacher",
+                "--test-set",
+                "--episodes",
+                "4",
+                "--policy",
+            ])
+            .arg(&net),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("the network policy (mean action)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("| test set"), "{stdout}");
+    let out = run_ok(
+        pilqr()
+            .args(["eval", "--task", "reacher", "--condition", "0,3", "--noisy"])
+            .args(["--episodes", "2", "--policy"])
+            .arg(&net),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("sampled with its variance"), "{stdout}");
+    // The local controllers of the run still evaluate as before.
+    run_ok(
+        pilqr()
+            .args(["eval", "--task", "reacher", "--episodes", "2", "--policy"])
+            .arg(straight.join("policy.json")),
+    );
+}
+
+#[test]
+fn mdgps_on_policy_sampling_resumes_bit_identically() {
+    let dir = temp_dir("on-policy");
+    let cfg = tiny_config(&dir, true);
+    let straight = dir.join("straight");
+    train(&cfg, &straight, 3, 2);
+    let resumed = dir.join("resumed");
+    train(&cfg, &resumed, 1, 2);
+    run_ok(
+        pilqr()
+            .args(["train", "--resume", "--iterations", "3", "--quiet", "--out"])
+            .arg(&resumed),
+    );
+    assert!(text(&straight.join("network.json")) == text(&resumed.join("network.json")));
+    assert_eq!(log_numbers(&straight), log_numbers(&resumed));
+    // Off-policy runs differ from iteration 1 on: the samples came from the network.
+    let off = dir.join("off");
+    train(&tiny_config(&dir, false), &off, 3, 2);
+    let (a, b) = (log_numbers(&straight), log_numbers(&off));
+    assert_eq!(
+        a[..3],
+        b[..3],
+        "iteration 0 samples the local controllers in both"
+    );
+    assert_ne!(a[3..], b[3..]);
+}
+
+#[test]
+fn mdgps_user_errors() {
+    let dir = temp_dir("errors");
+    // An [mdgps] table in a config of another algorithm.
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "task = \"reacher\"\nalgo = \"pilqr\"\n[mdgps]\nhidden = [4]\n",
+    )
+    .unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--quiet", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.join("x")),
+        "[mdgps] table",
+    );
+    // Settings out of their domain.
+    let zero = dir.join("zero.toml");
+    std::fs::write(
+        &zero,
+        "task = \"reacher\"\nalgo = \"mdgps-lqr-flm\"\n[mdgps]\nhidden = [0]\n",
+    )
+    .unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--quiet", "--config"])
+            .arg(&zero)
+            .arg("--out")
+            .arg(dir.join("y")),
+        "hidden layer widths",
+    );
+    // A network that does not fit the task.
+    let out = dir.join("run");
+    train(&tiny_config(&dir, false), &out, 1, 1);
+    run_err(
+        pilqr()
+            .args(["eval", "--task", "pusher", "--policy"])
+            .arg(out.join("network.json")),
+        "the network maps 16 observations to 2 actions",
+    );
+}
