@@ -23,8 +23,19 @@
 //! on-policy from the network ([`NetworkPolicy::state_feedback`], the control of a
 //! `tasks::run` rollout, with `tasks::sample_some_with`).
 //!
-//! Still to come (issue 18): the MDGPS-PILQR and MDGPS-PI² C-steps, the reacher's Fig. 4 run
-//! on 300 test episodes in `docs/RESULTS.md`, the door, and the S-step benchmarks.
+//! `pilqr train --algo mdgps-lqr-flm` drives it on the tasks (the CLI crate), and `pilqr eval`
+//! runs the trained network. On the reacher in the paper's Fig. 4 budget (16 conditions × 3
+//! samples × 10 iterations, the 16-32-32-2 network, the GMM policy prior, `kl_step` 1 with the
+//! `const` step rule), the network's mean action ends 0.057 m from the target on average over
+//! the 300 seeded test episodes on ODE (16 % within 0.02 m) and 0.054 m on Bullet (26 %); the
+//! whole run takes about 12 s on 2 cores. The reference's `laplace` step rule shrank the step
+//! multiplier there and stalled the run near 0.15 m.
+//!
+//! Still to come (issue 18): the MDGPS-PILQR and MDGPS-PI² C-steps (the paper's ≤ 0.03 m target
+//! is MDGPS-PILQR's), the reacher rows of `docs/RESULTS.md` from `make reproduce`, the door, and
+//! the S-step and linearisation benchmarks. A C-step that finds no positive-definite solution
+//! (seen on the reacher with `kl_step` 3, or with the `laplace` rule in `[0.5, 3]`) ends the
+//! iteration with [`GpsError::Condition`], as the reference would.
 //!
 //! * [`Mlp`] — ReLU hidden layers, a linear output, `f64`; weights `~ N(0, 0.01²)` and biases 0
 //!   from a seed (the reference's initialisation); batches with one sample per row.

@@ -363,6 +363,17 @@ fn network_variance_and_sampling() {
     net.set_variance(vec![0.25, 4.0]).expect("variance");
     let back = gps::NetworkPolicy::from_json(&net.to_json().expect("json")).expect("read");
     assert_eq!(back, net);
+    // A file written before the variance was stored reads with the initial variance; a wrong
+    // one is a typed error.
+    let mut v: serde_json::Value = serde_json::from_str(&net.to_json().expect("json")).expect("v");
+    v.as_object_mut().expect("object").remove("variance");
+    let old = gps::NetworkPolicy::from_json(&v.to_string()).expect("old form");
+    assert_eq!(old.variance(), &[gps::INIT_VAR; 2]);
+    v["variance"] = serde_json::json!([1.0, -1.0]);
+    assert!(matches!(
+        gps::NetworkPolicy::from_json(&v.to_string()),
+        Err(GpsError::Invalid(_))
+    ));
 
     let x = task.initial_state(0).expect("x0");
     let mean = net
@@ -388,4 +399,35 @@ fn network_variance_and_sampling() {
     assert_eq!(u, [mean[(0, 0)], mean[(0, 1)]]);
     control(1, &x, &mut u); // past the stored noise
     assert!(u.iter().all(|v| v.is_nan()));
+}
+
+/// The `const` step rule keeps the multiplier (clipped to its bounds) and still reports the
+/// step rule's costs; the Laplace rule moves it.
+#[test]
+fn const_step_rule_keeps_the_multiplier() {
+    let task = task();
+    for (rule, keeps) in [
+        (gps::StepRule::Const, true),
+        (gps::StepRule::Laplace, false),
+    ] {
+        let cfg = MdgpsConfig {
+            step_adjust: gps::StepAdjustParams {
+                rule,
+                min_step_mult: 0.5,
+                max_step_mult: 3.0,
+            },
+            ..config(false, false)
+        };
+        let mut alg = fresh(&task, cfg);
+        step(&task, &mut alg);
+        let r = step(&task, &mut alg);
+        let info = r.step_adjust.expect("step rule at iteration 1");
+        assert!(info.prev_laplace.is_finite() && info.cur_laplace.is_finite());
+        assert_eq!(
+            info.new_mult == 1.0 && r.step_mult == 1.0,
+            keeps,
+            "{rule:?}: {info:?}"
+        );
+        assert_eq!(alg.state().step_mult, r.step_mult);
+    }
 }
