@@ -85,3 +85,12 @@ mujoco-reference: deps toolchain
 	@test -x $(MUJOCO_VENV)/bin/python || python3 -m venv $(MUJOCO_VENV)
 	$(MUJOCO_VENV)/bin/pip install -q --upgrade mujoco numpy
 	$(MUJOCO_VENV)/bin/python scripts/mujoco_reference.py --integrator $(MUJOCO_INTEGRATOR)
+
+# MuJoCo's own time per pusher episode (scripts/mujoco_speed.py), the yardstick of the backends'
+# speed (benches/README.md): uses the venv and the export of `make mujoco-reference`. MUJOCO_H =
+# physics step (default 0.01, as the reference agent ran it).
+MUJOCO_H ?= 0.01
+.PHONY: mujoco-speed
+mujoco-speed:
+	@test -x $(MUJOCO_VENV)/bin/python && test -f target/mujoco-export/pusher-0.json || $(MAKE) mujoco-reference
+	$(MUJOCO_VENV)/bin/python scripts/mujoco_speed.py --h $(MUJOCO_H)

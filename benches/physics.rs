@@ -10,18 +10,34 @@ use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
 use tasks::{pusher, reacher, sample_conditions, Task};
 
-fn tasks_under_test() -> Vec<Task> {
+/// The tasks at their default physics step, and the pusher at h = 0.01 s (5 substeps), the
+/// largest step both engines pass the MuJoCo yardstick with; each with its bench name.
+fn tasks_under_test() -> Vec<(String, Task)> {
+    let coarse = pusher::PusherConfig {
+        substeps: 5,
+        ..pusher::PusherConfig::default()
+    };
     vec![
-        reacher::task(&reacher::ReacherConfig::default()).expect("reacher"),
-        pusher::task(&pusher::PusherConfig::default()).expect("pusher"),
+        (
+            "reacher".into(),
+            reacher::task(&reacher::ReacherConfig::default()).expect("reacher"),
+        ),
+        (
+            "pusher".into(),
+            pusher::task(&pusher::PusherConfig::default()).expect("pusher"),
+        ),
+        (
+            "pusher-h0.01".into(),
+            pusher::task(&coarse).expect("pusher"),
+        ),
     ]
 }
 
 fn bench_steps(c: &mut Criterion) {
     let mut group = c.benchmark_group("physics_step");
-    for task in tasks_under_test() {
-        steps(&mut group, &OdeEngine::default(), &task);
-        steps(&mut group, &BulletEngine::default(), &task);
+    for (name, task) in tasks_under_test() {
+        steps(&mut group, &OdeEngine::default(), &name, &task);
+        steps(&mut group, &BulletEngine::default(), &name, &task);
     }
     group.finish();
 }
@@ -29,6 +45,7 @@ fn bench_steps(c: &mut Criterion) {
 fn steps<E: Engine>(
     group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     engine: &E,
+    name: &str,
     task: &Task,
 ) {
     {
@@ -39,7 +56,7 @@ fn steps<E: Engine>(
         // A fixed, moderately exciting control: the worlds stay well inside their limits.
         let ctrl: Vec<f64> = (0..task.du()).map(|i| 0.3 * (i as f64 + 1.0)).collect();
         let zero = vec![0.0; task.du()];
-        group.bench_function(format!("{}/{}", engine.name(), task.name), |b| {
+        group.bench_function(format!("{}/{name}", engine.name()), |b| {
             let mut n = 0u64;
             b.iter(|| {
                 // Reset every full episode so the arm never drifts into a limit or diverges.
@@ -57,9 +74,9 @@ fn steps<E: Engine>(
 fn bench_rollouts(c: &mut Criterion) {
     let mut group = c.benchmark_group("rollout");
     group.sample_size(10);
-    for task in tasks_under_test() {
-        rollouts(&mut group, &OdeEngine::default(), &task);
-        rollouts(&mut group, &BulletEngine::default(), &task);
+    for (name, task) in tasks_under_test() {
+        rollouts(&mut group, &OdeEngine::default(), &name, &task);
+        rollouts(&mut group, &BulletEngine::default(), &name, &task);
     }
     group.finish();
 }
@@ -67,6 +84,7 @@ fn bench_rollouts(c: &mut Criterion) {
 fn rollouts<E: Engine>(
     group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     engine: &E,
+    name: &str,
     task: &Task,
 ) {
     {
@@ -80,8 +98,8 @@ fn rollouts<E: Engine>(
                 .num_threads(threads)
                 .build()
                 .expect("pool");
-            let name = format!("{}/{}/threads{threads}", engine.name(), task.name);
-            group.bench_function(name, |b| {
+            let id = format!("{}/{name}/threads{threads}", engine.name());
+            group.bench_function(id, |b| {
                 b.iter(|| {
                     pool.install(|| sample_conditions(engine, task, &policies, samples, 7))
                         .expect("rollouts")

@@ -496,3 +496,73 @@ pub fn create_step_drop<E: crate::Engine>(engine: &E, count: usize) -> Result<us
     }
     Ok(contacts)
 }
+
+/// The worst relative error of the [`probe_inertia`] matrix against [`expected_inertia`] over
+/// `configs` (each printed with both matrices), `implicit` as the world's damping scheme.
+pub fn inertia_error<W: World + ?Sized>(
+    world: &mut W,
+    configs: &[Vec<f64>],
+    scale: f64,
+    implicit: bool,
+) -> Result<f64> {
+    let model = world.model().clone();
+    let mut worst: f64 = 0.0;
+    for q in configs {
+        let m = probe_inertia(world, q, scale)?;
+        let want = expected_inertia(&model, q, implicit)?;
+        let e = rel_err(&m, &want);
+        println!(
+            "{} q = {q:?} implicit {implicit}: max rel error {e:.2e}\n probe {m:.6}\n model {want:.6}",
+            model.scene().name
+        );
+        worst = worst.max(e);
+    }
+    Ok(worst)
+}
+
+/// [`pendulum`] about y (centre of mass 0.15 m out, armature 0.04, damping 0.5) limited to
+/// `range`.
+pub fn limited_pendulum(range: (f64, f64)) -> Scene {
+    let mut s = pendulum(Vector3::y(), Vector3::new(0.15, 0.0, 0.0), 0.04, 0.5);
+    if let Some(j) = s.bodies[0].joint.as_mut() {
+        j.range = Some(range);
+    }
+    s
+}
+
+/// Drives joint 0 with `torque` (other actuators 0) for `steps` control steps; returns
+/// (min q₀, max q₀, final q₀, max |q̇₀|).
+pub fn drive<W: World + ?Sized>(
+    w: &mut W,
+    torque: f64,
+    steps: usize,
+) -> Result<(f64, f64, f64, f64)> {
+    let nu = w.model().nu();
+    let (mut lo, mut hi, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+    for _ in 0..steps {
+        let mut u = vec![0.0; nu];
+        u[0] = torque;
+        w.step(&u)?;
+        let s = w.joint_state();
+        lo = lo.min(s.q[0]);
+        hi = hi.max(s.q[0]);
+        vmax = vmax.max(s.qd[0].abs());
+    }
+    Ok((lo, hi, w.joint_state().q[0], vmax))
+}
+
+/// The bits of every joint state and contact count of a 300-step rollout of a [`sweeper`]
+/// world (contacts, stops, armature) under the controls of `seed`, the shoulder swept round
+/// through the block.
+pub fn sweeper_rollout_bits<W: World + ?Sized>(w: &mut W, seed: usize) -> Result<Vec<u64>> {
+    let nu = w.model().nu();
+    let mut bits = Vec::new();
+    for mut u in controls(300, nu, 1.5 + 0.1 * seed as f64) {
+        u[0] += 1.2;
+        w.step(&u)?;
+        let s = w.joint_state();
+        bits.extend(s.q.iter().chain(&s.qd).map(|x| x.to_bits()));
+        bits.push(w.contact_count() as u64);
+    }
+    Ok(bits)
+}

@@ -31,7 +31,7 @@ use serde::Deserialize;
 use tasks::yardstick::{self, MujocoReference, FREE_AT_1S, FREE_AT_END};
 use tasks::{Condition, Task};
 
-use crate::config::{AlgoName, RunConfig, TaskName};
+use crate::config::TaskName;
 use crate::experiment::PolicySet;
 use crate::output::{read_json, write_atomic};
 
@@ -124,14 +124,8 @@ fn run_input<E: Engine>(
         let start = Instant::now();
         let run = match input {
             Input::Controls { initial, ctrl, .. } => {
-                let r = yardstick::replay(&mut world, initial, ctrl).map_err(|f| {
-                    anyhow::anyhow!(
-                        "{}: the simulation failed at step {}: {}",
-                        engine.name(),
-                        f.t,
-                        f.error
-                    )
-                })?;
+                let r = yardstick::replay(&mut world, initial, ctrl)
+                    .map_err(|f| failed(engine.name(), f))?;
                 (r.q, r.contacts, r.block, None)
             }
             Input::Policy { policy, noise } => {
@@ -146,14 +140,7 @@ fn run_input<E: Engine>(
                         contacts.push(w.contact_count());
                     },
                 )
-                .map_err(|f| {
-                    anyhow::anyhow!(
-                        "{}: the simulation failed at step {}: {}",
-                        engine.name(),
-                        f.t,
-                        f.error
-                    )
-                })?;
+                .map_err(|f| failed(engine.name(), f))?;
                 let last = traj.x.nrows() - 1;
                 let x_last: Vec<f64> = (0..traj.x.ncols()).map(|j| traj.x[(last, j)]).collect();
                 (q, contacts, None, Some(task.metric(&x_last)?))
@@ -193,6 +180,15 @@ fn contact_shares(mujoco: &[Point3<f64>], ours: Option<&[Point3<f64>]>) -> Strin
     )
 }
 
+/// A failed episode as an error naming the engine and the step.
+fn failed(engine: &str, f: tasks::StepFailure) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{engine}: the simulation failed at step {}: {}",
+        f.t,
+        f.error
+    )
+}
+
 /// The largest absolute joint difference per control step.
 fn differences(reference: &[Vec<f64>], q: &[Vec<f64>]) -> Vec<f64> {
     reference
@@ -218,6 +214,13 @@ fn inputs(args: &Args, task: &Task) -> Result<Vec<Input>> {
                 r.condition,
                 task.name,
                 args.condition
+            );
+        }
+        let h = task.condition(args.condition)?.model.scene().timestep;
+        if (r.timestep - h).abs() > 1e-12 * h {
+            eprintln!(
+                "note: MuJoCo ran h = {} s, the scene steps h = {h} s: the differences include the step's",
+                r.timestep
             );
         }
         return Ok(r
@@ -272,14 +275,7 @@ fn inputs(args: &Args, task: &Task) -> Result<Vec<Input>> {
 
 /// Runs the comparison and prints (and writes) the report.
 pub fn run(args: Args) -> Result<()> {
-    let config = match &args.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            RunConfig::from_toml(&text, Some(args.task), Some(AlgoName::Pilqr))?
-        }
-        None => RunConfig::defaults(args.task, AlgoName::Pilqr),
-    };
+    let config = super::task_config(args.config.as_deref(), args.task)?;
     let task = config.build_task()?;
     let cond = task.condition(args.condition)?;
     let dt = task.dt();

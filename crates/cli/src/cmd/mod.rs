@@ -61,17 +61,34 @@ pub struct RunFlags {
     pub threads: Option<usize>,
 }
 
+/// A run configuration file, for `task` and `algo` unless the file names them.
+fn read_config(
+    path: &std::path::Path,
+    task: Option<TaskName>,
+    algo: Option<AlgoName>,
+) -> Result<RunConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    RunConfig::from_toml(&text, task, algo)
+        .with_context(|| format!("invalid config {}", path.display()))
+}
+
+/// The task settings of the commands that run a task without training it (`rollout`,
+/// `compare-backends`): from a config file (its `[reacher]` / `[pusher]` table) or the
+/// defaults.
+pub fn task_config(path: Option<&std::path::Path>, task: TaskName) -> Result<RunConfig> {
+    match path {
+        Some(path) => read_config(path, Some(task), Some(AlgoName::Pilqr)),
+        None => Ok(RunConfig::defaults(task, AlgoName::Pilqr)),
+    }
+}
+
 impl RunFlags {
     /// The resolved configuration for `task` (required unless the config file names one) and
     /// `algo`.
     pub fn resolve(&self, task: Option<TaskName>, algo: Option<AlgoName>) -> Result<RunConfig> {
         let mut config = match &self.config {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read {}", path.display()))?;
-                RunConfig::from_toml(&text, task, algo)
-                    .with_context(|| format!("invalid config {}", path.display()))?
-            }
+            Some(path) => read_config(path, task, algo)?,
             None => {
                 let Some(task) = task else {
                     bail!("name a task with --task (reacher or pusher) or give --config");

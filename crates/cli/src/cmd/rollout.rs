@@ -15,7 +15,7 @@ use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AlgoName, BackendName, RunConfig, TaskName};
+use crate::config::{BackendName, TaskName};
 use crate::experiment::PolicySet;
 use crate::output::{read_json, write_json};
 
@@ -68,14 +68,7 @@ struct States {
 
 /// Runs the rollout and writes the states.
 pub fn run(args: Args) -> Result<()> {
-    let config = match &args.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            RunConfig::from_toml(&text, Some(args.task), Some(AlgoName::Pilqr))?
-        }
-        None => RunConfig::defaults(args.task, AlgoName::Pilqr),
-    };
+    let config = super::task_config(args.config.as_deref(), args.task)?;
     let task = config.build_task()?;
     let cond = task.condition(args.condition)?;
     let (t_len, du) = (task.horizon, task.du());

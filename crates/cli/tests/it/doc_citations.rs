@@ -21,8 +21,7 @@ const SKIPPED_DIRS: &[&str] = &[
 const SKIPPED_FILES: &[&str] = &["bindings.rs", "doc_citations.rs"];
 
 /// Files the programs write (`pilqr compare`'s table, `pilqr compare-backends`' report, `make
-/// reproduce`'s results): cited as
-/// outputs, not documents of the repository.
+/// reproduce`'s results): cited as outputs, not documents of the repository.
 const OUTPUTS: &[&str] = &["table.md", "RESULTS.md", "compare-backends.md"];
 
 /// Extensions (and file names) of the files whose citations are checked.

@@ -5,24 +5,9 @@
 use crate::common::*;
 use physics::conformance::*;
 use physics::{JointState, World};
-use physics_bullet::BulletWorld;
-
-/// The bits of every joint state of a rollout of the sweeper (contacts, stops, armature).
-fn rollout(w: &mut BulletWorld, seed: usize) -> Vec<u64> {
-    let nu = w.model().nu();
-    let mut bits = Vec::new();
-    for mut u in controls(300, nu, 1.5 + 0.1 * seed as f64) {
-        u[0] += 1.2; // sweep the shoulder round through the block
-        w.step(&u).unwrap();
-        let s = w.joint_state();
-        bits.extend(s.q.iter().chain(&s.qd).map(|x| x.to_bits()));
-        bits.push(w.contact_count() as u64);
-    }
-    bits
-}
 
 fn fresh_rollout(seed: usize) -> Vec<u64> {
-    rollout(&mut build(&sweeper()), seed)
+    sweeper_rollout_bits(&mut build(&sweeper()), seed).unwrap()
 }
 
 #[test]
@@ -33,9 +18,9 @@ fn repeated_and_reset_rollouts_are_bit_identical() {
     assert!(contacts > 0, "no contacts in the rollout");
     // A world that simulated something else first repeats a fresh world after a reset.
     let mut w = build(&sweeper());
-    rollout(&mut w, 2);
+    sweeper_rollout_bits(&mut w, 2).unwrap();
     w.reset(&JointState::at_rest(vec![0.0; 4])).unwrap();
-    assert_eq!(rollout(&mut w, 0), a);
+    assert_eq!(sweeper_rollout_bits(&mut w, 0).unwrap(), a);
     assert_eq!(w.solver_fallbacks().unwrap(), 0);
 }
 
@@ -64,7 +49,7 @@ fn concurrent_worlds_match_serial() {
 fn a_world_moves_between_threads() {
     let mut w = build(&sweeper());
     let (w, bits) = std::thread::spawn(move || {
-        let bits = rollout(&mut w, 1);
+        let bits = sweeper_rollout_bits(&mut w, 1).unwrap();
         (w, bits)
     })
     .join()

@@ -4,7 +4,7 @@
 
 use nalgebra::Vector3;
 use physics::conformance::*;
-use physics::{Engine, Model, Scene, World};
+use physics::{Engine, Scene, World};
 use physics_bullet::{BulletEngine, BulletParams, DampingScheme};
 
 fn explicit() -> BulletEngine {
@@ -15,25 +15,17 @@ fn explicit() -> BulletEngine {
 }
 
 /// Probes `M_eff` at each configuration with both damping schemes and returns the worst
-/// relative error against `M(q) + A (+ h C)`.
+/// relative error against `M(q) + A (+ h C)`; Dantzig never fell back.
 fn probe(scene: &Scene, configs: &[Vec<f64>], scale: f64) -> f64 {
-    let model = Model::new(scene.clone()).unwrap();
-    let mut worst: f64 = 0.0;
-    for (engine, implicit) in [(BulletEngine::new(), true), (explicit(), false)] {
-        let mut w = engine.build(scene).unwrap();
-        for q in configs {
-            let m = probe_inertia(&mut w, q, scale).unwrap();
-            let want = expected_inertia(&model, q, implicit).unwrap();
-            let e = rel_err(&m, &want);
-            println!(
-                "{} q = {q:?} implicit {implicit}: max rel error {e:.2e}\n probe {m:.6}\n model {want:.6}",
-                scene.name
-            );
-            worst = worst.max(e);
+    [(BulletEngine::new(), true), (explicit(), false)]
+        .into_iter()
+        .map(|(engine, implicit)| {
+            let mut w = engine.build(scene).unwrap();
+            let e = inertia_error(&mut w, configs, scale, implicit).unwrap();
             assert_eq!(w.solver_fallbacks().unwrap(), 0);
-        }
-    }
-    worst
+            e
+        })
+        .fold(0.0, f64::max)
 }
 
 #[test]

@@ -5,22 +5,8 @@
 use crate::common::*;
 use physics::{JointState, World};
 
-/// The bits of every joint state of a rollout of the sweeper (contacts, stops, armature).
-fn rollout(w: &mut physics_ode::OdeWorld, seed: usize) -> Vec<u64> {
-    let nu = w.model().nu();
-    let mut bits = Vec::new();
-    for mut u in controls(300, nu, 1.5 + 0.1 * seed as f64) {
-        u[0] += 1.2; // sweep the shoulder round through the block
-        w.step(&u).unwrap();
-        let s = w.joint_state();
-        bits.extend(s.q.iter().chain(&s.qd).map(|x| x.to_bits()));
-        bits.push(w.contact_count() as u64);
-    }
-    bits
-}
-
 fn fresh_rollout(seed: usize) -> Vec<u64> {
-    rollout(&mut build(&sweeper()), seed)
+    sweeper_rollout_bits(&mut build(&sweeper()), seed).unwrap()
 }
 
 #[test]
@@ -33,9 +19,9 @@ fn repeated_rollouts_are_bit_identical() {
     assert!(contacts > 0, "no contacts in the rollout");
     // A reset world repeats itself too.
     let mut w = build(&sweeper());
-    let first = rollout(&mut w, 0);
+    let first = sweeper_rollout_bits(&mut w, 0).unwrap();
     w.reset(&JointState::at_rest(vec![0.0; 4])).unwrap();
-    assert_eq!(rollout(&mut w, 0), first);
+    assert_eq!(sweeper_rollout_bits(&mut w, 0).unwrap(), first);
     assert_eq!(first, a);
 }
 
@@ -68,7 +54,7 @@ fn a_world_moves_between_threads() {
     // Built here, stepped on another thread, dropped on a third.
     let mut w = build(&sweeper());
     let first = std::thread::spawn(move || {
-        let bits = rollout(&mut w, 1);
+        let bits = sweeper_rollout_bits(&mut w, 1).unwrap();
         (w, bits)
     })
     .join()

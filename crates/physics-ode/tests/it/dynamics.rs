@@ -17,22 +17,13 @@ fn explicit() -> OdeEngine {
 /// Probes `M_eff` at each configuration with both damping schemes and returns the worst
 /// relative error against `M(q) + A (+ h C)`.
 fn probe(scene: &physics::Scene, configs: &[Vec<f64>], scale: f64) -> f64 {
-    let model = Model::new(scene.clone()).unwrap();
-    let mut worst: f64 = 0.0;
-    for (engine, implicit) in [(OdeEngine::new(), true), (explicit(), false)] {
-        let mut w = engine.build(scene).unwrap();
-        for q in configs {
-            let m = probe_inertia(&mut w, q, scale).unwrap();
-            let want = expected_inertia(&model, q, implicit).unwrap();
-            let e = rel_err(&m, &want);
-            println!(
-                "{} q = {q:?} implicit {implicit}: max rel error {e:.2e}\n probe {m:.6}\n model {want:.6}",
-                scene.name
-            );
-            worst = worst.max(e);
-        }
-    }
-    worst
+    [(OdeEngine::new(), true), (explicit(), false)]
+        .into_iter()
+        .map(|(engine, implicit)| {
+            let mut w = engine.build(scene).unwrap();
+            inertia_error(&mut w, configs, scale, implicit).unwrap()
+        })
+        .fold(0.0, f64::max)
 }
 
 #[test]

@@ -6,43 +6,23 @@ use crate::common::*;
 use nalgebra::Vector3;
 use physics::{JointState, World};
 
-/// Drives joint 0 with `torque` for `steps` control steps; returns (min q, max q, final q,
-/// max |q̇|).
-fn drive(w: &mut physics_ode::OdeWorld, torque: f64, steps: usize) -> (f64, f64, f64, f64) {
-    let (mut lo, mut hi, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-    for _ in 0..steps {
-        w.step(&[torque]).unwrap();
-        let s = w.joint_state();
-        lo = lo.min(s.q[0]);
-        hi = hi.max(s.q[0]);
-        vmax = vmax.max(s.qd[0].abs());
-    }
-    (lo, hi, w.joint_state().q[0], vmax)
-}
-
-fn limited_pendulum(range: (f64, f64)) -> physics::Scene {
-    let mut s = pendulum(Vector3::y(), Vector3::new(0.15, 0.0, 0.0), 0.04, 0.5);
-    s.bodies[0].joint.as_mut().unwrap().range = Some(range);
-    s
-}
-
 #[test]
 fn hinge_stops_inside_pi() {
     let mut w = build(&limited_pendulum((-0.5, 0.5)));
-    let (_, hi, end, vmax) = drive(&mut w, 2.0, 1500);
+    let (_, hi, end, vmax) = drive(&mut w, 2.0, 1500).unwrap();
     println!("+: max q {hi}, final {end}, max |q̇| {vmax}");
     assert!(
         hi <= 0.52 && (end - 0.5).abs() <= 0.01,
         "max {hi}, final {end}"
     );
-    let (lo, _, end, vmax) = drive(&mut w, -2.0, 1500);
+    let (lo, _, end, vmax) = drive(&mut w, -2.0, 1500).unwrap();
     println!("−: min q {lo}, final {end}, max |q̇| {vmax}");
     assert!(
         lo >= -0.52 && (end + 0.5).abs() <= 0.01,
         "min {lo}, final {end}"
     );
     // Released, it leaves the stop freely.
-    let (lo, hi, _, _) = drive(&mut w, 2.0, 50);
+    let (lo, hi, _, _) = drive(&mut w, 2.0, 50).unwrap();
     assert!(hi > -0.45 && lo >= -0.52);
 }
 
@@ -51,7 +31,7 @@ fn hinge_stops_beyond_pi() {
     // The gripper roll's range: the upper stop lies past π, where ODE's hinge angle has
     // wrapped to −2.98; the AMotor stops see the unwrapped angle.
     let mut w = build(&limited_pendulum((-3.3213, 3.3)));
-    let (_, hi, end, vmax) = drive(&mut w, 1.0, 3000);
+    let (_, hi, end, vmax) = drive(&mut w, 1.0, 3000).unwrap();
     println!("+: max q {hi}, final {end}, max |q̇| {vmax}");
     assert!(
         hi <= 3.3 + 0.03 && (end - 3.3).abs() <= 0.01,
@@ -59,7 +39,7 @@ fn hinge_stops_beyond_pi() {
     );
     let raw = w.engine_readings().unwrap();
     assert!(raw.q[0] < -2.9, "ODE's own angle has wrapped: {}", raw.q[0]);
-    let (lo, _, end, vmax) = drive(&mut w, -1.0, 4000);
+    let (lo, _, end, vmax) = drive(&mut w, -1.0, 4000).unwrap();
     println!("−: min q {lo}, final {end}, max |q̇| {vmax}");
     assert!(
         lo >= -3.3213 - 0.03 && (end + 3.3213).abs() <= 0.01,
@@ -76,7 +56,7 @@ fn hinge_stop_from_a_reset_beyond_pi() {
         qd: vec![4.0],
     })
     .unwrap();
-    let (_, hi, end, _) = drive(&mut w, 0.5, 500);
+    let (_, hi, end, _) = drive(&mut w, 0.5, 500).unwrap();
     assert!(
         hi <= 3.34 && (end - 3.3).abs() <= 0.01,
         "max {hi}, final {end}"
@@ -88,13 +68,13 @@ fn slide_stops() {
     let mut s = slide_block(Vector3::new(0.0, 1.0, 1.0), 0.5, 0.2, 0.3);
     s.bodies[0].joint.as_mut().unwrap().range = Some((-0.1, 0.25));
     let mut w = build(&s);
-    let (_, hi, end, vmax) = drive(&mut w, 3.0, 1000);
+    let (_, hi, end, vmax) = drive(&mut w, 3.0, 1000).unwrap();
     println!("slide +: max q {hi}, final {end}, max |q̇| {vmax}");
     assert!(
         hi <= 0.26 && (end - 0.25).abs() <= 0.002,
         "max {hi}, final {end}"
     );
-    let (lo, _, end, _) = drive(&mut w, -3.0, 1000);
+    let (lo, _, end, _) = drive(&mut w, -3.0, 1000).unwrap();
     assert!(
         lo >= -0.11 && (end + 0.1).abs() <= 0.002,
         "min {lo}, final {end}"
