@@ -338,6 +338,10 @@ pub struct MdgpsOptions {
     pub policy_prior: PolicyPriorOptions,
     /// Sample the network instead of the local controllers after the first iteration.
     pub sample_on_policy: bool,
+    /// Reacher: after every iteration, run the network (mean action) on this many seeded test
+    /// episodes (`reacher.test_seed`) and log the final distance (`network-test.csv`, the
+    /// paper's Fig. 4 curve); 0 = off.
+    pub test_episodes: usize,
 }
 
 impl Default for MdgpsOptions {
@@ -370,6 +374,7 @@ impl Default for MdgpsOptions {
                 },
             },
             sample_on_policy: d.sample_on_policy,
+            test_episodes: 0,
         }
     }
 }
@@ -501,7 +506,10 @@ impl RunConfig {
                 lqr: StepKlParams::default(),
             },
             pi2,
-            mdgps: algo.is_mdgps().then(MdgpsOptions::default),
+            mdgps: algo.is_mdgps().then(|| MdgpsOptions {
+                test_episodes: if task == TaskName::Reacher { 300 } else { 0 },
+                ..MdgpsOptions::default()
+            }),
         }
     }
 
@@ -601,6 +609,9 @@ impl RunConfig {
             m.to_driver_config(&self.dynamics.fit)
                 .validate()
                 .context("invalid [mdgps] settings")?;
+            if m.test_episodes > 0 && self.task != TaskName::Reacher {
+                bail!("mdgps.test_episodes: only the reacher has a test set");
+            }
         }
         match self.task {
             TaskName::Pusher if self.reacher.is_some() => {
@@ -789,6 +800,7 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "lqr_flm.bounds.kl_step" => "base per-step KL bound, linear from t = 0 to t = T-1",
         "mdgps.hidden" => "hidden layer widths of the global policy (the paper: 32, 32 for the reacher; 100, 100 for the door)",
         "mdgps.learning_rate" => "Adam's learning rate",
+        "mdgps.test_episodes" => "reacher: the network on this many seeded test episodes after every iteration (network-test.csv, Fig. 4); 0 = off",
         "mdgps.sample_on_policy" => "sample the network instead of the local controllers after the first iteration",
         "mdgps.train.iterations" => "Adam iterations per network update",
         "mdgps.train.batch_size" => "minibatch size",

@@ -219,7 +219,32 @@ pub struct Checkpoint {
     /// empty).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mdgps: Option<MdgpsState>,
+    /// The network's test-set rows so far (MDGPS runs with `mdgps.test_episodes`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub network_test: Vec<TestRow>,
 }
+
+/// One row of `network-test.csv`: the network (mean action) on the reacher's seeded test set
+/// after an iteration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestRow {
+    /// Iteration (0-based) after which the network was tested.
+    pub iteration: usize,
+    /// Training episodes so far, over all conditions.
+    pub episodes: usize,
+    /// Test episodes.
+    pub test_episodes: usize,
+    /// Mean final task metric.
+    pub metric_mean: f64,
+    /// Its standard deviation.
+    pub metric_std: f64,
+    /// Fraction solved.
+    pub success_rate: f64,
+}
+
+const TEST_CSV_HEADER: &str =
+    "iteration,episodes,test_episodes,metric_mean,metric_std,success_rate\n";
 
 /// The controllers of a run, one per trained condition (`policy.json`, `policy-NNN.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -309,6 +334,9 @@ pub struct Summary {
     pub conditions: Vec<ConditionSummary>,
     /// Seconds per stage.
     pub timing: Timing,
+    /// MDGPS on the reacher: the final network on the test set (mean action).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network_test: Option<TestRow>,
 }
 
 /// Deterministic 64-bit mixing (splitmix64).
@@ -370,6 +398,10 @@ pub struct Run {
     optimizers: Vec<Optimizer>,
     /// The MDGPS driver (MDGPS runs, whose `optimizers` are empty).
     mdgps: Option<Box<Mdgps>>,
+    /// The reacher's test set the network is run on after every iteration, if asked for.
+    test_task: Option<Task>,
+    /// The network's test-set rows so far.
+    pub network_test: Vec<TestRow>,
     /// Log rows so far.
     pub log: Vec<LogRow>,
     /// Time so far.
@@ -414,6 +446,7 @@ impl Run {
                 .collect::<Result<Vec<_>>>()?;
             (optimizers, None)
         };
+        let test_task = test_task(&config)?;
         let text = config.to_commented_toml()?;
         write_atomic(&out.join("config.toml"), text.as_bytes())?;
         let pool = pool(config.threads)?;
@@ -424,6 +457,8 @@ impl Run {
             conditions,
             optimizers,
             mdgps,
+            test_task,
+            network_test: Vec::new(),
             log: Vec::new(),
             timing: Timing::default(),
             iterations_done: 0,
@@ -457,6 +492,7 @@ impl Run {
             (None, None) => None,
             _ => bail!("the checkpoint's MDGPS state does not fit its algorithm"),
         };
+        let test_task = test_task(&config)?;
         let pool = pool(config.threads)?;
         Ok(Self {
             config,
@@ -465,6 +501,8 @@ impl Run {
             conditions: ck.conditions,
             optimizers,
             mdgps,
+            test_task,
+            network_test: ck.network_test,
             log: ck.log,
             timing: ck.timing,
             iterations_done: ck.iterations_done,
@@ -646,6 +684,37 @@ impl Run {
             progress.row(&row, self.config.iterations);
             self.log.push(row);
         }
+        if let (Some(test), Some(alg)) = (&self.test_task, self.mdgps.as_deref()) {
+            let t3 = Instant::now();
+            let n = test.conditions.len();
+            let conditions: Vec<usize> = (0..n).collect();
+            let seed = iteration_seed(self.config.seed, usize::MAX - 2);
+            let b = network_rollouts(
+                &self.pool,
+                backend,
+                test,
+                &conditions,
+                alg.network(),
+                1,
+                seed,
+                false,
+            )?;
+            let mut metrics = Vec::with_capacity(n);
+            for s in &b {
+                metrics.extend(test.final_metrics(s)?);
+            }
+            let solved = metrics.iter().filter(|&&m| test.solved(m)).count();
+            let (mean, std) = mean_std(&metrics);
+            self.network_test.push(TestRow {
+                iteration: it,
+                episodes: (it + 1) * samples * self.conditions.len(),
+                test_episodes: n,
+                metric_mean: mean,
+                metric_std: std,
+                success_rate: solved as f64 / n as f64,
+            });
+            self.timing.simulation += t3.elapsed().as_secs_f64();
+        }
         self.iterations_done += 1;
         self.save()?;
         progress.iteration_done();
@@ -663,6 +732,21 @@ impl Run {
         if let Some(net) = self.network() {
             write_json(&self.out.join(format!("network-{n:03}.json")), net)?;
         }
+        if self.test_task.is_some() {
+            let mut csv = String::from(TEST_CSV_HEADER);
+            for r in &self.network_test {
+                csv.push_str(&format!(
+                    "{},{},{},{},{},{}\n",
+                    r.iteration,
+                    r.episodes,
+                    r.test_episodes,
+                    r.metric_mean,
+                    r.metric_std,
+                    r.success_rate
+                ));
+            }
+            write_atomic(&self.out.join("network-test.csv"), csv.as_bytes())?;
+        }
         let mut csv = String::from(CSV_HEADER);
         for row in &self.log {
             csv.push_str(&row.csv());
@@ -676,6 +760,7 @@ impl Run {
             log: self.log.clone(),
             timing: self.timing.clone(),
             mdgps: self.mdgps.as_deref().map(|m| m.state().clone()),
+            network_test: self.network_test.clone(),
         };
         write_json(&self.out.join("checkpoint.json"), &ck)
     }
@@ -727,6 +812,7 @@ impl Run {
             episodes_per_condition: self.iterations_done * self.config.samples,
             conditions,
             timing: self.timing.clone(),
+            network_test: self.network_test.last().cloned(),
         };
         write_json(&self.out.join("policy.json"), &policies)?;
         if let Some(net) = self.network() {
@@ -862,6 +948,16 @@ pub fn network_rollouts(
             |w, x0, _, eps| run_net(w, x0, t_len, net, if noisy { eps } else { zero.as_ref() }),
         ),
     })?)
+}
+
+/// The reacher's test set of an MDGPS run with `mdgps.test_episodes > 0`.
+fn test_task(config: &RunConfig) -> Result<Option<Task>> {
+    let n = config.mdgps.as_ref().map_or(0, |m| m.test_episodes);
+    if n == 0 {
+        return Ok(None);
+    }
+    let options = config.reacher.clone().unwrap_or_default().to_task_config();
+    Ok(Some(tasks::reacher::test_task(&options, n)?))
 }
 
 /// A rayon pool of `threads` threads (0 = one per core).

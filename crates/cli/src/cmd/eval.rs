@@ -25,7 +25,7 @@ pub struct Args {
     /// --condition), or an MDGPS run's network.json (the global policy).
     #[arg(long)]
     pub policy: PathBuf,
-    /// Episodes per condition.
+    /// Episodes per condition (a network's mean action: one, it is deterministic).
     #[arg(long, default_value_t = 300)]
     pub episodes: usize,
     /// Conditions to evaluate [default: every condition in the policy file; 0 for a single
@@ -256,13 +256,15 @@ fn network(
         _ => (0..train.conditions.len()).collect(),
     };
     let seed = iteration_seed(args.seed, usize::MAX - 1);
+    // The mean action is deterministic: one episode per condition says everything.
+    let episodes = if args.noisy { args.episodes } else { 1 };
     let batches = network_rollouts(
         &threads,
         args.backend,
         train,
         &conditions,
         net,
-        args.episodes,
+        episodes,
         seed,
         args.noisy,
     )?;
@@ -272,10 +274,7 @@ fn network(
         rows.push(distribution_row(c.to_string(), train, metrics));
     }
     print_table(
-        &format!(
-            "{} episodes per condition, the network policy ({how})",
-            args.episodes
-        ),
+        &format!("{episodes} episode(s) per condition, the network policy ({how})"),
         train,
         &rows,
     );

@@ -54,6 +54,12 @@ pub fn run(args: Args) -> Result<()> {
                 c.success_rate
             );
         }
+        if let Some(t) = &summary.network_test {
+            println!(
+                "network on {} test episodes: {} {:.4} ± {:.4}, success rate {:.2}",
+                t.test_episodes, summary.metric, t.metric_mean, t.metric_std, t.success_rate
+            );
+        }
         println!("wrote {}", args.out.display());
     }
     Ok(())

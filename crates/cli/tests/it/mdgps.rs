@@ -37,13 +37,13 @@ fn run_err(cmd: &mut Command, needle: &str) {
     assert!(!err.contains("panicked"), "panic: {err}");
 }
 
-/// A tiny MDGPS config: a 16-8-8-2 network, 60 Adam steps per update.
+/// A tiny MDGPS config: a 16-8-8-2 network, 60 Adam steps per update, 3 test episodes.
 fn tiny_config(dir: &Path, on_policy: bool) -> PathBuf {
     let path = dir.join(format!("tiny-{on_policy}.toml"));
     let text = format!(
         "task = \"reacher\"\nalgo = \"mdgps-lqr-flm\"\nconditions = [0, 3]\nsamples = 2\n\
          seed = 4\n[mdgps]\nhidden = [8, 8]\nsample_on_policy = {on_policy}\n\
-         [mdgps.train]\niterations = 60\n"
+         test_episodes = 3\n[mdgps.train]\niterations = 60\n"
     );
     std::fs::write(&path, text).unwrap();
     path
@@ -89,6 +89,7 @@ fn mdgps_train_resume_threads_and_eval() {
         "summary.json",
         "policy.json",
         "network.json",
+        "network-test.csv",
         "network-000.json",
         "network-003.json",
         "policy-003.json",
@@ -101,6 +102,19 @@ fn mdgps_train_resume_threads_and_eval() {
         1 + 3 * 2,
         "header + 3 × 2 rows"
     );
+    let tests = text(&straight.join("network-test.csv"));
+    assert_eq!(
+        tests.lines().count(),
+        1 + 3,
+        "header + a row per iteration: {tests}"
+    );
+    assert!(
+        tests.lines().nth(3).unwrap().starts_with("2,12,3,"),
+        "{tests}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&text(&straight.join("summary.json"))).unwrap();
+    assert_eq!(summary["network_test"]["iteration"], 2);
 
     // Two threads: the same numbers.
     let two = dir.join("two");
@@ -119,7 +133,7 @@ fn mdgps_train_resume_threads_and_eval() {
             .args(["train", "--resume", "--iterations", "3", "--quiet", "--out"])
             .arg(&resumed),
     );
-    for f in ["network.json", "policy.json"] {
+    for f in ["network.json", "policy.json", "network-test.csv"] {
         assert!(
             text(&straight.join(f)) == text(&resumed.join(f)),
             "{f} differs"
@@ -218,6 +232,21 @@ fn mdgps_user_errors() {
             .arg("--out")
             .arg(dir.join("x")),
         "[mdgps] table",
+    );
+    // A test set for a task without one.
+    let pusher = dir.join("pusher.toml");
+    std::fs::write(
+        &pusher,
+        "task = \"pusher\"\nalgo = \"mdgps-lqr-flm\"\n[mdgps]\ntest_episodes = 5\n",
+    )
+    .unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--quiet", "--config"])
+            .arg(&pusher)
+            .arg("--out")
+            .arg(dir.join("z")),
+        "only the reacher has a test set",
     );
     // Settings out of their domain.
     let zero = dir.join("zero.toml");
