@@ -313,8 +313,8 @@ pub struct LqrFlmOptions {
 /// the dynamics prior's 20 / 40 / 20) with the paper's reacher network (two hidden layers of
 /// 32) and 4,000 Adam iterations per update, but the step rule `const` (the reference's
 /// `laplace` with the example's `[0.5, 3]` shrank the step on the reacher and stalled the run
-/// at about 0.15 m; `const` with `kl_step` 1 reached 0.057 m on the test set, docs/tasks.md
-/// §1.4).
+/// at about 0.15 m; `const` with `kl_step` 1 reached 0.057 m on the test set with seed 0, see
+/// the `gps` crate docs).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MdgpsOptions {

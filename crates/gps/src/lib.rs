@@ -27,9 +27,13 @@
 //! runs the trained network. On the reacher in the paper's Fig. 4 budget (16 conditions × 3
 //! samples × 10 iterations, the 16-32-32-2 network, the GMM policy prior, `kl_step` 1 with the
 //! `const` step rule), the network's mean action ends 0.057 m from the target on average over
-//! the 300 seeded test episodes on ODE (16 % within 0.02 m) and 0.054 m on Bullet (26 %); the
-//! whole run takes about 12 s on 2 cores. The reference's `laplace` step rule shrank the step
-//! multiplier there and stalled the run near 0.15 m.
+//! the 300 seeded test episodes on ODE with seed 0 (16 % within 0.02 m; 0.054 m, 26 %, on
+//! Bullet), but 0.125 m and 0.105 m with seeds 1 and 2; the whole run takes 12–19 s on 2 cores.
+//! The spread comes from the local controllers: their feedforward commands grow far beyond the
+//! actuators' clamp (`|k| ≈ 10` against 1), the linear dynamics fitted on the unclamped commands
+//! stop describing the arm, and a C-step can end its bracket search at `η_max` with a KL far
+//! above `ε` (seed 1, iteration 6, one condition). The reference's `laplace` step rule shrank
+//! the step multiplier there and stalled the run near 0.15 m.
 //!
 //! Still to come (issue 18): the MDGPS-PILQR and MDGPS-PI² C-steps (the paper's ≤ 0.03 m target
 //! is MDGPS-PILQR's), the reacher rows of `docs/RESULTS.md` from `make reproduce`, the door, and
