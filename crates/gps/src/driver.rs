@@ -1,6 +1,7 @@
 //! The MDGPS iteration driver (docs/reference.md §8; the reference's
-//! `AlgorithmMDGPS.iteration` with `TrajOptLQRPython`, trajectory-level KL): MDGPS-LQR-FLM over
-//! `M` conditions, from samples of any source.
+//! `AlgorithmMDGPS.iteration` with `TrajOptLQRPython`, trajectory-level KL, or
+//! `AlgorithmMDGPSPILQR` with `TrajOptPILQR`): MDGPS-LQR-FLM or MDGPS-PILQR ([`LocalUpdate`])
+//! over `M` conditions, from samples of any source.
 //!
 //! One [`Mdgps::iterate`] on the batches of all conditions (samples, cost derivatives along
 //! them, the observations the network acts on), in the reference's order:
@@ -15,6 +16,14 @@
 //!    and the network's variance from their precisions                   (policy_variance)
 //! 7. advance: local policies ← p_m; keep p̄_m, F_m, c_m, cs_m for step 4
 //! ```
+//!
+//! MDGPS-PILQR ([`LocalUpdate::Pilqr`]) replaces steps 4 and 5 by PILQR's: the `res_percent`
+//! rule on ĉ of the local policy under the new model (per condition and step,
+//! [`pilqr::adjust_step_mult`]; skipped without a rule, the reference's `'const'`), and
+//! [`pilqr::pilqr_update_against`] with per-step bounds `ε_t = base_kl_step[t]·step_mult[t]`:
+//! its LQR-FLM step against `p̄_m`, ĉ and the PI² step on the residual from the local policy
+//! and the samples' stored noise (with on-policy samples, the network's noise replayed through
+//! the local policy, as the reference).
 //!
 //! The driver holds everything that is carried across iterations ([`MdgpsState`]: the network
 //! with its whitening and variance, Adam's moments, the local policies, the duals `η_m`, the
@@ -79,6 +88,31 @@ impl Default for PolicyPriorConfig {
     }
 }
 
+/// The C-step of MDGPS-PILQR (docs/reference.md §7, §8 "MDGPS-PILQR").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PilqrCStep {
+    /// The per-step base KL bounds (`T`), `ε_t = base_kl_step[t]·step_mult[t]`.
+    pub base_kl_step: Vec<f64>,
+    /// The `res_percent` rule for the per-step multipliers (per condition); `None` keeps them
+    /// (`'const'`).
+    pub step_adjust: Option<pilqr::StepAdjustParams>,
+    /// The update (per-step LQR-FLM search, PI² on the residual).
+    pub update: pilqr::PilqrParams,
+}
+
+/// Which local update the C-step runs.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LocalUpdate {
+    /// Trajectory-level LQR-FLM against the linearisation (MDGPS-LQR-FLM; `c_step`,
+    /// `step_adjust`, `initial_eta` and `initial_step_mult` of [`MdgpsConfig`]).
+    #[default]
+    LqrFlm,
+    /// PILQR with its LQR-FLM step against the linearisation (MDGPS-PILQR).
+    Pilqr(Box<PilqrCStep>),
+}
+
 /// Settings of the MDGPS driver. The defaults are the reference's (`ALG_MDGPS`,
 /// `POLICY_OPT_TF`, `POLICY_PRIOR_GMM`) with the paper's network for the reacher (two hidden
 /// layers of 32, appendix 8.3) and the MDGPS default of 4,000 Adam iterations per update.
@@ -113,6 +147,8 @@ pub struct MdgpsConfig {
     /// Sample the network rather than the local policies after the first iteration
     /// (`sample_on_policy`, default false); read by [`Mdgps::samples_from_network`].
     pub sample_on_policy: bool,
+    /// The local update (default MDGPS-LQR-FLM's).
+    pub local_update: LocalUpdate,
 }
 
 impl Default for MdgpsConfig {
@@ -134,6 +170,7 @@ impl Default for MdgpsConfig {
             policy_prior: PolicyPriorConfig::default(),
             fit: FitParams::default(),
             sample_on_policy: false,
+            local_update: LocalUpdate::LqrFlm,
         }
     }
 }
@@ -178,6 +215,18 @@ impl MdgpsConfig {
                 ConstantPolicyPrior::new(*strength)?;
             }
             PolicyPriorConfig::Gmm(p) => p.validate()?,
+        }
+        if let LocalUpdate::Pilqr(p) = &self.local_update {
+            let t = p.base_kl_step.len();
+            if t == 0 || p.base_kl_step.iter().any(|&v| !(v.is_finite() && v > 0.0)) {
+                return Err(GpsError::Invalid(
+                    "MDGPS-PILQR: base_kl_step must be non-empty, finite and positive".into(),
+                ));
+            }
+            if let Some(a) = &p.step_adjust {
+                check_len("MDGPS-PILQR: min_step_mult (T)", t, a.min_step_mult.len())?;
+                check_len("MDGPS-PILQR: max_step_mult (T)", t, a.max_step_mult.len())?;
+            }
         }
         Ok(())
     }
@@ -265,6 +314,20 @@ pub struct MdgpsState {
     pub policy_priors: Vec<PolicyPriorGmm>,
     /// The previous iteration per condition (empty before the first).
     pub previous: Vec<PreviousCondition>,
+    /// MDGPS-PILQR: the per-step duals and step multipliers per condition (empty for
+    /// MDGPS-LQR-FLM).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_step: Vec<PerStepState>,
+}
+
+/// One condition's per-step state of MDGPS-PILQR.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerStepState {
+    /// The LQR step's duals `η_t` (the next warm start), `T`.
+    pub eta: Vec<f64>,
+    /// The step multipliers, `T`.
+    pub step_mult: Vec<f64>,
 }
 
 /// One condition's figures of an iteration.
@@ -280,10 +343,14 @@ pub struct ConditionReport {
     pub nn_cost: f64,
     /// `Σ_t KL(p ‖ p̄)` of the C-step's new policy.
     pub kl: f64,
-    /// The C-step's bound `kl_step·step_mult·T`.
+    /// The C-step's bound `kl_step·step_mult·T` (MDGPS-PILQR: `Σ_t ε_t`).
     pub epsilon: f64,
-    /// The C-step's dual (the next warm start).
+    /// The C-step's dual (the next warm start; MDGPS-PILQR: the mean over steps).
     pub eta: f64,
+    /// The step multiplier used (MDGPS-PILQR: the condition's mean over steps).
+    pub step_mult: f64,
+    /// MDGPS-PILQR from the second iteration: the `res_percent` rule's ratio of the totals.
+    pub residual_ratio: Option<f64>,
 }
 
 /// What one iteration did.
@@ -293,7 +360,8 @@ pub struct MdgpsReport {
     pub iteration: usize,
     /// Per condition.
     pub conditions: Vec<ConditionReport>,
-    /// The step multiplier used by this iteration's C-step.
+    /// The step multiplier used by this iteration's C-step (MDGPS-PILQR: the mean over
+    /// conditions and steps).
     pub step_mult: f64,
     /// The step rule's figures (iterations ≥ 1).
     pub step_adjust: Option<StepAdjustInfo>,
@@ -361,6 +429,15 @@ impl Mdgps {
             adam,
             eta: vec![config.initial_eta; m],
             step_mult: config.initial_step_mult,
+            per_step: match &config.local_update {
+                LocalUpdate::LqrFlm => Vec::new(),
+                LocalUpdate::Pilqr(_) => (0..m)
+                    .map(|_| PerStepState {
+                        eta: vec![config.initial_eta; du_t(&initial)],
+                        step_mult: vec![config.initial_step_mult; du_t(&initial)],
+                    })
+                    .collect(),
+            },
             local: initial,
             dynamics,
             policy_priors,
@@ -425,6 +502,45 @@ impl Mdgps {
                 )));
             }
         }
+        match &config.local_update {
+            LocalUpdate::LqrFlm => check_len(
+                "MDGPS-LQR-FLM: per-step states (none)",
+                0,
+                state.per_step.len(),
+            )?,
+            LocalUpdate::Pilqr(p) => {
+                check_len(
+                    "MDGPS-PILQR: base_kl_step (T)",
+                    dims.0,
+                    p.base_kl_step.len(),
+                )?;
+                check_len(
+                    "MDGPS-PILQR: per-step states (one per condition)",
+                    m,
+                    state.per_step.len(),
+                )?;
+                for (i, ps) in state.per_step.iter().enumerate() {
+                    check_len(
+                        &format!("MDGPS-PILQR: condition {i} eta (T)"),
+                        dims.0,
+                        ps.eta.len(),
+                    )?;
+                    check_len(
+                        &format!("MDGPS-PILQR: condition {i} step_mult (T)"),
+                        dims.0,
+                        ps.step_mult.len(),
+                    )?;
+                    for &v in ps.eta.iter().chain(&ps.step_mult) {
+                        if !(v.is_finite() && v > 0.0) {
+                            return Err(GpsError::Invalid(format!(
+                                "MDGPS-PILQR: condition {i}: duals and step multipliers must \
+                                 be finite and positive, got {v}"
+                            )));
+                        }
+                    }
+                }
+            }
+        }
         let net = state.network.net();
         check_len("MDGPS: network output (dU)", dims.2, net.output_dim())?;
         state.adam.check_state(net.params().len())?;
@@ -474,7 +590,8 @@ impl Mdgps {
     /// Errors: [`GpsError::Shape`] on a count of batches or inits other than the conditions',
     /// observations of the wrong width or rows, samples of other sizes than the local
     /// policies'; [`GpsError::Dynamics`] from a dynamics fit; [`GpsError::Condition`] from a
-    /// condition's linearisation, C-step or targets; the errors of [`train()`],
+    /// condition's linearisation, C-step or targets; [`GpsError::Pilqr`] from MDGPS-PILQR's
+    /// step rule or update (e.g. samples without their noise); the errors of [`train()`],
     /// [`policy_variance`] and [`step_adjust`].
     pub fn iterate(
         &mut self,
@@ -546,7 +663,7 @@ impl Mdgps {
         } else {
             None
         };
-        let mut train_seconds = train_start.elapsed().as_secs_f64();
+        let train_seconds = train_start.elapsed().as_secs_f64();
 
         // 3. The network's linearisation per condition.
         let mut nn_lin = Vec::with_capacity(m);
@@ -560,6 +677,27 @@ impl Mdgps {
                 .linearize_condition(st, i, &states[i], b, t_len, &inits[i])
                 .map_err(cond)?;
             nn_lin.push(lin);
+        }
+
+        // 4–5. MDGPS-PILQR: the res_percent rule and the PILQR update per condition.
+        if let LocalUpdate::Pilqr(p) = &cfg.local_update {
+            let (new_local, reports) = pilqr_c_step(st, p, batches, &models, &nn_lin)?;
+            return self.finish_iteration(
+                st,
+                IterationParts {
+                    new_local,
+                    reports,
+                    step_adjust_info: None,
+                    models,
+                    nn_lin,
+                    states,
+                    pol_wt,
+                    catch_up_loss,
+                    fit_seconds,
+                    train_seconds,
+                },
+                batches,
+            );
         }
 
         // 4. The step rule.
@@ -627,11 +765,51 @@ impl Mdgps {
                 kl: sol.kl_per_t.iter().sum(),
                 epsilon: cfg.c_step.kl_step * st.step_mult * t_len as f64,
                 eta: sol.eta,
+                step_mult: st.step_mult,
+                residual_ratio: None,
             });
             st.eta[i] = sol.eta;
             new_local.push(sol.policy);
         }
 
+        self.finish_iteration(
+            st,
+            IterationParts {
+                new_local,
+                reports,
+                step_adjust_info,
+                models,
+                nn_lin,
+                states,
+                pol_wt,
+                catch_up_loss,
+                fit_seconds,
+                train_seconds,
+            },
+            batches,
+        )
+    }
+
+    /// Steps 6 and 7: the S-step on every condition's targets, the advance, the report.
+    fn finish_iteration(
+        &self,
+        st: &mut MdgpsState,
+        parts: IterationParts,
+        batches: &[ConditionBatch<'_>],
+    ) -> Result<MdgpsReport> {
+        let IterationParts {
+            new_local,
+            reports,
+            step_adjust_info,
+            models,
+            nn_lin,
+            states,
+            pol_wt,
+            catch_up_loss,
+            fit_seconds,
+            mut train_seconds,
+        } = parts;
+        let m = batches.len();
         // 6. The S-step on every condition's targets.
         let t2 = std::time::Instant::now();
         let k = st.iteration as u64 + 1;
@@ -653,10 +831,15 @@ impl Mdgps {
         st.local = new_local;
         let iteration = st.iteration;
         st.iteration += 1;
+        let step_mult = if st.per_step.is_empty() {
+            st.step_mult
+        } else {
+            reports.iter().map(|r| r.step_mult).sum::<f64>() / reports.len() as f64
+        };
         Ok(MdgpsReport {
             iteration,
             conditions: reports,
-            step_mult: st.step_mult,
+            step_mult,
             step_adjust: step_adjust_info,
             catch_up_loss,
             s_step_loss,
@@ -757,6 +940,111 @@ impl Mdgps {
         let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
         Ok((mean(&l[..w]), mean(&l[l.len() - w..])))
     }
+}
+
+/// What steps 1–5 of an iteration leave for the S-step and the advance.
+struct IterationParts {
+    new_local: Vec<LinGaussPolicy>,
+    reports: Vec<ConditionReport>,
+    step_adjust_info: Option<StepAdjustInfo>,
+    models: Vec<(LinGaussDynamics, lingauss::CostExpansion)>,
+    nn_lin: Vec<LinGaussPolicy>,
+    states: Vec<Mat<f64>>,
+    pol_wt: Vec<f64>,
+    catch_up_loss: Option<(f64, f64)>,
+    fit_seconds: f64,
+    train_seconds: f64,
+}
+
+/// `T` of the first policy (0 for none).
+fn du_t(policies: &[LinGaussPolicy]) -> usize {
+    policies.first().map_or(0, LinGaussPolicy::horizon)
+}
+
+/// MDGPS-PILQR's steps 4–5 per condition: the `res_percent` rule (iterations ≥ 1, with a rule)
+/// on ĉ of the local policy under the new model, then PILQR with its LQR step against the
+/// linearisation; the per-step state is updated in `st`.
+fn pilqr_c_step(
+    st: &mut MdgpsState,
+    p: &PilqrCStep,
+    batches: &[ConditionBatch<'_>],
+    models: &[(LinGaussDynamics, lingauss::CostExpansion)],
+    nn_lin: &[LinGaussPolicy],
+) -> Result<(Vec<LinGaussPolicy>, Vec<ConditionReport>)> {
+    let mut new_local = Vec::with_capacity(batches.len());
+    let mut reports = Vec::with_capacity(batches.len());
+    let mut workspace = None;
+    for (i, b) in batches.iter().enumerate() {
+        let cond = |stage| {
+            move |source: pilqr::PilqrError| GpsError::Pilqr {
+                stage,
+                condition: i,
+                source,
+            }
+        };
+        let (dynamics, expansion) = &models[i];
+        let samples = b.batch.samples;
+        let cs = expansion.cs.as_ref();
+        let local = &st.local[i];
+        let mut residual_ratio = None;
+        if let (true, Some(rule)) = (st.iteration > 0, &p.step_adjust) {
+            let c_hat = lingauss::approximated_cost(
+                samples,
+                local,
+                dynamics,
+                &expansion.cost,
+                p.update.c_hat_start,
+            )
+            .map_err(|e| cond("step adjust")(e.into()))?
+            .predicted_cost;
+            let adj = pilqr::adjust_step_mult(cs, c_hat.as_ref(), &st.per_step[i].step_mult, rule)
+                .map_err(cond("step adjust"))?;
+            residual_ratio = Some(adj.total_ratio);
+            st.per_step[i].step_mult = adj.step_mult;
+        }
+        let ps = &st.per_step[i];
+        let epsilon: Vec<f64> = p
+            .base_kl_step
+            .iter()
+            .zip(&ps.step_mult)
+            .map(|(b, m)| b * m)
+            .collect();
+        let input = pilqr::PilqrInput {
+            samples,
+            costs: cs,
+            prev: local,
+            dynamics,
+            cost_model: &expansion.cost,
+            eta: &ps.eta,
+            epsilon: &epsilon,
+        };
+        let update = pilqr::pilqr_update_against(&input, &nn_lin[i], &p.update, &mut workspace)
+            .map_err(cond("C-step (PILQR)"))?;
+        let c_err = |source| GpsError::Condition {
+            stage: "C-step (PILQR)",
+            condition: i,
+            source: Box::new(source),
+        };
+        let predicted_cost =
+            laplace_cost(&update.policy, dynamics, &expansion.cost).map_err(c_err)?;
+        let nn_cost = laplace_cost(&nn_lin[i], dynamics, &expansion.cost).map_err(c_err)?;
+        let (mean, std) = cost_stats(cs);
+        let t_len = epsilon.len() as f64;
+        reports.push(ConditionReport {
+            sampled_cost_mean: mean,
+            sampled_cost_std: std,
+            predicted_cost,
+            nn_cost,
+            kl: update.lqr.kl_per_t.iter().sum(),
+            epsilon: epsilon.iter().sum(),
+            eta: update.lqr.eta.iter().sum::<f64>() / t_len,
+            step_mult: ps.step_mult.iter().sum::<f64>() / t_len,
+            residual_ratio,
+        });
+        st.per_step[i].eta.clone_from(&update.lqr.eta);
+        new_local.push(update.policy);
+    }
+    Ok((new_local, reports))
 }
 
 /// Mean and standard deviation (ddof 0) over samples (rows) of the summed costs.

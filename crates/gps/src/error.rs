@@ -59,6 +59,16 @@ pub enum GpsError {
         /// What failed.
         source: pilqr::PilqrError,
     },
+    /// MDGPS-PILQR's step rule or PILQR update failed for one condition (`pilqr`'s error).
+    #[error("{stage} of condition {condition}: {source}")]
+    Pilqr {
+        /// The stage (`step adjust`, `C-step (PILQR)`).
+        stage: &'static str,
+        /// The condition (index into the driver's conditions).
+        condition: usize,
+        /// What failed.
+        source: pilqr::PilqrError,
+    },
     /// A step of an MDGPS iteration failed for one condition (policy fit, C-step, targets).
     #[error("{stage} of condition {condition}: {source}")]
     Condition {

@@ -166,8 +166,8 @@ pub mod whitening;
 
 pub use adam::Adam;
 pub use driver::{
-    state_rows, update_seed, ConditionBatch, ConditionReport, Mdgps, MdgpsConfig, MdgpsReport,
-    MdgpsState, PolicyPriorConfig, PreviousCondition,
+    state_rows, update_seed, ConditionBatch, ConditionReport, LocalUpdate, Mdgps, MdgpsConfig,
+    MdgpsReport, MdgpsState, PerStepState, PilqrCStep, PolicyPriorConfig, PreviousCondition,
 };
 pub use error::{GpsError, Result};
 pub use linearize::{

@@ -72,6 +72,6 @@ pub use driver::{
 pub use error::{PilqrError, Result};
 pub use step_adjust::{adjust_step_mult, linspace, StepAdjustParams, StepAdjustment};
 pub use update::{
-    dual_temperatures, pilqr_update, residual_step, PilqrInput, PilqrParams, PilqrUpdate,
-    ResidualTemperature,
+    dual_temperatures, pilqr_update, pilqr_update_against, residual_step, PilqrInput, PilqrParams,
+    PilqrUpdate, ResidualTemperature,
 };

@@ -159,6 +159,19 @@ pub fn pilqr_update(
     params: &PilqrParams,
     workspace: &mut Option<KlLqrWorkspace>,
 ) -> Result<PilqrUpdate> {
+    pilqr_update_against(input, input.prev, params, workspace)
+}
+
+/// [`pilqr_update`] with the LQR step's KL bounds measured against `lqr_prev` instead of the
+/// sampling controller `input.prev` (MDGPS-PILQR, docs/reference.md §8: the LQR-FLM step is
+/// constrained against the global policy's linearisation, while ĉ and the PI² step use the
+/// local controller and the samples' noise). `lqr_prev` must have the sizes of `input.prev`.
+pub fn pilqr_update_against(
+    input: &PilqrInput<'_>,
+    lqr_prev: &LinGaussPolicy,
+    params: &PilqrParams,
+    workspace: &mut Option<KlLqrWorkspace>,
+) -> Result<PilqrUpdate> {
     let PilqrInput {
         samples,
         costs,
@@ -172,7 +185,7 @@ pub fn pilqr_update(
     lingauss::linalg::check_shape("costs", costs, samples.len(), prev.horizon())?;
     lingauss::linalg::check_finite("costs", costs)?;
     // 1. LQR-FLM.
-    let problem = LqrProblem::new(dynamics, cost_model, prev)?;
+    let problem = LqrProblem::new(dynamics, cost_model, lqr_prev)?;
     let sizes = (problem.horizon(), problem.dx(), problem.du());
     let ws = match workspace.take() {
         Some(ws) if ws.sizes() == sizes => ws,

@@ -431,3 +431,113 @@ fn const_step_rule_keeps_the_multiplier() {
         assert_eq!(alg.state().step_mult, r.step_mult);
     }
 }
+
+/// MDGPS-PILQR: the per-step LQR step against the linearisation, PI² on the residual, the
+/// `res_percent` rule per condition; GMM prior.
+fn pilqr_config(on_policy: bool) -> MdgpsConfig {
+    let t_len = task().horizon;
+    MdgpsConfig {
+        local_update: gps::LocalUpdate::Pilqr(Box::new(gps::PilqrCStep {
+            base_kl_step: pilqr::linspace(0.4, 0.2, t_len),
+            step_adjust: Some(pilqr::StepAdjustParams::for_horizon(t_len)),
+            update: pilqr::PilqrParams::default(),
+        })),
+        ..config(true, on_policy)
+    }
+}
+
+/// MDGPS-PILQR is deterministic on 1 and 2 threads, resumes bit for bit (also on-policy), and
+/// its step rule runs per condition from iteration 1.
+#[test]
+fn mdgps_pilqr_is_deterministic_and_resumes() {
+    let (one, reports) = run(1, 3, pilqr_config(false));
+    let (two, _) = run(2, 3, pilqr_config(false));
+    assert_eq!(one, two, "state differs between 1 and 2 threads");
+    assert!(reports[0]
+        .conditions
+        .iter()
+        .all(|c| c.residual_ratio.is_none()));
+    for r in &reports[1..] {
+        assert!(
+            r.conditions.iter().all(|c| c.residual_ratio.is_some()),
+            "{r:?}"
+        );
+        assert!(r.step_adjust.is_none());
+    }
+    for r in &reports {
+        let (first, last) = r.s_step_loss;
+        assert!(
+            last < first,
+            "iteration {}: S-step loss {first} → {last}",
+            r.iteration
+        );
+    }
+    for on_policy in [false, true] {
+        let cfg = pilqr_config(on_policy);
+        let task = task();
+        let mut whole = fresh(&task, cfg.clone());
+        let mut halves = fresh(&task, cfg.clone());
+        step(&task, &mut whole);
+        step(&task, &mut halves);
+        let state: MdgpsState = serde_json::from_str(&json(&halves)).expect("read state");
+        assert_eq!(state.per_step.len(), CONDITIONS.len());
+        let mut resumed = Mdgps::from_state(cfg.clone(), state).expect("from state");
+        step(&task, &mut whole);
+        step(&task, &mut resumed);
+        assert_eq!(json(&whole), json(&resumed), "on-policy {on_policy}");
+        // A per-step state of the wrong length, or none, does not fit.
+        let mut bad = resumed.state().clone();
+        bad.per_step[1].eta.pop();
+        assert!(matches!(
+            Mdgps::from_state(cfg.clone(), bad),
+            Err(GpsError::Shape { .. })
+        ));
+        assert!(matches!(
+            Mdgps::from_state(config(true, on_policy), resumed.state().clone()),
+            Err(GpsError::Shape { .. })
+        ));
+    }
+}
+
+/// MDGPS-PILQR needs the samples' noise (PI² replays it) and a bound per step.
+#[test]
+fn mdgps_pilqr_typed_errors() {
+    let task = task();
+    let mut alg = fresh(&task, pilqr_config(false));
+    let batches = sample(&task, &alg, 1);
+    let derivs: Vec<_> = CONDITIONS
+        .iter()
+        .zip(&batches)
+        .map(|(&c, s)| task.cost_derivatives(c, s).expect("costs"))
+        .collect();
+    let quiet: Vec<TrajectorySamples> = batches
+        .iter()
+        .map(|b| {
+            TrajectorySamples::new(
+                (0..b.len()).map(|n| b.x(n).to_owned()).collect(),
+                (0..b.len()).map(|n| b.u(n).to_owned()).collect(),
+                None,
+                None,
+            )
+            .expect("samples")
+        })
+        .collect();
+    let obs: Vec<Mat<f64>> = quiet.iter().map(state_rows).collect();
+    let input: Vec<ConditionBatch<'_>> = (0..2)
+        .map(|i| ConditionBatch::new(&quiet[i], &derivs[i], obs[i].as_ref()))
+        .collect();
+    let inits = vec![ClusterInit::Seeded(0), ClusterInit::Seeded(1)];
+    let before = json(&alg);
+    let e = alg.iterate(&input, &inits).expect_err("no noise");
+    assert!(matches!(e, GpsError::Pilqr { condition: 0, .. }), "{e}");
+    assert_eq!(json(&alg), before);
+    let mut cfg = pilqr_config(false);
+    if let gps::LocalUpdate::Pilqr(p) = &mut cfg.local_update {
+        p.base_kl_step.pop();
+    }
+    let initial = vec![task.init_policy(0).expect("init"); 2];
+    assert!(matches!(
+        Mdgps::new(cfg, initial, dynamics(), 16),
+        Err(GpsError::Shape { .. })
+    ));
+}
