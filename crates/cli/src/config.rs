@@ -37,6 +37,9 @@ pub enum AlgoName {
     /// MDGPS with trajectory-level LQR-FLM as the C-step: one neural-network policy for every
     /// condition, trained on the local controllers (the `gps` crate).
     MdgpsLqrFlm,
+    /// MDGPS with PILQR as the C-step (its LQR-FLM step constrained against the network, the
+    /// `[pilqr]` settings).
+    MdgpsPilqr,
 }
 
 impl AlgoName {
@@ -47,12 +50,13 @@ impl AlgoName {
             AlgoName::LqrFlm => "lqr-flm",
             AlgoName::Pi2 => "pi2",
             AlgoName::MdgpsLqrFlm => "mdgps-lqr-flm",
+            AlgoName::MdgpsPilqr => "mdgps-pilqr",
         }
     }
 
     /// Whether the algorithm trains a global (network) policy.
     pub fn is_mdgps(self) -> bool {
-        matches!(self, AlgoName::MdgpsLqrFlm)
+        matches!(self, AlgoName::MdgpsLqrFlm | AlgoName::MdgpsPilqr)
     }
 }
 
@@ -574,7 +578,9 @@ impl RunConfig {
             (Some(s), _) => parse_enum::<AlgoName>(&s, "algo")?,
             (None, Some(a)) => a,
             (None, None) => {
-                bail!("the config names no `algo` (pilqr, lqr-flm, pi2 or mdgps-lqr-flm)")
+                bail!(
+                    "the config names no `algo` (pilqr, lqr-flm, pi2, mdgps-lqr-flm or mdgps-pilqr)"
+                )
             }
         };
         let fidelity = match pick(&value, "fidelity")? {
@@ -663,6 +669,23 @@ impl RunConfig {
             fit: self.dynamics.fit.clone(),
             ..PilqrConfig::for_horizon(t_len)
         }
+    }
+
+    /// The MDGPS driver's settings for horizon `t_len` (`None` for the other algorithms):
+    /// `[mdgps]` with the dynamics fit of `[dynamics]`, and for MDGPS-PILQR the C-step of
+    /// `[pilqr]` (bounds, `res_percent` rule, update).
+    pub fn mdgps_config(&self, t_len: usize) -> Option<gps::MdgpsConfig> {
+        let m = self.mdgps.as_ref()?;
+        let mut c = m.to_driver_config(&self.dynamics.fit);
+        if self.algo == AlgoName::MdgpsPilqr {
+            let p = self.pilqr_config(t_len);
+            c.local_update = gps::LocalUpdate::Pilqr(Box::new(gps::PilqrCStep {
+                base_kl_step: p.base_kl_step,
+                step_adjust: Some(p.step_adjust),
+                update: p.update,
+            }));
+        }
+        Some(c)
     }
 
     /// The LQR-FLM driver's settings for horizon `t_len`.
@@ -769,7 +792,7 @@ const HEADER: &str = "\
 fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
         "task" => "reacher | pusher",
-        "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm",
+        "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm | mdgps-pilqr",
         "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
         "iterations" => "iterations of the algorithm",

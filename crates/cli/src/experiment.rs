@@ -61,7 +61,7 @@ impl Optimizer {
                 config.lqr_flm_config(t_len),
             ))),
             AlgoName::Pi2 => Self::Pi2(Box::new(Pi2Only::new(initial, config.pi2.clone()))),
-            AlgoName::MdgpsLqrFlm => bail!(
+            AlgoName::MdgpsLqrFlm | AlgoName::MdgpsPilqr => bail!(
                 "{} trains every condition together and has no per-condition optimiser: use \
                  `pilqr train`",
                 config.algo.as_str()
@@ -423,7 +423,7 @@ impl Run {
             );
         }
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        let (optimizers, mdgps) = if let Some(m) = &config.mdgps {
+        let (optimizers, mdgps) = if let Some(m) = config.mdgps_config(task.horizon) {
             let initial = conditions
                 .iter()
                 .map(|&c| Ok(task.init_policy(c)?))
@@ -432,12 +432,7 @@ impl Run {
                 .iter()
                 .map(|_| dynamics_model(&config))
                 .collect::<Result<Vec<_>>>()?;
-            let alg = Mdgps::new(
-                m.to_driver_config(&config.dynamics.fit),
-                initial,
-                dynamics,
-                task.dx(),
-            )?;
+            let alg = Mdgps::new(m, initial, dynamics, task.dx())?;
             (Vec::new(), Some(Box::new(alg)))
         } else {
             let optimizers = conditions
@@ -484,11 +479,8 @@ impl Run {
             .into_iter()
             .map(|s| Optimizer::from_state(&config, s))
             .collect::<Result<Vec<_>>>()?;
-        let mdgps = match (&config.mdgps, ck.mdgps) {
-            (Some(m), Some(state)) => Some(Box::new(Mdgps::from_state(
-                m.to_driver_config(&config.dynamics.fit),
-                state,
-            )?)),
+        let mdgps = match (config.mdgps_config(task.horizon), ck.mdgps) {
+            (Some(m), Some(state)) => Some(Box::new(Mdgps::from_state(m, state)?)),
             (None, None) => None,
             _ => bail!("the checkpoint's MDGPS state does not fit its algorithm"),
         };

@@ -39,9 +39,13 @@ fn run_err(cmd: &mut Command, needle: &str) {
 
 /// A tiny MDGPS config: a 16-8-8-2 network, 60 Adam steps per update, 3 test episodes.
 fn tiny_config(dir: &Path, on_policy: bool) -> PathBuf {
-    let path = dir.join(format!("tiny-{on_policy}.toml"));
+    tiny_config_of(dir, "mdgps-lqr-flm", on_policy)
+}
+
+fn tiny_config_of(dir: &Path, algo: &str, on_policy: bool) -> PathBuf {
+    let path = dir.join(format!("tiny-{algo}-{on_policy}.toml"));
     let text = format!(
-        "task = \"reacher\"\nalgo = \"mdgps-lqr-flm\"\nconditions = [0, 3]\nsamples = 2\n\
+        "task = \"reacher\"\nalgo = \"{algo}\"\nconditions = [0, 3]\nsamples = 2\n\
          seed = 4\n[mdgps]\nhidden = [8, 8]\nsample_on_policy = {on_policy}\n\
          test_episodes = 3\n[mdgps.train]\niterations = 60\n"
     );
@@ -213,6 +217,35 @@ fn mdgps_on_policy_sampling_resumes_bit_identically() {
         "iteration 0 samples the local controllers in both"
     );
     assert_ne!(a[3..], b[3..]);
+}
+
+/// MDGPS-PILQR: the `[pilqr]` C-step; trains, resumes bit-identically, differs from
+/// MDGPS-LQR-FLM.
+#[test]
+fn mdgps_pilqr_trains_and_resumes() {
+    let dir = temp_dir("pilqr");
+    let cfg = tiny_config_of(&dir, "mdgps-pilqr", false);
+    let straight = dir.join("straight");
+    train(&cfg, &straight, 3, 2);
+    let resumed = dir.join("resumed");
+    train(&cfg, &resumed, 2, 1);
+    run_ok(
+        pilqr()
+            .args(["train", "--resume", "--iterations", "3", "--quiet", "--out"])
+            .arg(&resumed),
+    );
+    for f in ["network.json", "policy.json", "network-test.csv"] {
+        assert!(
+            text(&straight.join(f)) == text(&resumed.join(f)),
+            "{f} differs"
+        );
+    }
+    assert_eq!(log_numbers(&straight), log_numbers(&resumed));
+    let config = text(&straight.join("config.toml"));
+    assert!(config.contains("algo = \"mdgps-pilqr\""), "{config}");
+    let lqr = dir.join("lqr");
+    train(&tiny_config(&dir, false), &lqr, 3, 2);
+    assert!(text(&straight.join("network.json")) != text(&lqr.join("network.json")));
 }
 
 #[test]
