@@ -10,11 +10,11 @@
 #include <BulletDynamics/Featherstone/btMultiBodyConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
-#include <BulletDynamics/Featherstone/btMultiBodyJointLimitConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
 #include <BulletDynamics/Featherstone/btMultiBodyMLCPConstraintSolver.h>
 #include <BulletDynamics/MLCPSolvers/btDantzigSolver.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -158,35 +158,57 @@ std::string index_name(const std::string &what, int32_t i) {
   return what + "[" + std::to_string(i) + "]";
 }
 
-// The joint-space rows of docs/engines.md section 3.4, one per joint with armature or implicit
-// damping. With qd the joint rate before the step, row r solves J v+ = v_t - cfm lambda with
-// v_t = J_a qd / (J_a + c_i h) and cfm = 1 / (J_a + c_i h), so that its impulse is
-// lambda = -J_a (qd+ - qd) - c_i h qd+: the step becomes (M + A)(qd+ - qd) = h (tau - c_i qd+ -
-// bias). The rows are written in the form both of Bullet's solvers read: m_jacDiagABInv =
+// The joint-space rows of docs/engines.md section 3.4, on one multibody.
+//
+// Armature: one row per joint with armature J_a or implicit damping c_i. With qd the joint rate
+// before the step, the row solves J v+ = v_t - cfm lambda with v_t = J_a qd / (J_a + c_i h) and
+// cfm = 1 / (J_a + c_i h), so that its impulse is lambda = -J_a (qd+ - qd) - c_i h qd+: the step
+// becomes (M + A)(qd+ - qd) = h (tau - c_i qd+ - bias).
+//
+// Limits: a hard unilateral row (impulse >= 0) for a limited joint whose position at the end of
+// the step would pass its bound, from the unconstrained or the previous rate: the lower one asks
+// qd+ >= (lower - q) / h, so that q+ = q + h qd+ stops exactly at the bound, or
+// qd+ >= erp (lower - q) / h when the joint is already beyond it (after a reset); the upper one
+// alike. A joint that stays clear of its bounds gets no row, and the LCP is exact either way.
+//
+// The rows are written in the form both of Bullet's solvers read: m_jacDiagABInv =
 // 1 / (G + cfm), m_rhs = (v_t - v_unc) m_jacDiagABInv and m_cfm = cfm m_jacDiagABInv; the MLCP
 // solver below puts m_cfm / m_jacDiagABInv (= cfm) on its diagonal.
 class JointSpaceRows : public btMultiBodyConstraint {
  public:
-  struct Row {
+  struct Joint {
     int dof;
     double armature;
     double damping;  // the implicit share c_i
+    bool limited;
+    double lower;
+    double upper;
   };
 
-  JointSpaceRows(btMultiBody *mb, std::vector<Row> rows, double h)
-      : btMultiBodyConstraint(mb, mb, 0, 0, static_cast<int>(rows.size()), false,
+  JointSpaceRows(btMultiBody *mb, std::vector<Joint> joints, double h, double limit_erp)
+      : btMultiBodyConstraint(mb, mb, 0, 0, max_rows(joints), false,
                               MULTIBODY_CONSTRAINT_1DOF_JOINT_MOTOR),
-        m_rows(std::move(rows)),
+        m_joints(std::move(joints)),
         m_h(h),
-        m_qd(m_rows.size(), 0.0) {
+        m_erp(limit_erp),
+        m_q(m_joints.size(), 0.0),
+        m_qd(m_joints.size(), 0.0) {
     finalizeMultiDof();
   }
 
-  // Records every row's joint rate before the step (the solver runs after Bullet has added the
-  // unconstrained velocity change, which must not be read as qd).
-  void record_rates() {
+  // Whether a joint needs rows at all.
+  static bool needs_rows(const Joint &j) {
+    return j.armature > 0 || j.damping > 0 || j.limited;
+  }
+
+  // Records every joint's position and rate before the step (the solver runs after Bullet has
+  // added the unconstrained velocity change, which must not be read as qd).
+  void record_state() {
     const btScalar *v = m_bodyA->getVelocityVector();
-    for (size_t r = 0; r < m_rows.size(); ++r) m_qd[r] = v[6 + m_rows[r].dof];
+    for (size_t k = 0; k < m_joints.size(); ++k) {
+      m_qd[k] = v[6 + m_joints[k].dof];
+      m_q[k] = m_bodyA->getJointPos(link_of(m_joints[k].dof));
+    }
   }
 
   void finalizeMultiDof() override {
@@ -201,42 +223,79 @@ class JointSpaceRows : public btMultiBodyConstraint {
                             btMultiBodyJacobianData &data,
                             const btContactSolverInfo &info) override {
     if (m_numDofsFinalized != m_jacSizeBoth) finalizeMultiDof();
-    const btVector3 zero(0, 0, 0);
-    for (int r = 0; r < getNumRows(); ++r) {
-      const Row &row = m_rows[static_cast<size_t>(r)];
-      btScalar *jac_a = jacobianA(r);
-      btScalar *jac_b = jacobianB(r);
-      for (int i = 0; i < m_jacSizeA; ++i) jac_a[i] = 0;
-      for (int i = 0; i < m_jacSizeBoth - m_jacSizeA; ++i) jac_b[i] = 0;
-      jac_a[6 + row.dof] = 1;
-      const double mix = row.armature + row.damping * m_h;
-      const double cfm = 1.0 / mix;
-      const double target = row.armature * m_qd[static_cast<size_t>(r)] / mix;
-      btMultiBodySolverConstraint &c = constraint_rows.expandNonInitializing();
-      c.m_orgConstraint = this;
-      c.m_orgDofIndex = r;
-      const btScalar unconstrained =
-          fillMultiBodyConstraint(c, data, jac_a, jac_b, zero, zero, zero, zero, 0, info,
-                                  -SIMD_INFINITY, SIMD_INFINITY, false, 1, false, target);
-      // fill... set m_jacDiagABInv = 1 / G (0 if G vanished); rebuild with the mixing.
-      const double g = c.m_jacDiagABInv > 0 ? 1.0 / c.m_jacDiagABInv : 0.0;
-      const double d = 1.0 / (g + cfm);
-      c.m_jacDiagABInv = d;
-      c.m_rhs = (target - unconstrained) * d;
-      c.m_cfm = cfm * d;
+    const btScalar *v_unc = m_bodyA->getVelocityVector();
+    int r = 0;
+    for (size_t k = 0; k < m_joints.size(); ++k) {
+      const Joint &j = m_joints[k];
+      const double q = m_q[k], qd = m_qd[k];
+      if (j.armature > 0 || j.damping > 0) {
+        const double mix = j.armature + j.damping * m_h;
+        add_row(constraint_rows, data, info, r++, j.dof, 1.0, j.armature * qd / mix, 1.0 / mix,
+                -SIMD_INFINITY);
+      }
+      if (!j.limited) continue;
+      const double v = v_unc[6 + j.dof];
+      if (q + m_h * std::min({v, qd, 0.0}) <= j.lower) {
+        const double target = q < j.lower ? m_erp * (j.lower - q) / m_h : (j.lower - q) / m_h;
+        add_row(constraint_rows, data, info, r++, j.dof, 1.0, target, 0.0, 0.0);
+      }
+      if (q + m_h * std::max({v, qd, 0.0}) >= j.upper) {
+        const double target = q > j.upper ? m_erp * (q - j.upper) / m_h : (q - j.upper) / m_h;
+        add_row(constraint_rows, data, info, r++, j.dof, -1.0, target, 0.0, 0.0);
+      }
     }
   }
 
   void debugDraw(btIDebugDraw *) override {}
 
  private:
+  static int max_rows(const std::vector<Joint> &joints) {
+    int n = 0;
+    for (const Joint &j : joints) n += (j.armature > 0 || j.damping > 0 ? 1 : 0) + (j.limited ? 2 : 0);
+    return n;
+  }
+
+  // The link whose joint has degree of freedom dof (one per link: revolute and prismatic).
+  int link_of(int dof) const {
+    for (int i = 0; i < m_bodyA->getNumLinks(); ++i)
+      if (m_bodyA->getLink(i).m_dofOffset == dof) return i;
+    return 0;
+  }
+
+  // Row r: Jacobian sign * e_dof, J v+ = target - cfm lambda, impulse bounds [lower, +inf).
+  void add_row(btMultiBodyConstraintArray &constraint_rows, btMultiBodyJacobianData &data,
+               const btContactSolverInfo &info, int r, int dof, double sign, double target,
+               double cfm, double lower) {
+    const btVector3 zero(0, 0, 0);
+    btScalar *jac_a = jacobianA(r);
+    btScalar *jac_b = jacobianB(r);
+    for (int i = 0; i < m_jacSizeA; ++i) jac_a[i] = 0;
+    for (int i = 0; i < m_jacSizeBoth - m_jacSizeA; ++i) jac_b[i] = 0;
+    jac_a[6 + dof] = sign;
+    btMultiBodySolverConstraint &c = constraint_rows.expandNonInitializing();
+    c.m_orgConstraint = this;
+    c.m_orgDofIndex = r;
+    const btScalar unconstrained = fillMultiBodyConstraint(
+        c, data, jac_a, jac_b, zero, zero, zero, zero, 0, info, lower, SIMD_INFINITY, false, 1,
+        false, target);
+    // fill... set m_jacDiagABInv = 1 / G (0 if G vanished); rebuild with the mixing.
+    const double g = c.m_jacDiagABInv > 0 ? 1.0 / c.m_jacDiagABInv : 0.0;
+    if (g + cfm <= 0) return;  // a row that cannot act keeps m_jacDiagABInv = 0
+    const double d = 1.0 / (g + cfm);
+    c.m_jacDiagABInv = d;
+    c.m_rhs = (target - unconstrained) * d;
+    c.m_cfm = cfm * d;
+  }
+
   int island() const {
     const btMultiBodyLinkCollider *col = m_bodyA->getLink(0).m_collider;
     return col != nullptr ? col->getIslandTag() : -1;
   }
 
-  std::vector<Row> m_rows;
+  std::vector<Joint> m_joints;
   double m_h;
+  double m_erp;
+  std::vector<double> m_q;
   std::vector<double> m_qd;
 };
 
@@ -253,8 +312,24 @@ class CorrectedMlcpSolver : public btMultiBodyMLCPConstraintSolver {
 
  protected:
   void createMLCPFast(const btContactSolverInfo &info) override {
-    btMultiBodyMLCPConstraintSolver::createMLCPFast(info);
+    // Rigid-body rows as Bullet builds them (the worlds have none: static objects do not move);
+    // the multibody problem here, as Bullet's createMLCPFastMultiBody but for the matrix.
+    createMLCPFastRigidBody(info);
     const int n = m_multiBodyAllConstraintPtrArray.size();
+    if (n == 0) return;
+    m_multiBodyB.resize(n);
+    m_multiBodyLo.resize(n);
+    m_multiBodyHi.resize(n);
+    m_multiBodyX.resize(n);
+    m_multiBodyA.resize(n, n);
+    for (int i = 0; i < n; ++i) {
+      const btMultiBodySolverConstraint &c = *m_multiBodyAllConstraintPtrArray[i];
+      m_multiBodyB[i] = btFuzzyZero(c.m_jacDiagABInv) ? 0 : c.m_rhs / c.m_jacDiagABInv;
+      m_multiBodyLo[i] = c.m_lowerLimit;
+      m_multiBodyHi[i] = c.m_upperLimit;
+      // No warm start (the worlds switch it off): every solve starts from zero.
+      m_multiBodyX[i] = 0;
+    }
     for (int i = 0; i < n; ++i) {
       const btMultiBodySolverConstraint &ci = *m_multiBodyAllConstraintPtrArray[i];
       for (int j = i; j < n; ++j) {
@@ -523,7 +598,6 @@ pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_
                                                          w->solver.get(), w->config.get());
     w->world->setGravity(btVector3(desc->gravity[0], desc->gravity[1], desc->gravity[2]));
     btContactSolverInfo &info = w->world->getSolverInfo();
-    info.m_erp = desc->limit_erp;  // joint limits (fillMultiBodyConstraint)
     info.m_erp2 = desc->contact_erp;  // contacts
     info.m_globalCfm = desc->contact_cfm;
     info.m_frictionERP = 0;
@@ -619,7 +693,7 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
     added.torque.assign(static_cast<size_t>(n), 0.0);
     added.explicit_damping.assign(static_cast<size_t>(n), 0.0);
     world->world->addMultiBody(added.body);
-    std::vector<JointSpaceRows::Row> rows;
+    std::vector<JointSpaceRows::Joint> rows;
     for (int32_t i = 0; i < n; ++i) {
       const pilqr_bt_link &l = desc->links[i];
       auto *compound = new btCompoundShape(/*enableDynamicAabbTree=*/false, l.num_shapes);
@@ -644,16 +718,12 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
       const int dof = added.body->getLink(i).m_dofOffset;
       const double implicit = wd.implicit_damping != 0 ? l.damping : 0.0;
       added.explicit_damping[static_cast<size_t>(i)] = l.damping - implicit;
-      if (l.armature > 0 || implicit > 0) rows.push_back({dof, l.armature, implicit});
-      if (l.limited != 0) {
-        auto *limit = new btMultiBodyJointLimitConstraint(added.body, i, l.lower, l.upper);
-        added.constraints.push_back(limit);
-        limit->setMaxAppliedImpulse(SIMD_INFINITY);
-        world->world->addMultiBodyConstraint(limit);
-      }
+      const JointSpaceRows::Joint joint{dof,          l.armature, implicit, l.limited != 0,
+                                        l.lower, l.upper};
+      if (JointSpaceRows::needs_rows(joint)) rows.push_back(joint);
     }
     if (!rows.empty()) {
-      added.rows = new JointSpaceRows(added.body, std::move(rows), wd.h);
+      added.rows = new JointSpaceRows(added.body, std::move(rows), wd.h, wd.limit_erp);
       added.constraints.push_back(added.rows);
       world->world->addMultiBodyConstraint(added.rows);
     }
@@ -687,7 +757,9 @@ pilqr_bt_status pilqr_bt_set_joint_torques(pilqr_bt_world *world, int32_t multib
     Multibody &m = world->multibody(multibody);
     check_count(m, n);
     need(tau, "tau");
-    for (int32_t i = 0; i < n; ++i) finite(tau[i], index_name("tau", i));
+    // The message is built only on a failure: this runs every physics step.
+    for (int32_t i = 0; i < n; ++i)
+      if (!std::isfinite(tau[i])) finite(tau[i], index_name("tau", i));
     for (int32_t i = 0; i < n; ++i) m.torque[static_cast<size_t>(i)] = tau[i];
   });
 }
@@ -702,7 +774,7 @@ pilqr_bt_status pilqr_bt_step(pilqr_bt_world *world) {
         const size_t k = static_cast<size_t>(i);
         mb->addJointTorque(i, m.torque[k] - m.explicit_damping[k] * mb->getJointVel(i));
       }
-      if (m.rows != nullptr) m.rows->record_rates();
+      if (m.rows != nullptr) m.rows->record_state();
     }
     // Exactly one step of h: no sub-stepping at 60 Hz, no interpolation.
     const int steps = world->world->stepSimulation(world->desc.h, 0, world->desc.h);
@@ -744,8 +816,8 @@ pilqr_bt_status pilqr_bt_set_joint_state(pilqr_bt_world *world, int32_t multibod
     need(q, "q");
     need(qd, "qd");
     for (int32_t i = 0; i < n; ++i) {
-      finite(q[i], index_name("q", i));
-      finite(qd[i], index_name("qd", i));
+      if (!std::isfinite(q[i])) finite(q[i], index_name("q", i));
+      if (!std::isfinite(qd[i])) finite(qd[i], index_name("qd", i));
     }
     for (int32_t i = 0; i < n; ++i) {
       m.body->setJointPos(i, q[i]);

@@ -4,9 +4,10 @@
  *
  * A world holds fixed-base btMultiBody trees of revolute and prismatic links (each link one
  * compound collider) and static shapes. Every joint with armature or damping gets one row of a
- * joint-space constraint, (M + A)(qd+ - qd) = h (tau - c qd+ - bias) for implicit damping, and
- * the rows, joint limits and contacts are solved together as one LCP by Bullet's Dantzig MLCP
- * solver with the shim's corrected matrix (per-row constraint mixing, every cross term).
+ * joint-space constraint, (M + A)(qd+ - qd) = h (tau - c qd+ - bias) for implicit damping, a
+ * limited joint about to pass a bound a hard unilateral row, and these rows and the contacts are
+ * solved together as one LCP by Bullet's Dantzig MLCP solver with the shim's corrected matrix
+ * (per-row constraint mixing, every cross term).
  *
  * Conventions: every entry point returns a pilqr_bt_status; on an error the message is read by
  * pilqr_bt_last_error() on the same thread. No C++ exception crosses this ABI. Vectors are
@@ -71,7 +72,7 @@ typedef struct pilqr_bt_world_desc {
   double gravity[3];
   /** Physics step h (positive). */
   double h;
-  /** Error reduction of joint-limit rows, in [0, 1]. */
+  /** Error reduction of a joint beyond its limit (after a reset there), per step, in [0, 1]. */
   double limit_erp;
   /** Error reduction of contact rows, in [0, 1]. */
   double contact_erp;
@@ -125,7 +126,7 @@ typedef struct pilqr_bt_link {
   double damping;
   /** Armature J_a added to the joint's diagonal of the joint-space mass matrix (non-negative). */
   double armature;
-  /** Non-zero: the joint is limited to [lower, upper] by a stock limit constraint. */
+  /** Non-zero: the joint is limited to [lower, upper]: a step that would pass a bound ends on it. */
   int32_t limited;
   /** Lower limit (rad or m). */
   double lower;

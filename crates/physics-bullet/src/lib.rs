@@ -56,11 +56,15 @@
 //!   armature `J_a` or implicit damping `c_i`, `v_t = J_a q̇ / (J_a + c_i h)`,
 //!   `cfm = 1 / (J_a + c_i h)`, so that its impulse is `λ = −J_a (q̇⁺ − q̇) − c_i h q̇⁺` and the
 //!   step is `(M + A)(q̇⁺ − q̇) = h (τ − (c − c_i) q̇ − c_i q̇⁺ − bias)`, MuJoCo's armature
-//!   `A = diag(J_a)`. The rows, the joint limits (Bullet's stock limit constraint, error
-//!   reduction [`BulletParams::limit_erp`]) and the contacts are solved as one LCP by Bullet's
-//!   Dantzig MLCP solver with a corrected matrix (each row's own constraint mixing on the
-//!   diagonal, every cross term of rows on one multibody). [`BulletParams::damping`] picks
-//!   `c_i = c` (default) or `c_i = 0`.
+//!   `A = diag(J_a)`. [`BulletParams::damping`] picks `c_i = c` (default) or `c_i = 0`.
+//! * **Limits**: a hard unilateral row for a limited joint whose position at the end of the step
+//!   would pass a bound (from its unconstrained or its previous rate), asking
+//!   `q̇⁺ ≥ (lower − q)/h` (the step ends exactly on the bound) or, for a joint already beyond
+//!   it after a reset, `q̇⁺ ≥ erp (lower − q)/h` with [`BulletParams::limit_erp`]; the upper
+//!   bound alike. A joint clear of its bounds has no limit row.
+//! * **One LCP.** The armature rows, the limit rows and the contacts are solved together by
+//!   Bullet's Dantzig MLCP solver with a corrected matrix (each row's own constraint mixing on
+//!   the diagonal, every cross term of rows on one multibody).
 //! * **Contacts** (docs/tasks.md §0.6-4): error reduction `contact.erp(h)`, mixing
 //!   [`BulletParams::contact_cfm`], Coulomb friction `contact.friction` (each object gets `√μ`,
 //!   as Bullet multiplies the two), restitution alike. MuJoCo's `contype`/`conaffinity` rule
@@ -103,8 +107,8 @@ pub(crate) const ENGINE: &str = "bullet";
 pub struct BulletParams {
     /// Implicit or explicit joint damping. Default [`DampingScheme::Implicit`].
     pub damping: DampingScheme,
-    /// Error reduction of joint-limit rows per physics step, in `[0, 1]`. Default 0.2 (ODE's
-    /// joint ERP).
+    /// Error reduction per physics step of a joint beyond a limit (after a reset there), in
+    /// `[0, 1]`. Default 0.2 (ODE's joint ERP).
     pub limit_erp: f64,
     /// Constraint mixing of contact rows: the row reads `J v⁺ + (cfm / h) λ = erp · depth / h`
     /// with `λ` the contact impulse. It regularises redundant contacts; default `1e-6`, as ODE's

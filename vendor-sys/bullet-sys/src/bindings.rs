@@ -53,7 +53,7 @@ pub struct pilqr_bt_world_desc {
     pub gravity: [f64; 3usize],
     #[doc = " Physics step h (positive)."]
     pub h: f64,
-    #[doc = " Error reduction of joint-limit rows, in [0, 1]."]
+    #[doc = " Error reduction of a joint beyond its limit (after a reset there), per step, in [0, 1]."]
     pub limit_erp: f64,
     #[doc = " Error reduction of contact rows, in [0, 1]."]
     pub contact_erp: f64,
@@ -105,7 +105,7 @@ pub struct pilqr_bt_link {
     pub damping: f64,
     #[doc = " Armature J_a added to the joint's diagonal of the joint-space mass matrix (non-negative)."]
     pub armature: f64,
-    #[doc = " Non-zero: the joint is limited to [lower, upper] by a stock limit constraint."]
+    #[doc = " Non-zero: the joint is limited to [lower, upper]: a step that would pass a bound ends on it."]
     pub limited: i32,
     #[doc = " Lower limit (rad or m)."]
     pub lower: f64,
