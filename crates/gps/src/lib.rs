@@ -16,15 +16,18 @@
 //! 6. train the network on u = K_m x + k_m with precisions Σ_m⁻¹   (SStepTargets, train, policy_variance)
 //! ```
 //!
-//! [`Mdgps`] runs that loop over all conditions (MDGPS-LQR-FLM): one [`Mdgps::iterate`] on
+//! [`Mdgps`] runs that loop over all conditions (MDGPS-LQR-FLM, or MDGPS-PILQR with
+//! [`LocalUpdate::Pilqr`]: PILQR's `res_percent` rule and its update with the LQR-FLM step
+//! against the linearisation, [`pilqr::pilqr_update_against`]): one [`Mdgps::iterate`] on
 //! the samples of every condition from any source, the targets of all conditions stacked into
 //! one S-step, the state carried across iterations and serialisable ([`MdgpsState`]) so that a
 //! run resumes bit for bit. Sampling is the caller's: off-policy from the local policies, or
 //! on-policy from the network ([`NetworkPolicy::state_feedback`], the control of a
 //! `tasks::run` rollout, with `tasks::sample_some_with`).
 //!
-//! `pilqr train --algo mdgps-lqr-flm` drives it on the tasks (the CLI crate), and `pilqr eval`
-//! runs the trained network. On the reacher in the paper's Fig. 4 budget (16 conditions × 3
+//! `pilqr train --algo mdgps-lqr-flm | mdgps-pilqr` drives it on the tasks (the CLI crate,
+//! which also logs the network on the reacher's test set after every iteration), and
+//! `pilqr eval` runs the trained network. On the reacher in the paper's Fig. 4 budget (16 conditions × 3
 //! samples × 10 iterations, the 16-32-32-2 network, the GMM policy prior, `kl_step` 1 with the
 //! `const` step rule), the network's mean action ends 0.057 m from the target on average over
 //! the 300 seeded test episodes on ODE with seed 0 (16 % within 0.02 m; 0.054 m, 26 %, on
@@ -33,11 +36,13 @@
 //! actuators' clamp (`|k| ≈ 10` against 1), the linear dynamics fitted on the unclamped commands
 //! stop describing the arm, and a C-step can end its bracket search at `η_max` with a KL far
 //! above `ε` (seed 1, iteration 6, one condition). The reference's `laplace` step rule shrank
-//! the step multiplier there and stalled the run near 0.15 m.
+//! the step multiplier there and stalled the run near 0.15 m. MDGPS-PILQR (the `[pilqr]`
+//! settings of the reacher, per-step bounds `linspace(0.4, 0.2)`) does worse so far: 0.117,
+//! 0.201 and 0.187 m with seeds 0, 1, 2, its local controllers stalling near 0.15 m.
 //!
-//! Still to come (issue 18): the MDGPS-PILQR and MDGPS-PI² C-steps (the paper's ≤ 0.03 m target
-//! is MDGPS-PILQR's), the reacher rows of `docs/RESULTS.md` from `make reproduce`, the door, and
-//! the S-step and linearisation benchmarks. A C-step that finds no positive-definite solution
+//! Still to come (issue 18): the MDGPS-PI² C-step; reaching the paper's ≤ 0.03 m with
+//! MDGPS-PILQR on both engines; the reacher rows of `docs/RESULTS.md` from `make reproduce`;
+//! the door; and the S-step and linearisation benchmarks. A C-step that finds no positive-definite solution
 //! (seen on the reacher with `kl_step` 3, or with the `laplace` rule in `[0.5, 3]`) ends the
 //! iteration with [`GpsError::Condition`], as the reference would.
 //!
