@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use dynfit::{ClusterInit, DynamicsPriorGmm};
-use gps::{ConditionBatch, Mdgps, MdgpsState, NetworkPolicy};
+use gps::{ConditionBatch, Mdgps, MdgpsReport, MdgpsState, NetworkPolicy};
 use lingauss::{LinGaussPolicy, TrajectorySamples};
 use physics_bullet::BulletEngine;
 use physics_ode::OdeEngine;
@@ -222,6 +222,9 @@ pub struct Checkpoint {
     /// The network's test-set rows so far (MDGPS runs with `mdgps.test_episodes`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub network_test: Vec<TestRow>,
+    /// The MDGPS driver's report of every iteration so far (`mdgps-reports.json`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mdgps_reports: Vec<MdgpsReport>,
 }
 
 /// One row of `network-test.csv`: the network (mean action) on the reacher's seeded test set
@@ -402,6 +405,8 @@ pub struct Run {
     test_task: Option<Task>,
     /// The network's test-set rows so far.
     pub network_test: Vec<TestRow>,
+    /// The MDGPS driver's reports so far.
+    mdgps_reports: Vec<MdgpsReport>,
     /// Log rows so far.
     pub log: Vec<LogRow>,
     /// Time so far.
@@ -454,6 +459,7 @@ impl Run {
             mdgps,
             test_task,
             network_test: Vec::new(),
+            mdgps_reports: Vec::new(),
             log: Vec::new(),
             timing: Timing::default(),
             iterations_done: 0,
@@ -495,6 +501,7 @@ impl Run {
             mdgps,
             test_task,
             network_test: ck.network_test,
+            mdgps_reports: ck.mdgps_reports,
             log: ck.log,
             timing: ck.timing,
             iterations_done: ck.iterations_done,
@@ -669,13 +676,14 @@ impl Run {
                 predicted_cost: r.predicted_cost,
                 kl: Some(r.kl),
                 eta: r.eta,
-                step_mult: report.step_mult,
-                residual_ratio: None,
+                step_mult: r.step_mult,
+                residual_ratio: r.residual_ratio,
                 wall_time: start.1 + start.0.elapsed().as_secs_f64(),
             };
             progress.row(&row, self.config.iterations);
             self.log.push(row);
         }
+        self.mdgps_reports.push(report);
         if let (Some(test), Some(alg)) = (&self.test_task, self.mdgps.as_deref()) {
             let t3 = Instant::now();
             let n = test.conditions.len();
@@ -724,6 +732,9 @@ impl Run {
         if let Some(net) = self.network() {
             write_json(&self.out.join(format!("network-{n:03}.json")), net)?;
         }
+        if self.mdgps.is_some() {
+            write_json(&self.out.join("mdgps-reports.json"), &self.mdgps_reports)?;
+        }
         if self.test_task.is_some() {
             let mut csv = String::from(TEST_CSV_HEADER);
             for r in &self.network_test {
@@ -753,6 +764,7 @@ impl Run {
             timing: self.timing.clone(),
             mdgps: self.mdgps.as_deref().map(|m| m.state().clone()),
             network_test: self.network_test.clone(),
+            mdgps_reports: self.mdgps_reports.clone(),
         };
         write_json(&self.out.join("checkpoint.json"), &ck)
     }

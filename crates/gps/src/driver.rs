@@ -331,7 +331,7 @@ pub struct PerStepState {
 }
 
 /// One condition's figures of an iteration.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ConditionReport {
     /// Mean over samples of the total sampled cost.
     pub sampled_cost_mean: f64,
@@ -354,7 +354,7 @@ pub struct ConditionReport {
 }
 
 /// What one iteration did.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MdgpsReport {
     /// Iteration index (0-based).
     pub iteration: usize,

@@ -94,6 +94,7 @@ fn mdgps_train_resume_threads_and_eval() {
         "policy.json",
         "network.json",
         "network-test.csv",
+        "mdgps-reports.json",
         "network-000.json",
         "network-003.json",
         "policy-003.json",
@@ -119,6 +120,10 @@ fn mdgps_train_resume_threads_and_eval() {
     let summary: serde_json::Value =
         serde_json::from_str(&text(&straight.join("summary.json"))).unwrap();
     assert_eq!(summary["network_test"]["iteration"], 2);
+    let reports: serde_json::Value =
+        serde_json::from_str(&text(&straight.join("mdgps-reports.json"))).unwrap();
+    assert_eq!(reports.as_array().map(Vec::len), Some(3));
+    assert!(reports[0]["catch_up_loss"].is_array() && reports[1]["catch_up_loss"].is_null());
 
     // Two threads: the same numbers.
     let two = dir.join("two");
