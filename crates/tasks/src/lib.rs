@@ -9,6 +9,8 @@
 //!   training conditions and a seeded test set.
 //! * [`pusher`] — the gripper pusher (§2): dX = 36, dU = 4, T = 100, 4 conditions,
 //!   frictionless block contacts.
+//! * [`door`] — door opening (§3): dX = 38, dU = 6, T = 100, 4 training base positions and
+//!   seeded test positions, a hook that must catch a handle through frictionless contacts.
 //!
 //! ## Example
 //!
@@ -54,6 +56,7 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod door;
 pub mod error;
 pub mod fk_cost;
 pub mod layout;

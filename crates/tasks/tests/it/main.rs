@@ -2,6 +2,7 @@
 //! the tasks on the ODE backend, the backends held to MuJoCo's trajectories, and a short LQR-FLM
 //! learning check on the reacher.
 
+mod door;
 mod learning;
 mod model;
 mod mujoco_yardstick;

@@ -1,0 +1,682 @@
+//! The door task (docs/tasks.md §3) against TASKS.md §3 and on both engines: the joint-space
+//! mass matrix against MuJoCo's `M(x₀)` ([MJ]) in the model and probed in each engine's world,
+//! the door resting shut against its closed limit, site positions, a PD-driven sequence that
+//! drops the hook into the handle gap and pulls the door open past −0.5 rad (the contact
+//! sequence whose outcome is checked), bit-identical repeats, and the task's costs, controller
+//! and metrics.
+//!
+//! Physics of the checks: with zero gravity and zero torque nothing moves (the arm starts clear
+//! of the door); the hinge starts at its upper (closed) limit, so a door swinging shut stops
+//! there; the door can only turn while an arm geom presses on the handle or slab (frictionless
+//! contacts), so the hinge stays exactly at 0 until the first contact.
+
+use cost::{CostFunction, Loss};
+use faer::Mat;
+use nalgebra::{DMatrix, DVector, Isometry3, Point3};
+use physics::conformance::inertia_error;
+use physics::{Engine, JointState, Model, World};
+use tasks::door::{
+    self, CostLinearWaypoints, DoorConfig, WaypointSegment, ABOVE_HANDLE, HANDLE, HINGE,
+    HOOK_BOTTOM, HOOK_TOP,
+};
+use tasks::pusher::InitLayout;
+use tasks::{StateLayout, Task, Trajectory};
+
+macro_rules! on_engine {
+    ($name:ident, $engine:expr) => {
+        mod $name {
+            #[test]
+            fn probed_mass_matrix_is_the_models() {
+                super::probed_mass_matrix(&$engine);
+            }
+
+            #[test]
+            fn zero_torque_rest_keeps_the_door_shut() {
+                super::zero_torque_rest(&$engine);
+            }
+
+            #[test]
+            fn a_door_swinging_shut_stops_at_its_closed_limit() {
+                super::closing_door_stops_at_the_limit(&$engine);
+            }
+
+            #[test]
+            fn the_hook_catches_the_handle_and_pulls_the_door_open() {
+                super::scripted_opening(&$engine);
+            }
+
+            #[test]
+            fn repeats_are_bit_identical() {
+                super::repeats_are_bit_identical(&$engine);
+            }
+        }
+    };
+}
+
+on_engine!(ode, physics_ode::OdeEngine::default());
+on_engine!(bullet, physics_bullet::BulletEngine::default());
+
+fn task() -> Task {
+    door::task(&DoorConfig::default()).unwrap()
+}
+
+/// MuJoCo's `M(x₀)` of condition 0 (TASKS.md §3.1, order pan, lift, roll, elbow, wrist flex,
+/// wrist roll, hinge).
+const M_MJ: [[f64; 7]; 7] = [
+    [3.1186, 0.0627, -0.3142, -0.0358, -0.0043, 0.0077, 0.0],
+    [0.0627, 1.9057, -0.3937, 0.3531, 0.0543, 0.0036, 0.0],
+    [-0.3142, -0.3937, 0.2647, -0.1214, -0.0257, -0.0023, 0.0],
+    [-0.0358, 0.3531, -0.1214, 0.1847, 0.0271, 0.0017, 0.0],
+    [-0.0043, 0.0543, -0.0257, 0.0271, 0.0535, 0.0005, 0.0],
+    [0.0077, 0.0036, -0.0023, 0.0017, 0.0005, 0.0424, 0.0],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 16.6712],
+];
+
+#[test]
+fn mass_matrix_matches_mujoco() {
+    let task = task();
+    let cond = &task.conditions[0];
+    let m = cond.model.mass_matrix(&cond.initial.q).unwrap();
+    let scale = 16.6712;
+    let mut worst: f64 = 0.0;
+    for i in 0..7 {
+        for j in 0..7 {
+            let e = (m[(i, j)] - M_MJ[i][j]).abs();
+            worst = worst.max(e / scale);
+            // The [MJ] values are rounded to 1e-4: half a unit of rounding plus the
+            // transcribed inertias' own rounding.
+            assert!(
+                e <= 1e-4 * scale,
+                "M[{i},{j}] = {} vs [MJ] {}",
+                m[(i, j)],
+                M_MJ[i][j]
+            );
+        }
+        let d = (m[(i, i)] - M_MJ[i][i]).abs() / M_MJ[i][i];
+        assert!(
+            d <= 0.02,
+            "M[{i},{i}] = {} vs [MJ] {} ({d:.1e})",
+            m[(i, i)],
+            M_MJ[i][i]
+        );
+    }
+    println!("door M(x0) against [MJ]: max |ΔM| / max |M| = {worst:.1e}\n{m:.5}");
+    // The other conditions only move the base: the same matrix.
+    for c in &task.conditions[1..] {
+        let mc = c.model.mass_matrix(&c.initial.q).unwrap();
+        assert!((mc - &m).abs().max() < 1e-12);
+    }
+}
+
+/// The engine's probed `M + A + h C` (docs/engines.md §3.1) at `x₀` and at a bent
+/// configuration, against the model's. The probe pushes every joint negative (scale < 0): the
+/// hinge starts at its upper limit, which a positive push would hit.
+fn probed_mass_matrix<E: Engine>(engine: &E) {
+    let mut scene = door::scene(door::TRAINING_OFFSETS[0], 1);
+    scene.actuators.clear();
+    physics::conformance::motors(&mut scene);
+    let mut world = engine.build(&scene).unwrap();
+    let configs = [
+        door::initial_state().q,
+        vec![-0.6, 0.3, -1.0, -1.2, -0.8, 0.02, -0.3],
+    ];
+    let worst = inertia_error(&mut world, &configs, -1e-4, true).unwrap();
+    println!(
+        "{}: door probed mass matrix, max relative error {worst:.1e}",
+        engine.name()
+    );
+    assert!(worst <= 1e-6, "{}: {worst:e}", engine.name());
+}
+
+#[test]
+fn initial_sites_match_mujoco_and_follow_the_base() {
+    let task = task();
+    let l = task.layout();
+    let x0 = task.initial_state(0).unwrap();
+    // TASKS.md §3.2 [MJ], condition 0.
+    let want = [
+        (HOOK_TOP, [1.1484, 0.0706, 0.4776]),
+        (HOOK_BOTTOM, [1.2022, 0.0920, 0.3392]),
+        (ABOVE_HANDLE, [0.6785, 0.5156, 0.3000]),
+        (HANDLE, [0.6785, 0.5156, 0.1500]),
+    ];
+    for (s, p) in want {
+        for (k, i) in l.site(s).enumerate() {
+            assert!(
+                (x0[i] - p[k]).abs() < 1e-4,
+                "site {s}[{k}] = {} vs [MJ] {}",
+                x0[i],
+                p[k]
+            );
+        }
+        assert!(l.site_velocity(s).all(|i| x0[i] == 0.0));
+    }
+    // The hook tip starts ≈ 0.68 m from the above-handle point.
+    let d = (0..3)
+        .map(|k| x0[l.site(HOOK_BOTTOM).start + k] - x0[l.site(ABOVE_HANDLE).start + k])
+        .map(|v| v * v)
+        .sum::<f64>()
+        .sqrt();
+    assert!((d - 0.68).abs() < 0.01, "{d}");
+    for (c, off) in door::TRAINING_OFFSETS.iter().enumerate() {
+        let xc = task.initial_state(c).unwrap();
+        for s in [HOOK_TOP, HOOK_BOTTOM] {
+            for (k, i) in l.site(s).enumerate() {
+                assert!((xc[i] - x0[i] - off[k]).abs() < 1e-12);
+            }
+        }
+        for i in l.site(ABOVE_HANDLE).start..l.site(HANDLE).end {
+            assert_eq!(xc[i], x0[i]);
+        }
+    }
+}
+
+fn zero_torque_rest<E: Engine>(engine: &E) {
+    let task = task();
+    for cond in &task.conditions {
+        let mut world = engine.build(cond.model.scene()).unwrap();
+        let mut contacts = 0;
+        let traj = tasks::run_observed(
+            &mut world,
+            &cond.initial,
+            task.horizon,
+            |_, _, u| u.fill(0.0),
+            |_, w: &E::World| contacts += w.contact_count(),
+        )
+        .unwrap();
+        let x0 = task.initial_state(0).unwrap();
+        let xc = traj.x.row(0);
+        let worst = (0..task.horizon)
+            .flat_map(|t| (0..task.dx()).map(move |j| (t, j)))
+            .map(|(t, j)| (traj.x[(t, j)] - xc[j]).abs())
+            .fold(0.0f64, f64::max);
+        println!(
+            "{}: zero torque, worst state change {worst:.1e}",
+            engine.name()
+        );
+        assert!(worst < 1e-9, "{}: {worst:e}", engine.name());
+        assert_eq!(contacts, 0);
+        let hinge = traj.x[(task.horizon - 1, HINGE)];
+        assert!(hinge.abs() < 1e-12, "the door stays shut: {hinge}");
+        assert_eq!(x0.len(), task.dx());
+    }
+}
+
+/// A door swinging shut at 1 rad/s stops at its closed limit. Bullet's limit row ends the step
+/// exactly on the bound; ODE's hinge stop corrects the overshoot with the joint ERP at the
+/// velocity level, which throws the door back open at about 16 % of its impact speed.
+fn closing_door_stops_at_the_limit<E: Engine>(engine: &E) {
+    let task = task();
+    let cond = &task.conditions[0];
+    let mut world = engine.build(cond.model.scene()).unwrap();
+    let mut state = cond.initial.clone();
+    state.q[HINGE] = -0.05;
+    state.qd[HINGE] = 1.0;
+    world.reset(&state).unwrap();
+    let (mut most_closed, mut rebound) = (f64::NEG_INFINITY, 0.0f64);
+    for _ in 0..20 {
+        world.step(&[0.0; 6]).unwrap();
+        let s = world.joint_state();
+        most_closed = most_closed.max(s.q[HINGE]);
+        rebound = rebound.max(-s.qd[HINGE]);
+    }
+    println!(
+        "{}: door swinging shut at 1 rad/s: furthest {most_closed:.2e} rad, rebound {rebound:.3} rad/s",
+        engine.name()
+    );
+    assert!(most_closed < 5e-3, "{}: {most_closed}", engine.name());
+    assert!(rebound < 0.2, "{}: rebound {rebound}", engine.name());
+}
+
+// ---------------------------------------------------------------------------------------------
+// The PD-driven opening
+// ---------------------------------------------------------------------------------------------
+
+/// Centre of the handle gap in the door frame (x, y; TASKS.md §3.1: x 0.25…0.40, y
+/// −0.105…−0.02, the bar and stand-offs spanning z −0.07…−0.03).
+const GAP: [f64; 2] = [0.325, -0.0625];
+/// Hook-point targets in the door frame: (bottom, top) above the gap, lowered into it, and
+/// pulled towards the robot (4.5 cm behind the bar's inner face).
+const ABOVE: ([f64; 3], [f64; 3]) = ([GAP[0], GAP[1], 0.02], [GAP[0] - 0.02, GAP[1] - 0.02, 0.17]);
+const LOWERED: ([f64; 3], [f64; 3]) = ([GAP[0], GAP[1], -0.13], [GAP[0], GAP[1], 0.02]);
+const PULLED: ([f64; 3], [f64; 3]) = ([GAP[0], -0.15, -0.13], [GAP[0], -0.10, 0.02]);
+/// Phase times, s: reach above the gap by 0.8, lower until 1.5 (done at 1.325), then pull
+/// (ramped over 0.5 s).
+const REACHED: f64 = 0.8;
+const PULL: f64 = 1.5;
+/// Natural frequency of the joint-space PD, rad/s (ω·dt = 0.6 at the 0.05 s control period).
+const OMEGA: f64 = 12.0;
+
+fn lerp(a: [f64; 3], b: [f64; 3], s: f64) -> [f64; 3] {
+    let s = s.clamp(0.0, 1.0);
+    [0, 1, 2].map(|k| a[k] + s * (b[k] - a[k]))
+}
+
+fn door_frame(model: &Model, q: &[f64]) -> Isometry3<f64> {
+    let door = model.scene().body_index("door").unwrap();
+    let mut poses = Vec::new();
+    model.body_poses(q, &mut poses).unwrap();
+    poses[door]
+}
+
+/// Damped least-squares IK of the arm for door-frame targets `(site, point, per-axis weight)`
+/// with the hinge at `q[6]`, warm-started at `q`, joints kept inside their ranges.
+fn ik(model: &Model, q: &mut [f64], targets: &[(usize, [f64; 3], [f64; 3])]) {
+    let ranges: Vec<(f64, f64)> = model.joints().map(|(_, j)| j.range.unwrap()).collect();
+    let door = door_frame(model, q);
+    let to_door = door.rotation.inverse().to_rotation_matrix();
+    for _ in 0..20 {
+        let k = model.site_jacobians(q).unwrap();
+        let mut e = DVector::zeros(3 * targets.len());
+        let mut jac = DMatrix::zeros(3 * targets.len(), 6);
+        for (r, (s, p, w)) in targets.iter().enumerate() {
+            let d = Point3::from(*p) - door.inverse() * k.positions[*s];
+            let j_door = to_door.matrix() * &k.jacobians[*s];
+            for a in 0..3 {
+                e[3 * r + a] = w[a] * d[a];
+                for j in 0..6 {
+                    jac[(3 * r + a, j)] = w[a] * j_door[(a, j)];
+                }
+            }
+        }
+        let lhs = jac.transpose() * &jac + DMatrix::identity(6, 6) * 1e-2;
+        let dq = lhs.lu().solve(&(jac.transpose() * e)).unwrap();
+        let shrink = (dq.amax() / 0.1).max(1.0);
+        for j in 0..6 {
+            q[j] = (q[j] + dq[j] / shrink).clamp(ranges[j].0 + 0.01, ranges[j].1 - 0.01);
+        }
+    }
+}
+
+/// Drives condition 0 for one episode: at every control step, IK puts the joint target where
+/// the phase's hook points are (in the door's current frame), and a joint-space PD through the
+/// model's mass matrix, `u = M(q)(ω²(q* − q) − 2ω q̇)`, tracks it. Returns the trajectory and
+/// the contact count after every step.
+fn drive<W: World + ?Sized>(world: &mut W, task: &Task) -> (Trajectory, Vec<usize>) {
+    let cond = &task.conditions[0];
+    let model = cond.model.clone();
+    let start = door_frame(&model, &cond.initial.q).inverse();
+    let sites = model.site_positions(&cond.initial.q).unwrap();
+    let from: ([f64; 3], [f64; 3]) = (
+        (start * sites[HOOK_BOTTOM]).coords.into(),
+        (start * sites[HOOK_TOP]).coords.into(),
+    );
+    let mut q_target = cond.initial.q.clone();
+    let mut contacts = Vec::new();
+    let dt = task.dt();
+    let traj = tasks::run_observed(
+        world,
+        &cond.initial,
+        task.horizon,
+        |t, x, u| {
+            let time = t as f64 * dt;
+            let (a, b, s) = if time < REACHED {
+                (from, ABOVE, time / REACHED)
+            } else if time < PULL {
+                (ABOVE, LOWERED, (time - REACHED) / (0.75 * (PULL - REACHED)))
+            } else {
+                (LOWERED, PULLED, (time - PULL) / 0.5)
+            };
+            let (bottom, top) = (lerp(a.0, b.0, s), lerp(a.1, b.1, s));
+            q_target[HINGE] = x[HINGE];
+            ik(
+                &model,
+                &mut q_target,
+                &[
+                    (HOOK_BOTTOM, bottom, [1.0, 1.0, 3.0]),
+                    (HOOK_TOP, top, [0.1, 0.5, 1.0]),
+                ],
+            );
+            let m = model.mass_matrix(&x[..7]).unwrap();
+            let acc = DVector::from_fn(7, |j, _| {
+                if j < 6 {
+                    OMEGA * OMEGA * (q_target[j] - x[j]) - 2.0 * OMEGA * x[7 + j]
+                } else {
+                    0.0
+                }
+            });
+            let tau = m * acc;
+            u.copy_from_slice(&tau.as_slice()[..6]);
+        },
+        |_, w: &W| contacts.push(w.contact_count()),
+    )
+    .unwrap();
+    (traj, contacts)
+}
+
+fn scripted_opening<E: Engine>(engine: &E) {
+    let task = task();
+    let model = task.conditions[0].model.clone();
+    let mut world = engine.build(model.scene()).unwrap();
+    let (traj, contacts) = drive(&mut world, &task);
+    let min = door::min_hinge_angle(traj.x.as_ref()).unwrap();
+    let first_contact = contacts.iter().position(|&c| c > 0).unwrap();
+    let first_motion = (0..task.horizon)
+        .find(|&t| traj.x[(t, HINGE)] < -1e-9)
+        .unwrap();
+    let opened_at = (0..task.horizon)
+        .find(|&t| door::opened(traj.x[(t, HINGE)]))
+        .unwrap_or(task.horizon);
+    println!(
+        "{}: scripted opening, min hinge angle {min:.3} rad, first contact at step {first_contact}, \
+         door moves from step {first_motion}, −0.5 rad at step {opened_at}, {} contacts in all",
+        engine.name(),
+        contacts.iter().sum::<usize>()
+    );
+    assert!(
+        door::opened(min),
+        "{}: min hinge angle {min}",
+        engine.name()
+    );
+    assert!(
+        first_motion >= first_contact,
+        "the door moves only once touched"
+    );
+    // When the pull starts the hook bottom hangs in the gap, below the bar.
+    let t_pull = (PULL / task.dt()).round() as usize;
+    let l = task.layout();
+    let row: Vec<f64> = (0..task.dx()).map(|j| traj.x[(t_pull, j)]).collect();
+    let hook =
+        door_frame(&model, &row[..7]).inverse() * Point3::from_slice(&row[l.site(HOOK_BOTTOM)]);
+    println!(
+        "{}: hook bottom in the door frame at the pull: {hook:.3}",
+        engine.name()
+    );
+    assert!((0.25..0.40).contains(&hook.x) && (-0.105..-0.02).contains(&hook.y));
+    assert!(hook.z < -0.07, "below the bar: {}", hook.z);
+    // The world's sites stay on the model's kinematics at the reported angles.
+    let mut drift: f64 = 0.0;
+    for t in 0..task.horizon {
+        let q: Vec<f64> = (0..7).map(|j| traj.x[(t, j)]).collect();
+        for (s, p) in model.site_positions(&q).unwrap().iter().enumerate() {
+            for (k, i) in l.site(s).enumerate() {
+                drift = drift.max((traj.x[(t, i)] - p[k]).abs());
+            }
+        }
+    }
+    println!(
+        "{}: site drift from the model's kinematics {drift:.1e} m",
+        engine.name()
+    );
+    assert!(drift < 1e-3, "{drift}");
+}
+
+fn bits(t: &Trajectory) -> Vec<u64> {
+    let (x, u) = (&t.x, &t.u);
+    (0..x.nrows())
+        .flat_map(|i| (0..x.ncols()).map(move |j| x[(i, j)].to_bits()))
+        .chain((0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |j| u[(i, j)].to_bits())))
+        .collect()
+}
+
+fn repeats_are_bit_identical<E: Engine>(engine: &E) {
+    let task = task();
+    let scene = task.conditions[0].model.scene().clone();
+    let mut world = engine.build(&scene).unwrap();
+    let first = bits(&drive(&mut world, &task).0);
+    let reused = bits(&drive(&mut world, &task).0);
+    let fresh = bits(&drive(&mut engine.build(&scene).unwrap(), &task).0);
+    assert!(
+        first == reused,
+        "{}: a reused world repeats the rollout",
+        engine.name()
+    );
+    assert!(
+        first == fresh,
+        "{}: a fresh world repeats the rollout",
+        engine.name()
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// The task: layout, controller, costs, metrics, conditions
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn dimensions_and_layout_follow_the_specification() {
+    let task = task();
+    assert_eq!(
+        (task.dx(), task.du(), task.horizon, task.conditions.len()),
+        (38, 6, 100, 4)
+    );
+    assert!((task.dt() - 0.05).abs() < 1e-15);
+    let l = task.layout();
+    assert_eq!((l.q(), l.qd()), (0..7, 7..14));
+    assert_eq!(
+        (
+            l.site(HOOK_TOP),
+            l.site(HOOK_BOTTOM),
+            l.site(ABOVE_HANDLE),
+            l.site(HANDLE)
+        ),
+        (14..17, 17..20, 20..23, 23..26)
+    );
+    assert_eq!(l.site_velocity(0), 26..29);
+    let x0 = task.initial_state(0).unwrap();
+    assert_eq!(&x0[..7], &[0.0, 0.5, 0.0, -0.6, -0.2, 0.0, 0.0]);
+    assert!(x0[7..14].iter().all(|&v| v == 0.0));
+    let names: Vec<&str> = task.conditions[0]
+        .model
+        .scene()
+        .sites
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect();
+    assert_eq!(names, ["link_top", "link_bottom", "above_handle", "handle"]);
+}
+
+#[test]
+fn initial_controller_has_the_quoted_gains() {
+    // TASKS.md §3.5: position gains ≈ −0.96 … −0.81, Σ₀ ≈ (9.6, 9.3, 8.7, 9.0, 7.4, 6.5),
+    // Σ_{T−1} = 10·I.
+    let pol = task().init_policy(0).unwrap();
+    let sigma0 = [9.6, 9.3, 8.7, 9.0, 7.4, 6.5];
+    for i in 0..6 {
+        let k = pol.gain(0)[(i, i)];
+        assert!((-0.97..=-0.80).contains(&k), "K[{i},{i}] = {k}");
+        assert!(
+            (pol.covar(0)[(i, i)] - sigma0[i]).abs() < 0.06,
+            "Σ₀[{i}] = {}",
+            pol.covar(0)[(i, i)]
+        );
+        assert!((pol.covar(99)[(i, i)] - 10.0).abs() < 1e-9);
+        // Explicit layout: the velocity gains act on the arm velocities x[7..13].
+        assert!(pol.gain(0)[(i, 7 + i)] < 0.0);
+        assert_eq!(pol.gain(0)[(i, HINGE)], 0.0);
+    }
+    let cfg = DoorConfig {
+        init_layout: InitLayout::Contiguous,
+        ..DoorConfig::default()
+    };
+    let pol = door::task(&cfg).unwrap().init_policy(0).unwrap();
+    // The reference's layout takes x[6..12] (hinge angle and five arm velocities).
+    assert!(pol.gain(0)[(0, HINGE)] < 0.0);
+    assert_eq!(pol.gain(0)[(0, 7)], 0.0);
+}
+
+/// A state consistent with the kinematics at `q`, all velocities zero.
+fn state_at(model: &Model, q: &[f64]) -> Vec<f64> {
+    let layout = StateLayout::of(model);
+    let mut x = vec![0.0; layout.dx()];
+    let sites = model.site_positions(q).unwrap();
+    layout.write(&JointState::at_rest(q.to_vec()), &sites, None, 0.05, &mut x);
+    x
+}
+
+#[test]
+fn cost_terms_evaluate_as_specified() {
+    let task = task();
+    let model = task.conditions[0].model.clone();
+    let l = task.layout();
+    let mut q = door::initial_state().q;
+    q[HINGE] = -0.3;
+    let x = state_at(&model, &q);
+    let u = [3.0, -2.0, 1.0, 0.5, -0.25, 0.1];
+    let (t_len, dx) = (task.horizon, task.dx());
+    let xs = Mat::from_fn(t_len, dx, |_, j| x[j]);
+    let us = Mat::from_fn(t_len, 6, |_, i| u[i]);
+    let d = task.conditions[0]
+        .cost
+        .eval(xs.as_ref(), us.as_ref())
+        .unwrap();
+    let site = |s: usize| nalgebra::Vector3::from_row_slice(&x[l.site(s)]);
+    let sqrt_loss = |r2: f64| 0.5 * r2 + 0.1 * (1e-5 + r2).sqrt();
+    let torque: f64 = (0..6)
+        .map(|i| 0.5 * 5e-5 / door::PR2_GAINS[i] * u[i] * u[i])
+        .sum();
+    let early = (site(HOOK_BOTTOM) - site(ABOVE_HANDLE)).norm_squared();
+    let late = (site(HOOK_TOP) - site(ABOVE_HANDLE)).norm_squared()
+        + (site(HOOK_BOTTOM) - site(HANDLE)).norm_squared();
+    for t in [0, 24, 25, 99] {
+        let r = ((t + 1) as f64 / 100.0).powi(2);
+        let hinge = 0.5 * r * (-0.3f64 + 1.0).powi(2);
+        let wp = if t < 25 {
+            sqrt_loss(early)
+        } else {
+            sqrt_loss(late)
+        };
+        let want = 0.1 * torque + 5.0 * hinge + wp;
+        assert!(
+            (d.l()[t] - want).abs() < 1e-12 * want,
+            "t {t}: {} vs {want}",
+            d.l()[t]
+        );
+    }
+    // The waypoint term's derivatives sit on the site entries of the state, the hinge term's
+    // on the hinge angle, the torque term's on u.
+    assert!((0..6).all(|j| d.lx(30)[j] == 0.0));
+    assert!(d.lx(30)[HINGE] > 0.0, "opening lowers the cost");
+    assert!(d.lx(30)[l.site(HOOK_TOP).start] != 0.0);
+    assert_eq!(
+        d.lx(10)[l.site(HOOK_TOP).start],
+        0.0,
+        "the hook top enters at t = 25"
+    );
+    assert!(d.lu(0)[0] > 0.0);
+}
+
+#[test]
+fn linear_waypoint_derivatives_match_finite_differences() {
+    let task = task();
+    let l = task.layout();
+    let term = CostLinearWaypoints::new(
+        vec![
+            WaypointSegment {
+                end: 0.5,
+                rows: vec![vec![(l.site(1).start, 1.0), (l.site(2).start, -1.0)]],
+            },
+            WaypointSegment {
+                end: 1.0,
+                rows: vec![
+                    vec![(3, 2.0), (l.site(0).start + 2, -1.0)],
+                    vec![(l.site(3).start + 1, 0.5)],
+                ],
+            },
+        ],
+        Loss::l1l2(0.1, 1.0, 1e-5),
+        task.dx(),
+    )
+    .unwrap();
+    let x0 = task.initial_state(0).unwrap();
+    let xs = Mat::from_fn(4, x0.len(), |t, j| x0[j] + 0.01 * (t + j) as f64);
+    let us = Mat::zeros(4, 6);
+    let d = term.eval(xs.as_ref(), us.as_ref()).unwrap();
+    let eps = 1e-6;
+    for t in [1, 2] {
+        for j in 0..x0.len() {
+            let mut p = xs.clone();
+            let mut m = xs.clone();
+            p[(t, j)] += eps;
+            m[(t, j)] -= eps;
+            let lp = term.eval(p.as_ref(), us.as_ref()).unwrap().l()[t];
+            let lm = term.eval(m.as_ref(), us.as_ref()).unwrap().l()[t];
+            let fd = (lp - lm) / (2.0 * eps);
+            assert!(
+                (fd - d.lx(t)[j]).abs() < 1e-6 * (1.0 + fd.abs()),
+                "t {t} j {j}"
+            );
+        }
+    }
+    // Segment ends are ceil(T τ): with T = 4 and τ = 0.5, steps 0, 1 and 2, 3.
+    assert_eq!(d.lx(1)[3], 0.0);
+    assert!(d.lx(2)[3] != 0.0);
+    assert!(d.lxx(2)[(3, 3)] > 0.0);
+}
+
+#[test]
+fn linear_waypoints_reject_bad_segments() {
+    let seg = |end: f64, rows: Vec<Vec<(usize, f64)>>| WaypointSegment { end, rows };
+    let loss = Loss::l1l2(0.1, 1.0, 1e-5);
+    let ok = || vec![vec![(0, 1.0)]];
+    assert!(CostLinearWaypoints::new(vec![seg(1.0, ok())], loss, 1).is_ok());
+    assert!(CostLinearWaypoints::new(vec![], loss, 1).is_err());
+    assert!(CostLinearWaypoints::new(vec![seg(0.5, ok())], loss, 1).is_err());
+    assert!(CostLinearWaypoints::new(vec![seg(0.6, ok()), seg(0.5, ok())], loss, 1).is_err());
+    assert!(CostLinearWaypoints::new(vec![seg(1.0, vec![])], loss, 1).is_err());
+    assert!(CostLinearWaypoints::new(vec![seg(1.0, vec![vec![(1, 1.0)]])], loss, 1).is_err());
+    assert!(CostLinearWaypoints::new(vec![seg(1.0, vec![vec![(0, f64::NAN)]])], loss, 1).is_err());
+    let bad_loss = Loss::l1l2(0.1, 1.0, 0.0);
+    assert!(CostLinearWaypoints::new(vec![seg(1.0, ok())], bad_loss, 1).is_err());
+    let term = CostLinearWaypoints::new(vec![seg(1.0, ok())], loss, 2).unwrap();
+    assert!(term
+        .eval(Mat::zeros(2, 3).as_ref(), Mat::zeros(2, 1).as_ref())
+        .is_err());
+}
+
+#[test]
+fn sampled_costs_and_metrics_evaluate() {
+    let task = task();
+    let policies: Vec<_> = [0, 3].map(|c| task.init_policy(c).unwrap()).into();
+    let engine = physics_ode::OdeEngine::default();
+    let samples = tasks::sample_some(&engine, &task, &[0, 3], &policies, 2, 5).unwrap();
+    for (k, s) in samples.iter().enumerate() {
+        let c = [0, 3][k];
+        let derivs = task.cost_derivatives(c, s).unwrap();
+        assert_eq!(derivs.len(), 2);
+        assert!(derivs
+            .iter()
+            .all(|d| d.l().iter().all(|v| v.is_finite() && *v > 0.0)));
+        // The initial controller holds the start pose: the door stays shut.
+        let min = door::min_hinge_angles(s).unwrap();
+        assert_eq!(min.len(), 2);
+        assert!(
+            min.iter().all(|&m| m.abs() < 1e-12 && !door::opened(m)),
+            "{min:?}"
+        );
+        let final_distance = task.final_metrics(s).unwrap();
+        assert!(final_distance.iter().all(|&d| d > 0.1 && !task.solved(d)));
+    }
+    assert!(door::opened(-0.5) && !door::opened(-0.4999));
+    assert!(door::min_hinge_angle(Mat::zeros(3, 6).as_ref()).is_err());
+    assert!(door::min_hinge_angle(Mat::zeros(0, 38).as_ref()).is_err());
+    // The final-state metric at x₀: hook bottom to handle site.
+    let x0 = task.initial_state(0).unwrap();
+    let l = task.layout();
+    let want = (0..3)
+        .map(|k| x0[l.site(HOOK_BOTTOM).start + k] - x0[l.site(HANDLE).start + k])
+        .map(|v| v * v)
+        .sum::<f64>()
+        .sqrt();
+    assert!((task.metric(&x0).unwrap() - want).abs() < 1e-15);
+}
+
+#[test]
+fn test_positions_are_seeded_draws_inside_the_training_square() {
+    let cfg = DoorConfig::default();
+    let a = door::test_offsets(100, cfg.test_seed);
+    assert_eq!(a, door::test_offsets(100, cfg.test_seed));
+    assert_ne!(a, door::test_offsets(100, cfg.test_seed + 1));
+    assert!(a
+        .iter()
+        .all(|o| (0.0..0.1).contains(&o[0]) && (0.0..0.1).contains(&o[1]) && o[2] == 0.0));
+    let mean = a.iter().map(|o| o[0] + o[1]).sum::<f64>() / 200.0;
+    assert!((mean - 0.05).abs() < 0.01, "{mean}");
+    let test = door::test_task(&cfg, 100).unwrap();
+    assert_eq!(test.conditions.len(), 100);
+    let l = test.layout();
+    let x = test.initial_state(7).unwrap();
+    let x0 = task().initial_state(0).unwrap();
+    for (k, i) in l.site(HOOK_TOP).enumerate() {
+        assert!((x[i] - x0[i] - a[7][k]).abs() < 1e-12);
+    }
+}
