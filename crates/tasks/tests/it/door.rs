@@ -1,4 +1,4 @@
-//! The door task (docs/tasks.md §3) against TASKS.md §3 and on both engines: the joint-space
+//! The door task (docs/tasks.md §3) in the model and on both engines: the joint-space
 //! mass matrix against MuJoCo's `M(x₀)` ([MJ]) in the model and probed in each engine's world,
 //! the door resting shut against its closed limit, site positions, a PD-driven sequence that
 //! drops the hook into the handle gap and pulls the door open past −0.5 rad (the contact
@@ -60,7 +60,7 @@ fn task() -> Task {
     door::task(&DoorConfig::default()).unwrap()
 }
 
-/// MuJoCo's `M(x₀)` of condition 0 (TASKS.md §3.1, order pan, lift, roll, elbow, wrist flex,
+/// MuJoCo's `M(x₀)` of condition 0 (docs/tasks.md §3.1, order pan, lift, roll, elbow, wrist flex,
 /// wrist roll, hinge).
 const M_MJ: [[f64; 7]; 7] = [
     [3.1186, 0.0627, -0.3142, -0.0358, -0.0043, 0.0077, 0.0],
@@ -133,7 +133,7 @@ fn initial_sites_match_mujoco_and_follow_the_base() {
     let task = task();
     let l = task.layout();
     let x0 = task.initial_state(0).unwrap();
-    // TASKS.md §3.2 [MJ], condition 0.
+    // docs/tasks.md §3.2 (MuJoCo), condition 0.
     let want = [
         (HOOK_TOP, [1.1484, 0.0706, 0.4776]),
         (HOOK_BOTTOM, [1.2022, 0.0920, 0.3392]),
@@ -232,7 +232,7 @@ fn closing_door_stops_at_the_limit<E: Engine>(engine: &E) {
 // The PD-driven opening
 // ---------------------------------------------------------------------------------------------
 
-/// Centre of the handle gap in the door frame (x, y; TASKS.md §3.1: x 0.25…0.40, y
+/// Centre of the handle gap in the door frame (x, y; docs/tasks.md §3.1: x 0.25…0.40, y
 /// −0.105…−0.02, the bar and stand-offs spanning z −0.07…−0.03).
 const GAP: [f64; 2] = [0.325, -0.0625];
 /// Hook-point targets in the door frame: (bottom, top) above the gap, lowered into it, and
@@ -467,7 +467,7 @@ fn dimensions_and_layout_follow_the_specification() {
 
 #[test]
 fn initial_controller_has_the_quoted_gains() {
-    // TASKS.md §3.5: position gains ≈ −0.96 … −0.81, Σ₀ ≈ (9.6, 9.3, 8.7, 9.0, 7.4, 6.5),
+    // docs/tasks.md §3.5: position gains ≈ −0.96 … −0.81, Σ₀ ≈ (9.6, 9.3, 8.7, 9.0, 7.4, 6.5),
     // Σ_{T−1} = 10·I.
     let pol = task().init_policy(0).unwrap();
     let sigma0 = [9.6, 9.3, 8.7, 9.0, 7.4, 6.5];
