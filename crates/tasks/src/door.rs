@@ -395,7 +395,9 @@ pub fn initial_state() -> JointState {
     JointState::at_rest(q)
 }
 
-/// A door task over the given arm-base offsets (one condition each).
+/// A door task over the given arm-base offsets (one condition each). Its [`Task::metric`] is a
+/// final-state stand-in (hook bottom within 0.05 m of the handle site) because [`Metric`] holds
+/// only site distances; the door's own metric is [`min_hinge_angle`] (docs/tasks.md §3.7).
 pub fn task_from_offsets(config: &DoorConfig, offsets: &[[f64; 3]]) -> Result<Task> {
     let conditions = offsets
         .iter()
@@ -457,8 +459,6 @@ pub fn task_from_offsets(config: &DoorConfig, offsets: &[[f64; 3]]) -> Result<Ta
             indices: Some(indices),
             ..InitLqrParams::default()
         },
-        // `Metric` measures a final-state distance; the door's own metric, the minimum hinge
-        // angle, is `min_hinge_angle`. This one says whether the hook ends in the handle.
         metric: Metric {
             description: "final hook bottom-handle site distance, m",
             a: (HOOK_BOTTOM, Vector3::zeros()),

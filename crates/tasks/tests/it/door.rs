@@ -173,7 +173,7 @@ fn initial_sites_match_mujoco_and_follow_the_base() {
 
 fn zero_torque_rest<E: Engine>(engine: &E) {
     let task = task();
-    for cond in &task.conditions {
+    for (c, cond) in task.conditions.iter().enumerate() {
         let mut world = engine.build(cond.model.scene()).unwrap();
         let mut contacts = 0;
         let traj = tasks::run_observed(
@@ -184,8 +184,10 @@ fn zero_torque_rest<E: Engine>(engine: &E) {
             |_, w: &E::World| contacts += w.contact_count(),
         )
         .unwrap();
-        let x0 = task.initial_state(0).unwrap();
+        // The world's reset state and sites are the model's x₀.
+        let x0 = task.initial_state(c).unwrap();
         let xc = traj.x.row(0);
+        assert!((0..task.dx()).all(|j| (xc[j] - x0[j]).abs() < 1e-12));
         let worst = (0..task.horizon)
             .flat_map(|t| (0..task.dx()).map(move |j| (t, j)))
             .map(|(t, j)| (traj.x[(t, j)] - xc[j]).abs())
@@ -198,7 +200,6 @@ fn zero_torque_rest<E: Engine>(engine: &E) {
         assert_eq!(contacts, 0);
         let hinge = traj.x[(task.horizon - 1, HINGE)];
         assert!(hinge.abs() < 1e-12, "the door stays shut: {hinge}");
-        assert_eq!(x0.len(), task.dx());
     }
 }
 
@@ -455,6 +456,13 @@ fn dimensions_and_layout_follow_the_specification() {
     let x0 = task.initial_state(0).unwrap();
     assert_eq!(&x0[..7], &[0.0, 0.5, 0.0, -0.6, -0.2, 0.0, 0.0]);
     assert!(x0[7..14].iter().all(|&v| v == 0.0));
+    // The scene is expressible as MuJoCo XML (the yardstick's input).
+    let mjcf = physics::mjcf::to_mjcf(
+        task.conditions[0].model.scene(),
+        physics::mjcf::MjcfIntegrator::Rk4,
+    )
+    .unwrap();
+    assert!(mjcf.contains("door_hinge") && mjcf.contains("link_bottom"));
     let names: Vec<&str> = task.conditions[0]
         .model
         .scene()
