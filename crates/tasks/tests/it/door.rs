@@ -204,8 +204,8 @@ fn zero_torque_rest<E: Engine>(engine: &E) {
 }
 
 /// A door swinging shut at 1 rad/s stops at its closed limit. Bullet's limit row ends the step
-/// exactly on the bound; ODE's hinge stop corrects the overshoot with the joint ERP at the
-/// velocity level, which throws the door back open at about 16 % of its impact speed.
+/// exactly on the bound; ODE's hinge stop throws the door back open at about 16 % of its impact
+/// speed (apparently the stop's error correction of the overshoot, which acts on the velocity).
 fn closing_door_stops_at_the_limit<E: Engine>(engine: &E) {
     let task = task();
     let cond = &task.conditions[0];
