@@ -10,8 +10,9 @@ use lingauss::Fidelity;
 use pi2::{CovarianceUpdate, Pi2Params, TemperatureRule};
 use pilqr::{LqrFlmConfig, PilqrConfig, PilqrParams, StepAdjustParams};
 use serde::{Deserialize, Serialize};
-use tasks::pusher::{InitLayout, PusherConfig, PusherCostShape};
+use tasks::pusher::{PusherConfig, PusherCostShape};
 use tasks::reacher::{ReacherConfig, TargetDistribution};
+use tasks::InitLayout;
 use tasks::Task;
 
 /// The tasks the program knows.

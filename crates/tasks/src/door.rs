@@ -34,7 +34,7 @@ use cost::{
     Loss, Ramp,
 };
 use faer::{Col, Mat, MatRef};
-use kl_lqr::{ActuatedIndices, InitLqrParams};
+use kl_lqr::InitLqrParams;
 use lingauss::TrajectorySamples;
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, Shape, Site};
@@ -42,8 +42,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{invalid, Result};
+use crate::layout::InitLayout;
 use crate::layout::StateLayout;
-use crate::pusher::InitLayout;
 use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
 
 /// The control period `dt`, s.
@@ -441,13 +441,8 @@ pub fn task_from_offsets(config: &DoorConfig, offsets: &[[f64; 3]]) -> Result<Ta
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    let indices = match config.init_layout {
-        InitLayout::Explicit => ActuatedIndices {
-            positions: (0..6).collect(),
-            velocities: (7..13).collect(),
-        },
-        InitLayout::Contiguous => ActuatedIndices::contiguous(6),
-    };
+    // The arm's angles are x[0..6], their velocities x[7..13] (after the door's hinge).
+    let indices = config.init_layout.actuated(6, 7);
     let task = Task {
         name: "door".into(),
         horizon: HORIZON,

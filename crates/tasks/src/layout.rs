@@ -4,8 +4,35 @@
 
 use std::ops::Range;
 
+use kl_lqr::ActuatedIndices;
 use nalgebra::Point3;
 use physics::{JointState, Model};
+
+/// Which state entries `init_lqr` treats as the actuated positions and their velocities
+/// (docs/tasks.md §0.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum InitLayout {
+    /// The actuated joints' own angles and velocities (the task says where they are).
+    #[default]
+    Explicit,
+    /// The reference's assumption: the first `dU` state entries and the next `dU` (misaligned
+    /// when unactuated joints sit among them, as the pusher's block slides and the door's hinge).
+    Contiguous,
+}
+
+impl InitLayout {
+    /// The indices for `nu` actuated joints whose angles are `x[0..nu]` and whose velocities
+    /// start at `x[velocities]`.
+    pub fn actuated(self, nu: usize, velocities: usize) -> ActuatedIndices {
+        match self {
+            Self::Explicit => ActuatedIndices {
+                positions: (0..nu).collect(),
+                velocities: (velocities..velocities + nu).collect(),
+            },
+            Self::Contiguous => ActuatedIndices::contiguous(nu),
+        }
+    }
+}
 
 /// Index arithmetic of the state vector for a model with `nq` joints and `ns` sites:
 /// `dX = 2 nq + 6 ns`.

@@ -68,7 +68,7 @@ pub mod yardstick;
 
 pub use error::{Result, TaskError};
 pub use fk_cost::CostSites;
-pub use layout::StateLayout;
+pub use layout::{InitLayout, StateLayout};
 pub use rollout::{
     noise, rollout, rollout_observed, run, run_observed, sample_conditions, sample_some,
     sample_some_with, StepFailure, Trajectory,

@@ -29,12 +29,13 @@
 use std::sync::Arc;
 
 use cost::{CostConfig, CostState, LogHessian, Loss, Ramp};
-use kl_lqr::{ActuatedIndices, InitLqrParams};
+use kl_lqr::InitLqrParams;
 use nalgebra::{Isometry3, Point3, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, Shape, Site};
 
 use crate::error::Result;
 use crate::fk_cost::CostSites;
+use crate::layout::InitLayout;
 use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
 
 /// The control period `dt`, s.
@@ -66,17 +67,6 @@ pub enum PusherCostShape {
     Sqrt,
 }
 
-/// Which state entries `init_lqr` treats as actuated positions and velocities (docs/tasks.md §0.4).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum InitLayout {
-    /// The arm angles `x[0..4]` and their velocities `x[6..10]`.
-    #[default]
-    Explicit,
-    /// The reference's assumption `x[0..4]`, `x[4..8]` (misaligned: covers the block
-    /// displacements and two velocities).
-    Contiguous,
-}
-
 /// Pusher settings (defaults = the released config with the log-Hessian fixed).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PusherConfig {
@@ -84,7 +74,7 @@ pub struct PusherConfig {
     pub shape: PusherCostShape,
     /// The log shape's Hessian: exact (default) or the reference's (docs/reference.md §13 row 4).
     pub log_hessian: LogHessian,
-    /// The initial controller's index layout.
+    /// The initial controller's index layout (the arm's 4 angles and their velocities).
     pub init_layout: InitLayout,
     /// Physics steps per 0.05 s control step. Default 25 (h = 0.002 s). Both backends stay
     /// within the MuJoCo yardstick's tolerances up to 5 (h = 0.01 s, 63 % of the contact-free
@@ -268,13 +258,8 @@ pub fn task(config: &PusherConfig) -> Result<Task> {
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    let indices = match config.init_layout {
-        InitLayout::Explicit => ActuatedIndices {
-            positions: vec![0, 1, 2, 3],
-            velocities: vec![6, 7, 8, 9],
-        },
-        InitLayout::Contiguous => ActuatedIndices::contiguous(4),
-    };
+    // The arm's angles are x[0..4], their velocities x[6..10] (after the block's two slides).
+    let indices = config.init_layout.actuated(4, 6);
     let task = Task {
         name: "pusher".into(),
         horizon: HORIZON,

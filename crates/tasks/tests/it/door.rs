@@ -19,7 +19,7 @@ use tasks::door::{
     self, CostLinearWaypoints, DoorConfig, WaypointSegment, ABOVE_HANDLE, HANDLE, HINGE,
     HOOK_BOTTOM, HOOK_TOP,
 };
-use tasks::pusher::InitLayout;
+use tasks::InitLayout;
 use tasks::{StateLayout, Task, Trajectory};
 
 macro_rules! on_engine {

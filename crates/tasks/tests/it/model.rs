@@ -5,8 +5,9 @@
 
 use faer::Mat;
 use nalgebra::Point3;
-use tasks::pusher::{self, InitLayout, PusherConfig};
+use tasks::pusher::{self, PusherConfig};
 use tasks::reacher::{self, ReacherConfig, TargetDistribution};
+use tasks::InitLayout;
 use tasks::{CostSites, StateLayout, Task};
 
 fn assert_matrix_close(got: &nalgebra::DMatrix<f64>, want: &[&[f64]], rel: f64, what: &str) {
