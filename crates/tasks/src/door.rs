@@ -22,8 +22,8 @@
 //! (`g` = [`PR2_GAINS`]), `ℓ_hinge = ½ ((t+1)/T)² (θ + 1)²` and the reference's linear-waypoint
 //! term ([`CostLinearWaypoints`], sqrt shape, α = 1, β = 0.1, γ = 1e-5) on hook bottom −
 //! above-handle for `t < 25`, then on (hook top − above-handle, hook bottom − handle).
-//! Metric (§3.7): the minimum hinge angle over the episode ([`min_hinge_angle`]), opened at
-//! ≤ −0.5 rad ([`opened`]). Conditions (§3.2): four arm-base offsets at the corners of a
+//! Metric (§3.7): the minimum hinge angle over the episode ([`MetricKind::EpisodeMinimum`],
+//! [`Task::episode_metric`]), opened below −0.5 rad ([`OPENED_AT`], [`Task::solved`]). Conditions (§3.2): four arm-base offsets at the corners of a
 //! 10 cm square ([`TRAINING_OFFSETS`]) and seeded uniform test offsets inside it
 //! ([`test_offsets`]). Initial controller (§3.5): `init_lqr` with gains `1/g`, `init_var` 10.
 
@@ -35,7 +35,6 @@ use cost::{
 };
 use faer::{Col, Mat, MatRef};
 use kl_lqr::InitLqrParams;
-use lingauss::TrajectorySamples;
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, Shape, Site};
 use rand::{Rng, SeedableRng};
@@ -44,7 +43,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{invalid, Result};
 use crate::layout::InitLayout;
 use crate::layout::StateLayout;
-use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
+use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
 /// The control period `dt`, s.
 pub const CONTROL_PERIOD: f64 = 0.05;
@@ -395,9 +394,8 @@ pub fn initial_state() -> JointState {
     JointState::at_rest(q)
 }
 
-/// A door task over the given arm-base offsets (one condition each). Its [`Task::metric`] is a
-/// final-state stand-in (hook bottom within 0.05 m of the handle site) because [`Metric`] holds
-/// only site distances; the door's own metric is [`min_hinge_angle`] (docs/tasks.md §3.7).
+/// A door task over the given arm-base offsets (one condition each); its metric is the minimum
+/// hinge angle over the episode, opened below −0.5 rad (docs/tasks.md §3.7).
 pub fn task_from_offsets(config: &DoorConfig, offsets: &[[f64; 3]]) -> Result<Task> {
     let conditions = offsets
         .iter()
@@ -455,11 +453,9 @@ pub fn task_from_offsets(config: &DoorConfig, offsets: &[[f64; 3]]) -> Result<Ta
             ..InitLqrParams::default()
         },
         metric: Metric {
-            description: "final hook bottom-handle site distance, m",
-            a: (HOOK_BOTTOM, Vector3::zeros()),
-            b: (HANDLE, Vector3::zeros()),
-            axes: [true; 3],
-            success_below: 0.05,
+            description: "minimum hinge angle over the episode, rad",
+            kind: MetricKind::EpisodeMinimum { index: HINGE },
+            success_below: OPENED_AT,
         },
     };
     task.validate()?;
@@ -474,36 +470,6 @@ pub fn task(config: &DoorConfig) -> Result<Task> {
 /// The test set: `episodes` seeded positions inside the training square (100 in the paper).
 pub fn test_task(config: &DoorConfig, episodes: usize) -> Result<Task> {
     task_from_offsets(config, &test_offsets(episodes, config.test_seed))
-}
-
-/// The minimum hinge angle over a trajectory's states `x` (`T × 38`), rad: the door's metric
-/// (paper Fig. 5; lower = more open).
-pub fn min_hinge_angle(x: MatRef<'_, f64>) -> Result<f64> {
-    if x.ncols() <= HINGE || x.nrows() == 0 {
-        return Err(invalid(
-            "min_hinge_angle: x",
-            format!(
-                "{} × {} has no hinge angle (column {HINGE})",
-                x.nrows(),
-                x.ncols()
-            ),
-        ));
-    }
-    Ok((0..x.nrows())
-        .map(|t| x[(t, HINGE)])
-        .fold(f64::INFINITY, f64::min))
-}
-
-/// [`min_hinge_angle`] of every sample (`N` values).
-pub fn min_hinge_angles(samples: &TrajectorySamples) -> Result<Vec<f64>> {
-    (0..samples.len())
-        .map(|n| min_hinge_angle(samples.x(n)))
-        .collect()
-}
-
-/// Whether an episode with minimum hinge angle `min_angle` opened the door (≤ −0.5 rad, §3.7).
-pub fn opened(min_angle: f64) -> bool {
-    min_angle <= OPENED_AT
 }
 
 /// The rows of `p_a − p_b` for each `(a, b)` site pair, as sparse rows over the state (3 per

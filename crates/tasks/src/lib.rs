@@ -73,4 +73,4 @@ pub use rollout::{
     noise, rollout, rollout_observed, run, run_observed, sample_conditions, sample_some,
     sample_some_with, StepFailure, Trajectory,
 };
-pub use task::{Condition, CostTerm, Metric, Task, TaskCost};
+pub use task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};

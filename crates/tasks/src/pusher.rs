@@ -36,7 +36,7 @@ use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, S
 use crate::error::Result;
 use crate::fk_cost::CostSites;
 use crate::layout::InitLayout;
-use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
+use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
 /// The control period `dt`, s.
 pub const CONTROL_PERIOD: f64 = 0.05;
@@ -273,9 +273,11 @@ pub fn task(config: &PusherConfig) -> Result<Task> {
         },
         metric: Metric {
             description: "final planar block-goal distance, m",
-            a: (2, Vector3::repeat(BLOCK_SITE)),
-            b: (3, Vector3::repeat(GOAL_SITE)),
-            axes: [true, false, true],
+            kind: MetricKind::SiteDistance {
+                a: (2, Vector3::repeat(BLOCK_SITE)),
+                b: (3, Vector3::repeat(GOAL_SITE)),
+                axes: [true, false, true],
+            },
             success_below: 0.10,
         },
     };

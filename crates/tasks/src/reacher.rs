@@ -29,7 +29,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::error::Result;
 use crate::fk_cost::CostSites;
-use crate::task::{Condition, CostTerm, Metric, Task, TaskCost};
+use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
 /// Control period, s.
 pub const CONTROL_PERIOD: f64 = 0.02;
@@ -230,9 +230,11 @@ pub fn task_from_draws(config: &ReacherConfig, draws: &[ReacherDraw]) -> Result<
         },
         metric: Metric {
             description: "final fingertip-target distance, m",
-            a: (0, Vector3::zeros()),
-            b: (1, Vector3::zeros()),
-            axes: [true; 3],
+            kind: MetricKind::SiteDistance {
+                a: (0, Vector3::zeros()),
+                b: (1, Vector3::zeros()),
+                axes: [true; 3],
+            },
             success_below: 0.02,
         },
     };

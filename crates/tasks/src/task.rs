@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use cost::{CostFunction, WeightedSum};
+use faer::MatRef;
 use kl_lqr::{init_lqr, InitLqrParams};
 use lingauss::{CostDerivatives, LinGaussPolicy, TrajectorySamples};
 use nalgebra::Vector3;
@@ -40,21 +41,35 @@ impl std::fmt::Debug for Condition {
     }
 }
 
-/// A task metric: the distance between two points read from the final state,
-/// `‖P((p_a − o_a) − (p_b − o_b))‖`, `p` site positions, `o` fixed offsets, `P` the selected
-/// axes; "solved" when below `success_below`.
+/// A task metric, "solved" when below `success_below`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Metric {
     /// What the number means, for reports.
     pub description: &'static str,
-    /// First site and the offset subtracted from it.
-    pub a: (usize, Vector3<f64>),
-    /// Second site and its offset.
-    pub b: (usize, Vector3<f64>),
-    /// Which world axes count.
-    pub axes: [bool; 3],
-    /// Success threshold, m.
+    /// How it is read from an episode.
+    pub kind: MetricKind,
+    /// Success threshold (m, rad, as the kind's number).
     pub success_below: f64,
+}
+
+/// How a [`Metric`] is read from an episode's states.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MetricKind {
+    /// The distance between two points of the final state, `‖P((p_a − o_a) − (p_b − o_b))‖`,
+    /// `p` site positions, `o` fixed offsets, `P` the selected axes.
+    SiteDistance {
+        /// First site and the offset subtracted from it.
+        a: (usize, Vector3<f64>),
+        /// Second site and its offset.
+        b: (usize, Vector3<f64>),
+        /// Which world axes count.
+        axes: [bool; 3],
+    },
+    /// The smallest value of one state entry over the episode (the door's hinge angle).
+    EpisodeMinimum {
+        /// The state entry.
+        index: usize,
+    },
 }
 
 /// A task on any physics backend.
@@ -168,7 +183,8 @@ impl Task {
         Ok(cost::eval_samples(&self.condition(c)?.cost, samples)?)
     }
 
-    /// The task metric of a final state `x_{T−1}` (`dX`).
+    /// The metric of a one-state episode `x_last` (`dX`): a [`MetricKind::SiteDistance`] is read
+    /// from it, a [`MetricKind::EpisodeMinimum`] is its entry.
     pub fn metric(&self, x_last: &[f64]) -> Result<f64> {
         let layout = self.layout();
         if x_last.len() != layout.dx() {
@@ -177,30 +193,52 @@ impl Task {
                 format!("length {} != dX {}", x_last.len(), layout.dx()),
             ));
         }
-        let point = |(s, o): (usize, Vector3<f64>)| {
-            let r = layout.site(s);
-            Vector3::new(x_last[r.start], x_last[r.start + 1], x_last[r.start + 2]) - o
-        };
-        let d = point(self.metric.a) - point(self.metric.b);
-        Ok((0..3)
-            .filter(|&i| self.metric.axes[i])
-            .map(|i| d[i] * d[i])
-            .sum::<f64>()
-            .sqrt())
+        Ok(match &self.metric.kind {
+            MetricKind::SiteDistance { a, b, axes } => {
+                let point = |(s, o): (usize, Vector3<f64>)| {
+                    let r = layout.site(s);
+                    Vector3::new(x_last[r.start], x_last[r.start + 1], x_last[r.start + 2]) - o
+                };
+                let d = point(*a) - point(*b);
+                (0..3)
+                    .filter(|&i| axes[i])
+                    .map(|i| d[i] * d[i])
+                    .sum::<f64>()
+                    .sqrt()
+            }
+            MetricKind::EpisodeMinimum { index } => x_last[*index],
+        })
     }
 
-    /// The metric of every sample's final state `x_{T−1}` (`N` values).
+    /// The metric of an episode's states `x` (`T × dX`): a site distance of the last state, or
+    /// the minimum of the entry over all of them.
+    pub fn episode_metric(&self, x: MatRef<'_, f64>) -> Result<f64> {
+        let dx = self.layout().dx();
+        if x.ncols() != dx || x.nrows() == 0 {
+            return Err(invalid(
+                "episode_metric: x",
+                format!(
+                    "{} × {} states, the task needs T ≥ 1 rows of dX = {dx}",
+                    x.nrows(),
+                    x.ncols()
+                ),
+            ));
+        }
+        match &self.metric.kind {
+            MetricKind::SiteDistance { .. } => {
+                let last: Vec<f64> = (0..dx).map(|j| x[(x.nrows() - 1, j)]).collect();
+                self.metric(&last)
+            }
+            MetricKind::EpisodeMinimum { index } => Ok((0..x.nrows())
+                .map(|t| x[(t, *index)])
+                .fold(f64::INFINITY, f64::min)),
+        }
+    }
+
+    /// [`Task::episode_metric`] of every sample (`N` values).
     pub fn final_metrics(&self, samples: &TrajectorySamples) -> Result<Vec<f64>> {
-        let t_last = samples.horizon() - 1;
-        let mut row = vec![0.0; samples.dx()];
         (0..samples.len())
-            .map(|n| {
-                let x = samples.x(n);
-                for (j, v) in row.iter_mut().enumerate() {
-                    *v = x[(t_last, j)];
-                }
-                self.metric(&row)
-            })
+            .map(|n| self.episode_metric(samples.x(n)))
             .collect()
     }
 

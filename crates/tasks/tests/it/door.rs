@@ -350,13 +350,13 @@ fn scripted_opening<E: Engine>(engine: &E) {
     let model = task.conditions[0].model.clone();
     let mut world = engine.build(model.scene()).unwrap();
     let (traj, contacts) = drive(&mut world, &task);
-    let min = door::min_hinge_angle(traj.x.as_ref()).unwrap();
+    let min = task.episode_metric(traj.x.as_ref()).unwrap();
     let first_contact = contacts.iter().position(|&c| c > 0).unwrap();
     let first_motion = (0..task.horizon)
         .find(|&t| traj.x[(t, HINGE)] < -1e-9)
         .unwrap();
     let opened_at = (0..task.horizon)
-        .find(|&t| door::opened(traj.x[(t, HINGE)]))
+        .find(|&t| task.solved(traj.x[(t, HINGE)]))
         .unwrap_or(task.horizon);
     println!(
         "{}: scripted opening, min hinge angle {min:.3} rad, first contact at step {first_contact}, \
@@ -364,11 +364,7 @@ fn scripted_opening<E: Engine>(engine: &E) {
         engine.name(),
         contacts.iter().sum::<usize>()
     );
-    assert!(
-        door::opened(min),
-        "{}: min hinge angle {min}",
-        engine.name()
-    );
+    assert!(task.solved(min), "{}: min hinge angle {min}", engine.name());
     assert!(
         first_motion >= first_contact,
         "the door moves only once touched"
@@ -645,27 +641,20 @@ fn sampled_costs_and_metrics_evaluate() {
             .iter()
             .all(|d| d.l().iter().all(|v| v.is_finite() && *v > 0.0)));
         // The initial controller holds the start pose: the door stays shut.
-        let min = door::min_hinge_angles(s).unwrap();
+        let min = task.final_metrics(s).unwrap();
         assert_eq!(min.len(), 2);
         assert!(
-            min.iter().all(|&m| m.abs() < 1e-12 && !door::opened(m)),
+            min.iter().all(|&m| m.abs() < 1e-12 && !task.solved(m)),
             "{min:?}"
         );
-        let final_distance = task.final_metrics(s).unwrap();
-        assert!(final_distance.iter().all(|&d| d > 0.1 && !task.solved(d)));
     }
-    assert!(door::opened(-0.5) && !door::opened(-0.4999));
-    assert!(door::min_hinge_angle(Mat::zeros(3, 6).as_ref()).is_err());
-    assert!(door::min_hinge_angle(Mat::zeros(0, 38).as_ref()).is_err());
-    // The final-state metric at x₀: hook bottom to handle site.
+    assert!(task.solved(-0.5001) && !task.solved(-0.4999));
+    assert!(task.episode_metric(Mat::zeros(3, 6).as_ref()).is_err());
+    assert!(task.episode_metric(Mat::zeros(0, 38).as_ref()).is_err());
+    // The metric of a one-state episode is its hinge angle: 0 at the start, shut.
     let x0 = task.initial_state(0).unwrap();
-    let l = task.layout();
-    let want = (0..3)
-        .map(|k| x0[l.site(HOOK_BOTTOM).start + k] - x0[l.site(HANDLE).start + k])
-        .map(|v| v * v)
-        .sum::<f64>()
-        .sqrt();
-    assert!((task.metric(&x0).unwrap() - want).abs() < 1e-15);
+    assert_eq!(task.metric(&x0).unwrap(), x0[HINGE]);
+    assert_eq!(x0[HINGE], 0.0);
 }
 
 #[test]
