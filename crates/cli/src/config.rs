@@ -23,6 +23,8 @@ pub enum TaskName {
     Reacher,
     /// The gripper pusher (docs/tasks.md §2).
     Pusher,
+    /// Door opening with the hooked 6-DoF arm (docs/tasks.md §3).
+    Door,
 }
 
 /// The trajectory optimisers.
@@ -165,6 +167,40 @@ pub struct PusherOptions {
     pub substeps: usize,
 }
 
+/// Door settings (docs/tasks.md §3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DoorOptions {
+    /// `explicit` (arm angles and their velocities) or `contiguous` (the reference's layout).
+    pub init_layout: Layout,
+    /// Physics steps per 0.05 s control step.
+    pub substeps: usize,
+    /// Seed of the test positions.
+    pub test_seed: u64,
+}
+
+impl Default for DoorOptions {
+    fn default() -> Self {
+        let d = tasks::door::DoorConfig::default();
+        Self {
+            init_layout: Layout::Explicit,
+            substeps: d.substeps,
+            test_seed: d.test_seed,
+        }
+    }
+}
+
+impl DoorOptions {
+    /// The task crate's configuration.
+    pub fn to_task_config(&self) -> tasks::door::DoorConfig {
+        tasks::door::DoorConfig {
+            init_layout: self.init_layout.into(),
+            substeps: self.substeps,
+            test_seed: self.test_seed,
+        }
+    }
+}
+
 /// Loss shape of the pusher's site terms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -195,6 +231,15 @@ pub enum Layout {
     Contiguous,
 }
 
+impl From<Layout> for InitLayout {
+    fn from(layout: Layout) -> Self {
+        match layout {
+            Layout::Explicit => InitLayout::Explicit,
+            Layout::Contiguous => InitLayout::Contiguous,
+        }
+    }
+}
+
 impl Default for PusherOptions {
     fn default() -> Self {
         Self {
@@ -218,10 +263,7 @@ impl PusherOptions {
                 Hessian::Exact => LogHessian::Exact,
                 Hessian::Reference => LogHessian::Reference,
             },
-            init_layout: match self.init_layout {
-                Layout::Explicit => InitLayout::Explicit,
-                Layout::Contiguous => InitLayout::Contiguous,
-            },
+            init_layout: self.init_layout.into(),
             substeps: self.substeps,
         }
     }
@@ -281,7 +323,7 @@ impl StepBounds {
         Self {
             kl_step: match task {
                 TaskName::Pusher => Linspace::new(0.6, 0.2),
-                TaskName::Reacher => Linspace::new(0.4, 0.2),
+                TaskName::Reacher | TaskName::Door => Linspace::new(0.4, 0.2),
             },
             min_step_mult: Linspace::new(0.01, 0.5),
             max_step_mult: Linspace::new(10.0, 5.0),
@@ -420,9 +462,11 @@ impl PolicyPriorOptions {
 }
 
 /// The PI² settings of the tasks' configs: dual temperature with ε = 1, covariance damping 10.
-fn task_pi2() -> Pi2Params {
+fn task_pi2(task: TaskName) -> Pi2Params {
+    // The door's reference config halves the PI² KL threshold (docs/tasks.md §3.6).
+    let kl_threshold = if task == TaskName::Door { 0.5 } else { 1.0 };
     Pi2Params {
-        temperature: TemperatureRule::Dual { kl_threshold: 1.0 },
+        temperature: TemperatureRule::Dual { kl_threshold },
         covariance: CovarianceUpdate::Damped { damping: 10.0 },
         ..Pi2Params::default()
     }
@@ -460,6 +504,9 @@ pub struct RunConfig {
     /// Pusher settings (present for the pusher).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pusher: Option<PusherOptions>,
+    /// Door settings (present for the door).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub door: Option<DoorOptions>,
     /// The dynamics model of PILQR and LQR-FLM.
     pub dynamics: DynamicsOptions,
     /// PILQR.
@@ -476,18 +523,18 @@ pub struct RunConfig {
 impl RunConfig {
     /// The defaults for `task` and `algo`: the reference hyper-parameters (docs/tasks.md).
     pub fn defaults(task: TaskName, algo: AlgoName) -> Self {
-        let pi2 = task_pi2();
+        let pi2 = task_pi2(task);
         Self {
             task,
             algo,
             backend: BackendName::Ode,
             conditions: Vec::new(),
             iterations: match task {
-                TaskName::Pusher => 20,
+                TaskName::Pusher | TaskName::Door => 20,
                 TaskName::Reacher => 10,
             },
             samples: match task {
-                TaskName::Pusher => 20,
+                TaskName::Pusher | TaskName::Door => 20,
                 TaskName::Reacher => 3,
             },
             seed: 0,
@@ -496,6 +543,7 @@ impl RunConfig {
             fidelity: Fidelity::Fixed,
             reacher: (task == TaskName::Reacher).then(ReacherOptions::default),
             pusher: (task == TaskName::Pusher).then(PusherOptions::default),
+            door: (task == TaskName::Door).then(DoorOptions::default),
             dynamics: DynamicsOptions::default(),
             pilqr: PilqrOptions {
                 bounds: StepBounds::for_task(task),
@@ -572,7 +620,7 @@ impl RunConfig {
             (None, Some(t)) => t,
             (None, None) => match task_table(&value) {
                 Some(t) => t,
-                None => bail!("the config names no `task` (reacher or pusher)"),
+                None => bail!("the config names no `task` (reacher, pusher or door)"),
             },
         };
         let algo = match (pick(&value, "algo")?, algo) {
@@ -620,15 +668,17 @@ impl RunConfig {
                 bail!("mdgps.test_episodes: only the reacher has a test set");
             }
         }
-        match self.task {
-            TaskName::Pusher if self.reacher.is_some() => {
-                bail!("a [reacher] table in a pusher config")
+        let tables = [
+            ("reacher", TaskName::Reacher, self.reacher.is_some()),
+            ("pusher", TaskName::Pusher, self.pusher.is_some()),
+            ("door", TaskName::Door, self.door.is_some()),
+        ];
+        for (name, task, present) in tables {
+            if present && task != self.task {
+                bail!("a [{name}] table in a {} config", task_name(self.task));
             }
-            TaskName::Reacher if self.pusher.is_some() => {
-                bail!("a [pusher] table in a reacher config")
-            }
-            _ => Ok(()),
         }
+        Ok(())
     }
 
     /// Builds the task.
@@ -639,6 +689,9 @@ impl RunConfig {
             }
             TaskName::Pusher => {
                 tasks::pusher::task(&self.pusher.clone().unwrap_or_default().to_task_config())?
+            }
+            TaskName::Door => {
+                tasks::door::task(&self.door.clone().unwrap_or_default().to_task_config())?
             }
         })
     }
@@ -747,11 +800,24 @@ impl MdgpsOptions {
     }
 }
 
+/// The task's name in configs and on the command line.
+pub fn task_name(task: TaskName) -> &'static str {
+    match task {
+        TaskName::Reacher => "reacher",
+        TaskName::Pusher => "pusher",
+        TaskName::Door => "door",
+    }
+}
+
 /// The task whose table (`[reacher]` or `[pusher]`) a config has, when it has exactly one.
 fn task_table(value: &toml::Table) -> Option<TaskName> {
-    let mut found = [("reacher", TaskName::Reacher), ("pusher", TaskName::Pusher)]
-        .into_iter()
-        .filter(|(key, _)| value.contains_key(*key));
+    let mut found = [
+        ("reacher", TaskName::Reacher),
+        ("pusher", TaskName::Pusher),
+        ("door", TaskName::Door),
+    ]
+    .into_iter()
+    .filter(|(key, _)| value.contains_key(*key));
     match (found.next(), found.next()) {
         (Some((_, t)), None) => Some(t),
         _ => None,
@@ -792,7 +858,7 @@ const HEADER: &str = "\
 /// Comments of the documented keys (dotted paths).
 fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
-        "task" => "reacher | pusher",
+        "task" => "reacher | pusher | door",
         "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm | mdgps-pilqr",
         "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
@@ -811,6 +877,9 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "pusher.cost_shape" => "log (the released config) | sqrt (the paper's Eq. 8)",
         "pusher.log_hessian" => "exact | reference (the reference's missing factor 2)",
         "pusher.init_layout" => "explicit | contiguous (init_lqr indices; contiguous = the reference)",
+        "door.init_layout" => "explicit | contiguous (init_lqr indices; contiguous = the reference)",
+        "door.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s)",
+        "door.test_seed" => "seed of the test positions",
         "pusher.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s; both engines pass the MuJoCo tests down to 5)",
         "dynamics.model" => "gmm (regression under a GMM prior kept across iterations) | lr",
         "dynamics.prior.max_clusters" => "GMM clusters at most",

@@ -51,10 +51,12 @@ struct Finished {
 
 /// Runs (or continues) every algorithm × seed, then writes `curve.svg`, `curve.png`, `table.md`.
 pub fn run(args: Args) -> Result<()> {
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/compare-{}", task_str(args.task))));
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/compare-{}",
+            crate::config::task_name(args.task)
+        ))
+    });
     std::fs::create_dir_all(&out)?;
     let mut finished = Vec::new();
     for &algo in &args.algos {
@@ -107,13 +109,6 @@ pub fn run(args: Args) -> Result<()> {
         out.display()
     );
     Ok(())
-}
-
-fn task_str(task: TaskName) -> &'static str {
-    match task {
-        TaskName::Reacher => "reacher",
-        TaskName::Pusher => "pusher",
-    }
 }
 
 /// The figure (one series per algorithm, mean ± std over seeds) and the Markdown table.
@@ -178,7 +173,7 @@ fn tabulate(args: &Args, runs: &[Finished]) -> (Figure, String) {
     let fig = Figure {
         title: format!(
             "{}: {} over {} seeds",
-            task_str(args.task),
+            crate::config::task_name(args.task),
             metric,
             args.seeds
         ),

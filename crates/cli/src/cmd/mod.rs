@@ -91,7 +91,7 @@ impl RunFlags {
             Some(path) => read_config(path, task, algo)?,
             None => {
                 let Some(task) = task else {
-                    bail!("name a task with --task (reacher or pusher) or give --config");
+                    bail!("name a task with --task (reacher, pusher or door) or give --config");
                 };
                 RunConfig::defaults(task, algo.unwrap_or(AlgoName::Pilqr))
             }

@@ -236,7 +236,7 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
             "task = \"pusher\"\nalgo = \"pilqr\"\n[reacher]\nsubsteps = 4\n",
             "[reacher]",
         ),
-        ("task = \"door\"\n", "unknown task `door`"),
+        ("task = \"hockey\"\n", "unknown task `hockey`"),
         ("task = [1\n", "malformed TOML"),
     ] {
         std::fs::write(&bad, text).unwrap();
@@ -387,16 +387,65 @@ fn compare_backends_reports_both_engines_against_mujoco_and_each_other() {
 }
 
 #[test]
+fn the_door_trains_on_both_engines_with_its_own_metric() {
+    let dir = temp_dir("door");
+    for backend in ["ode", "bullet"] {
+        let out = dir.join(backend);
+        run_ok(
+            pilqr()
+                .args([
+                    "train",
+                    "--task",
+                    "door",
+                    "--backend",
+                    backend,
+                    "--condition",
+                    "0",
+                ])
+                .args(["--iterations", "1", "--samples", "2", "--quiet", "--out"])
+                .arg(&out),
+        );
+        let summary = json(&out.join("summary.json"));
+        assert_eq!(
+            summary["metric"],
+            "minimum hinge angle over the episode, rad"
+        );
+        assert_eq!(summary["success_below"], -0.5);
+        // The initial controller barely moves the door: its minimum angle is near 0, not opened.
+        let m = summary["conditions"][0]["final_metric"].as_f64().unwrap();
+        assert!(m <= 1e-9 && m > -0.5, "{backend}: {m}");
+        // The resolved config carries the [door] table and reproduces the run.
+        let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+        assert!(config.contains("[door]"), "{config}");
+    }
+    // A [door] table in a pusher config is refused.
+    let path = dir.join("mixed.toml");
+    std::fs::write(
+        &path,
+        "task = \"pusher\"\nalgo = \"pilqr\"\n[door]\nsubsteps = 5\n",
+    )
+    .unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&path)
+            .arg("--out")
+            .arg(dir.join("mixed")),
+        "[door]",
+    );
+}
+
+#[test]
 fn user_errors_end_with_one_clear_message() {
     let dir = temp_dir("errors");
     // clap's own errors (unknown task or algorithm) exit non-zero with usage, never a panic.
     let out = pilqr()
-        .args(["train", "--task", "door", "--out"])
+        .args(["train", "--task", "hockey", "--out"])
         .arg(dir.join("x"))
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'door'"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'hockey'"));
     run_err(
         pilqr().args(["train", "--out"]).arg(dir.join("x")),
         "--task",
