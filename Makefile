@@ -6,7 +6,7 @@ SHELL := /bin/bash
 DEB_PACKAGES := libbullet-dev libode-dev libclang-dev pkg-config clang
 FUZZ_SECONDS ?= 30
 
-.PHONY: help deps toolchain demo test lint bench fuzz valgrind
+.PHONY: help deps toolchain demo test lint bench fuzz valgrind mujoco-reference mujoco-speed
 
 help:
 	@echo "make demo   - run the main job on built-in defaults"
@@ -15,6 +15,8 @@ help:
 	@echo "make bench  - criterion benchmarks (benches/)"
 	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
 	@echo "make valgrind - leak check: 1,000 worlds per engine (ODE, Bullet) created, stepped and dropped under valgrind"
+	@echo "make mujoco-reference - MuJoCo (PyPI, throw-away venv) reference trajectories for the engines' yardstick tests"
+	@echo "make mujoco-speed - MuJoCo's own time per pusher episode, the yardstick of the engines' speed"
 
 # Install the Debian packages that are missing (apt-get, through sudo when not root).
 deps:
