@@ -4,6 +4,7 @@
 //! its own documents.
 
 mod cli;
+mod common;
 mod doc_citations;
 mod mdgps;
 mod offline_example;

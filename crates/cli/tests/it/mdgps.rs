@@ -4,38 +4,9 @@
 //! user errors.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn pilqr() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pilqr"))
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pilqr-mdgps-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn run_ok(cmd: &mut Command) -> Output {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed:\nstdout: {}\nstderr: {}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn run_err(cmd: &mut Command, needle: &str) {
-    let out = cmd.output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "{cmd:?} should fail");
-    assert!(err.contains("error"), "no error line: {err}");
-    assert!(err.contains(needle), "message lacks `{needle}`: {err}");
-    assert!(!err.contains("panicked"), "panic: {err}");
-}
+use crate::common::*;
 
 /// A tiny MDGPS config: a 16-8-8-2 network, 60 Adam steps per update, 3 test episodes.
 fn tiny_config(dir: &Path, on_policy: bool) -> PathBuf {
@@ -68,14 +39,6 @@ fn text(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap()
 }
 
-/// `log.csv` without the wall-time column.
-fn log_numbers(dir: &Path) -> Vec<String> {
-    text(&dir.join("log.csv"))
-        .lines()
-        .map(|l| l.rsplit_once(',').unwrap().0.to_owned())
-        .collect()
-}
-
 fn summary_conditions(dir: &Path) -> serde_json::Value {
     let v: serde_json::Value = serde_json::from_str(&text(&dir.join("summary.json"))).unwrap();
     v["conditions"].clone()
@@ -83,7 +46,7 @@ fn summary_conditions(dir: &Path) -> serde_json::Value {
 
 #[test]
 fn mdgps_train_resume_threads_and_eval() {
-    let dir = temp_dir("train");
+    let dir = temp_dir("mdgps-train");
     let cfg = tiny_config(&dir, false);
     let straight = dir.join("straight");
     train(&cfg, &straight, 3, 1);
@@ -199,7 +162,7 @@ fn mdgps_train_resume_threads_and_eval() {
 
 #[test]
 fn mdgps_on_policy_sampling_resumes_bit_identically() {
-    let dir = temp_dir("on-policy");
+    let dir = temp_dir("mdgps-on-policy");
     let cfg = tiny_config(&dir, true);
     let straight = dir.join("straight");
     train(&cfg, &straight, 3, 2);
@@ -228,7 +191,7 @@ fn mdgps_on_policy_sampling_resumes_bit_identically() {
 /// MDGPS-LQR-FLM.
 #[test]
 fn mdgps_pilqr_trains_and_resumes() {
-    let dir = temp_dir("pilqr");
+    let dir = temp_dir("mdgps-pilqr");
     let cfg = tiny_config_of(&dir, "mdgps-pilqr", false);
     let straight = dir.join("straight");
     train(&cfg, &straight, 3, 2);
@@ -255,7 +218,7 @@ fn mdgps_pilqr_trains_and_resumes() {
 
 #[test]
 fn mdgps_user_errors() {
-    let dir = temp_dir("errors");
+    let dir = temp_dir("mdgps-errors");
     // An [mdgps] table in a config of another algorithm.
     let bad = dir.join("bad.toml");
     std::fs::write(
