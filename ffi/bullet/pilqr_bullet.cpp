@@ -58,6 +58,9 @@ thread_local std::string t_last_error;
 // The largest generalized velocity Bullet lets through (default 100 rad/s clamps fast joints).
 constexpr btScalar kMaxCoordinateVelocity = 1e4;
 
+// The most materials a world takes (its pair table has the square of this many entries).
+constexpr int32_t kMaxMaterials = 4096;
+
 // Raised inside the shim to leave an entry point with a status and a message.
 struct Failure {
   pilqr_bt_status code;
@@ -397,6 +400,46 @@ void set_bits(btCollisionObject *o, uint32_t contype, uint32_t conaffinity) {
   o->setUserIndex2(static_cast<int>(conaffinity));
 }
 
+// The materials of one collision object's shapes, found through its user pointer by the contact
+// callback below: child[i] is the material (1-based, 0: none) of compound child i, or of the
+// object's one shape.
+struct ObjectMaterials {
+  const std::vector<pilqr_bt_material_pair> *pairs = nullptr;
+  size_t num_materials = 0;
+  std::vector<int32_t> child;
+
+  // The material of the shape Bullet reports as index (a compound's child; -1 for a plain shape).
+  int32_t of(int index) const {
+    if (index >= 0 && static_cast<size_t>(index) < child.size()) return child[index];
+    return child.size() == 1 ? child[0] : 0;
+  }
+};
+
+// Bullet's contact-added callback (called for every new or refreshed contact point of an object
+// flagged CF_CUSTOM_MATERIAL_CALLBACK): a point between two shapes with materials takes their
+// pair's friction and restitution when the entry is set; any other point keeps what Bullet
+// combined from the objects' own values. Allocates nothing and cannot throw.
+bool combine_materials(btManifoldPoint &cp, const btCollisionObjectWrapper *w0, int, int index0,
+                       const btCollisionObjectWrapper *w1, int, int index1) noexcept {
+  const auto *a = static_cast<const ObjectMaterials *>(w0->getCollisionObject()->getUserPointer());
+  const auto *b = static_cast<const ObjectMaterials *>(w1->getCollisionObject()->getUserPointer());
+  if (a == nullptr || b == nullptr || a->pairs != b->pairs || a->pairs == nullptr) return false;
+  const int32_t ma = a->of(index0), mb = b->of(index1);
+  if (ma <= 0 || mb <= 0) return false;
+  const size_t k = static_cast<size_t>(ma - 1) * a->num_materials + static_cast<size_t>(mb - 1);
+  if (k >= a->pairs->size()) return false;
+  const pilqr_bt_material_pair &pair = (*a->pairs)[k];
+  if (pair.set == 0) return false;
+  cp.m_combinedFriction = pair.friction;
+  cp.m_combinedRestitution = pair.restitution;
+  return true;
+}
+
+// gContactAddedCallback is a process-wide function pointer that Bullet reads during collision;
+// it is installed once, by the first world creation of the process, so that it is never written
+// while a world steps. It acts only on objects that carry ObjectMaterials.
+std::once_flag g_contact_callback_once;
+
 struct Multibody {
   btMultiBody *body = nullptr;
   std::vector<btMultiBodyLinkCollider *> colliders;
@@ -404,6 +447,8 @@ struct Multibody {
   JointSpaceRows *rows = nullptr;  // also in constraints; null when no joint needs a row
   std::vector<double> explicit_damping;
   std::vector<double> torque;  // applied by the next step, then cleared
+  std::vector<btVector3> gravcomp_force;  // per link, world frame, every step
+  std::vector<btVector3> gravcomp_point;  // per link, from the COM, link frame
 };
 
 void update_colliders(btMultiBody *mb) {
@@ -415,8 +460,14 @@ void update_colliders(btMultiBody *mb) {
   mb->updateCollisionObjectWorldTransforms(world_to_local, local_origin);
 }
 
-// Checks a shape description; planes only where allow_plane.
-void check_shape(const pilqr_bt_shape &s, const std::string &what, bool allow_plane) {
+// Checks a shape description; planes only where allow_plane; its material one of the world's
+// num_materials (or 0).
+void check_shape(const pilqr_bt_shape &s, const std::string &what, bool allow_plane,
+                 int32_t num_materials) {
+  if (s.material < 0 || s.material > num_materials)
+    fail(PILQR_BT_ERR_RANGE, what + ".material " + std::to_string(s.material) +
+                                 " out of range (0 or 1 ... " + std::to_string(num_materials) +
+                                 ")");
   switch (s.kind) {
     case PILQR_BT_BOX:
       for (int k = 0; k < 3; ++k) positive(s.size[k], index_name(what + ".size", k));
@@ -459,6 +510,8 @@ struct pilqr_bt_world {
   std::vector<Multibody> multibodies;
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
   std::vector<btRigidBody *> statics;
+  std::vector<pilqr_bt_material_pair> material_pairs;
+  std::vector<std::unique_ptr<ObjectMaterials>> object_materials;
 
   pilqr_bt_world() = default;
   pilqr_bt_world(const pilqr_bt_world &) = delete;
@@ -487,6 +540,7 @@ struct pilqr_bt_world {
     }
     multibodies.clear();
     statics.clear();
+    object_materials.clear();
     world.reset();
     solver.reset();
     lcp.reset();
@@ -535,6 +589,23 @@ struct pilqr_bt_world {
     shapes.push_back(std::move(shape));
     return shapes.back().get();
   }
+
+  // Gives o the materials of its shapes (one per compound child) when any has one: the contact
+  // callback then combines them.
+  void set_materials(btCollisionObject *o, const pilqr_bt_shape *shapes, int32_t n) {
+    auto m = std::make_unique<ObjectMaterials>();
+    m->pairs = &material_pairs;
+    m->num_materials = static_cast<size_t>(desc.num_materials);
+    bool any = false;
+    for (int32_t i = 0; i < n; ++i) {
+      m->child.push_back(shapes[i].material);
+      any = any || shapes[i].material > 0;
+    }
+    if (!any) return;
+    o->setUserPointer(m.get());
+    o->setCollisionFlags(o->getCollisionFlags() | btCollisionObject::CF_CUSTOM_MATERIAL_CALLBACK);
+    object_materials.push_back(std::move(m));
+  }
 };
 
 namespace {
@@ -573,9 +644,24 @@ pilqr_bt_status pilqr_bt_world_create(const pilqr_bt_world_desc *desc, pilqr_bt_
     non_negative(desc->friction, "friction");
     unit_interval(desc->restitution, "restitution");
     positive(desc->shape_margin, "shape_margin");
+    const int32_t nm = desc->num_materials;
+    if (nm < 0 || nm > kMaxMaterials)
+      fail(PILQR_BT_ERR_INVALID, "num_materials " + std::to_string(nm) + " must be in 0 ... " +
+                                     std::to_string(kMaxMaterials));
+    if (nm > 0) need(desc->material_pairs, "material_pairs");
+    const size_t num_pairs = static_cast<size_t>(nm) * static_cast<size_t>(nm);
+    for (size_t k = 0; k < num_pairs; ++k) {
+      const pilqr_bt_material_pair &pair = desc->material_pairs[k];
+      const std::string p = "material_pairs[" + std::to_string(k) + "]";
+      non_negative(pair.friction, p + ".friction");
+      unit_interval(pair.restitution, p + ".restitution");
+    }
+    std::call_once(g_contact_callback_once, [] { gContactAddedCallback = combine_materials; });
     std::lock_guard<std::mutex> lock(g_mutex);
     auto w = std::make_unique<pilqr_bt_world>();
     w->desc = *desc;
+    w->material_pairs.assign(desc->material_pairs, desc->material_pairs + num_pairs);
+    w->desc.material_pairs = w->material_pairs.data();
     // Small pools: the defaults (4096 manifolds and algorithms) make creating a world cost about a
     // millisecond of memset, and a reset recreates the world; Bullet allocates from the heap
     // beyond a pool.
@@ -642,6 +728,8 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
       unit(l.axis, p + ".axis");
       vec(l.parent_com_to_pivot, p + ".parent_com_to_pivot");
       vec(l.pivot_to_com, p + ".pivot_to_com");
+      vec(l.gravcomp_force, p + ".gravcomp_force");
+      vec(l.gravcomp_point, p + ".gravcomp_point");
       non_negative(l.damping, p + ".damping");
       non_negative(l.armature, p + ".armature");
       if (l.limited != 0) {
@@ -654,7 +742,7 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
         fail(PILQR_BT_ERR_INVALID, p + ".num_shapes is negative");
       if (l.num_shapes > 0) need(l.shapes, (p + ".shapes").c_str());
       for (int32_t s = 0; s < l.num_shapes; ++s)
-        check_shape(l.shapes[s], index_name(p + ".shapes", s), false);
+        check_shape(l.shapes[s], index_name(p + ".shapes", s), false, world->desc.num_materials);
     }
     const pilqr_bt_world_desc &wd = world->desc;
     std::lock_guard<std::mutex> lock(g_mutex);
@@ -692,6 +780,11 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
     added.body = mb.release();
     added.torque.assign(static_cast<size_t>(n), 0.0);
     added.explicit_damping.assign(static_cast<size_t>(n), 0.0);
+    for (int32_t i = 0; i < n; ++i) {
+      const pilqr_bt_link &l = desc->links[i];
+      added.gravcomp_force.push_back(vec(l.gravcomp_force, "gravcomp_force"));
+      added.gravcomp_point.push_back(vec(l.gravcomp_point, "gravcomp_point"));
+    }
     world->world->addMultiBody(added.body);
     std::vector<JointSpaceRows::Joint> rows;
     for (int32_t i = 0; i < n; ++i) {
@@ -702,7 +795,7 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
         compound->addChildShape(shape_pose(l.shapes[s]), world->make_shape(l.shapes[s]));
       if (l.num_shapes == 0) {
         // Bullet solves a multibody's constraints only when its links have colliders.
-        pilqr_bt_shape dot{PILQR_BT_SPHERE, {1e-3, 0, 0}, {0, 0, 0}, {0, 0, 0, 1}};
+        pilqr_bt_shape dot{PILQR_BT_SPHERE, {1e-3, 0, 0}, {0, 0, 0}, {0, 0, 0, 1}, 0};
         compound->addChildShape(shape_pose(dot), world->make_shape(dot));
       }
       auto *col = new btMultiBodyLinkCollider(added.body, i);
@@ -710,6 +803,7 @@ pilqr_bt_status pilqr_bt_add_multibody(pilqr_bt_world *world, const pilqr_bt_mul
       col->setCollisionShape(compound);
       col->setActivationState(DISABLE_DEACTIVATION);
       surface(col, wd);
+      world->set_materials(col, l.shapes, l.num_shapes);
       const bool touches = l.num_shapes > 0;
       set_bits(col, touches ? l.contype : 0, touches ? l.conaffinity : 0);
       world->world->addCollisionObject(col, btBroadphaseProxy::DefaultFilter,
@@ -737,7 +831,7 @@ pilqr_bt_status pilqr_bt_add_static(pilqr_bt_world *world, const pilqr_bt_shape 
   return guarded("pilqr_bt_add_static", [&] {
     need(world, "world");
     need(shape, "shape");
-    check_shape(*shape, "shape", true);
+    check_shape(*shape, "shape", true, world->desc.num_materials);
     std::lock_guard<std::mutex> lock(g_mutex);
     btCollisionShape *s = world->make_shape(*shape);
     btRigidBody::btRigidBodyConstructionInfo info(0, nullptr, s, btVector3(0, 0, 0));
@@ -745,6 +839,7 @@ pilqr_bt_status pilqr_bt_add_static(pilqr_bt_world *world, const pilqr_bt_shape 
     auto *body = new btRigidBody(info);
     world->statics.push_back(body);
     surface(body, world->desc);
+    world->set_materials(body, shape, 1);
     set_bits(body, contype, conaffinity);
     world->world->addRigidBody(body, btBroadphaseProxy::StaticFilter, btBroadphaseProxy::AllFilter);
   });
@@ -773,6 +868,13 @@ pilqr_bt_status pilqr_bt_step(pilqr_bt_world *world) {
       for (int i = 0; i < mb->getNumLinks(); ++i) {
         const size_t k = static_cast<size_t>(i);
         mb->addJointTorque(i, m.torque[k] - m.explicit_damping[k] * mb->getJointVel(i));
+        const btVector3 &f = m.gravcomp_force[k];
+        if (f.isZero()) continue;
+        // Against Bullet's own m g (added by stepSimulation), -m g (gravcomp 1) cancels exactly.
+        mb->addLinkForce(i, f);
+        const btVector3 &p = m.gravcomp_point[k];
+        if (!p.isZero())
+          mb->addLinkTorque(i, (m.colliders[k]->getWorldTransform().getBasis() * p).cross(f));
       }
       if (m.rows != nullptr) m.rows->record_state();
     }

@@ -66,6 +66,18 @@ typedef enum pilqr_bt_joint_kind {
  * dynamics world and every object added to it. */
 typedef struct pilqr_bt_world pilqr_bt_world;
 
+/** The friction and restitution of contacts between two materials: one entry of the table in
+ * pilqr_bt_world_desc. */
+typedef struct pilqr_bt_material_pair {
+  /** Non-zero: contacts between shapes of these two materials take the values below; zero: they
+   * keep the world's friction and restitution, combined as for shapes without a material. */
+  int32_t set;
+  /** Coulomb friction coefficient of the contact (non-negative; 0: frictionless). */
+  double friction;
+  /** Restitution of the contact, in [0, 1]. */
+  double restitution;
+} pilqr_bt_material_pair;
+
 /** World-wide settings. */
 typedef struct pilqr_bt_world_desc {
   /** Gravity acceleration, world frame. */
@@ -89,6 +101,14 @@ typedef struct pilqr_bt_world_desc {
   /** Non-zero: joint damping is implicit, inside the joint-space rows (damps qd+); zero: it is
    * the explicit torque -c qd at the start of the step. */
   int32_t implicit_damping;
+  /** Per-shape materials (pilqr_bt_shape.material): num_materials * num_materials entries, the
+   * one of materials a and b (1-based) at (a - 1) * num_materials + (b - 1); copied by
+   * pilqr_bt_world_create. A contact between two shapes that both have a material takes its
+   * friction and restitution from their entry (when set) instead of the world's. May be null
+   * when num_materials is 0. */
+  const pilqr_bt_material_pair *material_pairs;
+  /** Number of materials (non-negative). */
+  int32_t num_materials;
 } pilqr_bt_world_desc;
 
 /** A collision primitive placed in its owner's frame (a link's frame, or the world). */
@@ -101,6 +121,9 @@ typedef struct pilqr_bt_shape {
   double position[3];
   /** Orientation of the shape frame in the owner frame (x, y, z, w). */
   double orientation[4];
+  /** The shape's material, 1 ... num_materials of the world (see pilqr_bt_world_desc), or 0 for
+   * none: contacts then use the world's friction and restitution. */
+  int32_t material;
 } pilqr_bt_shape;
 
 /** One link of a fixed-base tree, in Bullet's terms: its frame is centred on its centre of mass
@@ -141,6 +164,11 @@ typedef struct pilqr_bt_link {
   /** Collision bits the link accepts (MuJoCo conaffinity): two objects may touch when
    * contype1 & conaffinity2 or contype2 & conaffinity1 is non-zero. */
   uint32_t conaffinity;
+  /** A constant world-frame force added to the link every step (gravity compensation: minus the
+   * compensated share of the link's weight), acting at gravcomp_point. */
+  double gravcomp_force[3];
+  /** Where gravcomp_force acts: from the link's COM, in this link's frame (zero: at the COM). */
+  double gravcomp_point[3];
 } pilqr_bt_link;
 
 /** A fixed-base btMultiBody tree. */

@@ -3,11 +3,15 @@
 //! frame at the group's centre of mass along the principal axes of its inertia.
 
 use bullet_sys::{
-    pilqr_bt_link, pilqr_bt_shape, pilqr_bt_world_desc, PILQR_BT_BOX, PILQR_BT_CAPSULE,
-    PILQR_BT_CYLINDER, PILQR_BT_PLANE, PILQR_BT_PRISMATIC, PILQR_BT_REVOLUTE, PILQR_BT_SPHERE,
+    pilqr_bt_link, pilqr_bt_material_pair, pilqr_bt_shape, pilqr_bt_world_desc, PILQR_BT_BOX,
+    PILQR_BT_CAPSULE, PILQR_BT_CYLINDER, PILQR_BT_PLANE, PILQR_BT_PRISMATIC, PILQR_BT_REVOLUTE,
+    PILQR_BT_SPHERE,
 };
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use physics::{DampingScheme, Geom, JointKind, Model, PhysicsError, Result, Shape};
+use physics::{
+    ContactParams, DampingScheme, Geom, JointKind, Material, Model, PhysicsError, Result, Scene,
+    Shape,
+};
 
 use crate::BulletParams;
 
@@ -20,7 +24,11 @@ pub(crate) struct TreePlan {
 
 /// Everything needed to create the native world, kept to recreate it on every reset.
 pub(crate) struct Plan {
+    /// The world's settings; its `material_pairs` pointer is set from `material_pairs` when the
+    /// world is created.
     pub(crate) desc: pilqr_bt_world_desc,
+    /// The pair table of the scene's materials (see [`Materials`]).
+    pub(crate) material_pairs: Vec<pilqr_bt_material_pair>,
     pub(crate) trees: Vec<TreePlan>,
     pub(crate) statics: Vec<(pilqr_bt_shape, u32, u32)>,
     /// `joint_slot[j]` = (multibody, link) of model joint `j`.
@@ -62,9 +70,70 @@ fn principal_axes(inertia: &Matrix3<f64>) -> (UnitQuaternion<f64>, Vector3<f64>)
     (rotation, eig.eigenvalues)
 }
 
+/// The scene's distinct geom materials when some geom overrides the scene's friction or
+/// restitution (none otherwise: every contact then keeps the world's values, as before geoms had
+/// materials), and the shim's table of their pairs: the entry of two materials is set to their
+/// combination ([`Material::combine`]) unless that is the scene's own material, which Bullet's
+/// per-object values already give.
+struct Materials {
+    contact: ContactParams,
+    distinct: Vec<Material>,
+}
+
+impl Materials {
+    fn new(scene: &Scene) -> Self {
+        let geoms = scene
+            .bodies
+            .iter()
+            .flat_map(|b| &b.geoms)
+            .chain(&scene.static_geoms);
+        let mut distinct = Vec::new();
+        if geoms
+            .clone()
+            .any(|g| g.friction.is_some() || g.restitution.is_some())
+        {
+            for g in geoms {
+                let m = scene.contact.geom_material(g);
+                if !distinct.contains(&m) {
+                    distinct.push(m);
+                }
+            }
+        }
+        Self {
+            contact: scene.contact.clone(),
+            distinct,
+        }
+    }
+
+    /// The shim's material of `geom`: its 1-based place in the list, 0 without materials.
+    fn of(&self, geom: &Geom) -> i32 {
+        let m = self.contact.geom_material(geom);
+        self.distinct
+            .iter()
+            .position(|d| *d == m)
+            .map_or(0, |i| i as i32 + 1)
+    }
+
+    fn pairs(&self) -> Vec<pilqr_bt_material_pair> {
+        let scene = self.contact.scene_material();
+        let mut out = Vec::with_capacity(self.distinct.len() * self.distinct.len());
+        for a in &self.distinct {
+            for b in &self.distinct {
+                let m = a.combine(*b);
+                out.push(pilqr_bt_material_pair {
+                    set: i32::from(m != scene),
+                    friction: m.friction,
+                    restitution: m.restitution,
+                });
+            }
+        }
+        out
+    }
+}
+
 /// The shim's description of `geom`, placed by `pose` in its owner's frame and grown by `grow`
-/// on every side (a plane moves out along its normal).
-fn shape(geom: &Geom, pose: &Isometry3<f64>, grow: f64) -> pilqr_bt_shape {
+/// on every side (a plane moves out along its normal), with its material.
+fn shape(geom: &Geom, pose: &Isometry3<f64>, grow: f64, materials: &Materials) -> pilqr_bt_shape {
     let g = grow;
     let (kind, size, pose) = match geom.shape {
         Shape::Box { half_extents } => (PILQR_BT_BOX, vec3(&half_extents.add_scalar(g)), *pose),
@@ -88,6 +157,7 @@ fn shape(geom: &Geom, pose: &Isometry3<f64>, grow: f64) -> pilqr_bt_shape {
         size,
         position: vec3(&pose.translation.vector),
         orientation: quat(&pose.rotation),
+        material: materials.of(geom),
     }
 }
 
@@ -104,6 +174,7 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
     } else {
         0.0
     };
+    let materials = Materials::new(scene);
 
     let mut trees: Vec<TreePlan> = Vec::new();
     // Per group: (multibody, link) and the link frame in the world at q = 0.
@@ -168,7 +239,7 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
                     Some(_) => {}
                     None => bits = Some((geom.contype, geom.conaffinity, label)),
                 }
-                shapes.push(shape(geom, &(in_link * geom.pose), grow));
+                shapes.push(shape(geom, &(in_link * geom.pose), grow, &materials));
             }
         }
         let (contype, conaffinity) = bits.map_or((0, 0), |(t, a, _)| (t, a));
@@ -194,6 +265,10 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
             num_shapes: shapes.len() as i32,
             contype,
             conaffinity,
+            gravcomp_force: vec3(&(-gr.gravcomp_mass * scene.gravity)),
+            gravcomp_point: vec3(
+                &(to_this * (poses[root].rotation * (gr.gravcomp_point - gr.com))),
+            ),
         };
         let t = &mut trees[tree];
         joint_slot[j] = (tree, t.links.len());
@@ -206,7 +281,7 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
     let mut statics = Vec::with_capacity(scene.static_geoms.len());
     for geom in &scene.static_geoms {
         statics.push((
-            shape(geom, &geom.pose, grow),
+            shape(geom, &geom.pose, grow, &materials),
             geom.contype,
             geom.conaffinity,
         ));
@@ -226,9 +301,12 @@ pub(crate) fn plan(params: &BulletParams, model: &Model) -> Result<Plan> {
         restitution: c.restitution,
         shape_margin: params.shape_margin,
         implicit_damping: i32::from(params.damping == DampingScheme::Implicit),
+        material_pairs: std::ptr::null(),
+        num_materials: materials.distinct.len() as i32,
     };
     Ok(Plan {
         desc,
+        material_pairs: materials.pairs(),
         trees,
         statics,
         joint_slot,

@@ -32,8 +32,14 @@ impl Handle {
     /// Creates the native world of `plan`, at rest at `q = 0`.
     fn create(plan: &Plan) -> Result<Self> {
         let mut raw = std::ptr::null_mut();
-        // SAFETY: `desc` is a valid description and `raw` a valid out-pointer.
-        check(unsafe { pilqr_bt_world_create(&plan.desc, &mut raw) })?;
+        let desc = pilqr_bt_world_desc {
+            material_pairs: plan.material_pairs.as_ptr(),
+            ..plan.desc
+        };
+        // SAFETY: `desc` is a valid description whose `material_pairs` points at
+        // `num_materials²` entries alive for the call (the shim copies them), and `raw` a
+        // valid out-pointer.
+        check(unsafe { pilqr_bt_world_create(&desc, &mut raw) })?;
         let handle = Handle(NonNull::new(raw).ok_or_else(|| engine_error(PILQR_BT_ERR_NULL))?);
         for tree in &plan.trees {
             let links: Vec<pilqr_bt_link> = tree

@@ -5,7 +5,7 @@ use std::mem::size_of;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use ode_sys::*;
-use physics::ContactParams;
+use physics::{ContactParams, Material};
 
 use crate::params::OdeParams;
 
@@ -14,7 +14,15 @@ use crate::params::OdeParams;
 pub(crate) struct Collider {
     world: dWorldID,
     group: dJointGroupID,
-    surface: dSurfaceParameters,
+    /// The surface of every contact but its friction and restitution (soft ERP and CFM).
+    base: dSurfaceParameters,
+    /// The minimum incoming speed of a bouncing contact, `OdeParams::bounce_velocity`.
+    bounce_velocity: f64,
+    /// Each geom's material ([`ContactParams::geom_material`]), indexed by the number its
+    /// `dGeomSetData` holds.
+    materials: Vec<Material>,
+    /// The scene's material, for a geom without one (never: every geom has its index).
+    scene_material: Material,
     /// Scratch for `dCollide`: `contact.max_contacts` entries (at least 1).
     buf: Vec<dContact>,
     /// Contacts created since the counter was last cleared.
@@ -25,40 +33,65 @@ pub(crate) struct Collider {
 
 impl Collider {
     /// The contact surface of docs/tasks.md §0.6-4: soft ERP `contact.erp(h)` and CFM
-    /// `params.contact_cfm`; frictionless (`mu = 0`: a single normal row) unless the scene
-    /// gives a friction coefficient, which then bounds the friction force by `mu · normal
-    /// force` (`dContactApprox1`; without it ODE would read `mu` as a force limit in N);
-    /// restitution as `dContactBounce` above `params.bounce_velocity`.
+    /// `params.contact_cfm`; friction and restitution per pair from the geoms' `materials`
+    /// (see [`Collider::surface`]).
     pub(crate) fn new(
         world: dWorldID,
         group: dJointGroupID,
         contact: &ContactParams,
         params: &OdeParams,
         h: f64,
+        materials: Vec<Material>,
     ) -> Self {
-        let mut surface = dSurfaceParameters {
+        let base = dSurfaceParameters {
             mode: (dContactSoftERP | dContactSoftCFM) as c_int,
             soft_erp: contact.erp(h),
             soft_cfm: params.contact_cfm,
             ..Default::default()
         };
-        if let Some(mu) = contact.friction {
-            surface.mode |= dContactApprox1 as c_int;
-            surface.mu = mu;
-        }
-        if contact.restitution > 0.0 {
-            surface.mode |= dContactBounce as c_int;
-            surface.bounce = contact.restitution;
-            surface.bounce_vel = params.bounce_velocity;
-        }
         Self {
             world,
             group,
-            surface,
+            base,
+            bounce_velocity: params.bounce_velocity,
+            materials,
+            scene_material: contact.scene_material(),
             buf: vec![dContact::default(); contact.max_contacts.max(1)],
             count: 0,
             panicked: false,
         }
+    }
+
+    /// The surface of a contact of material `m` (a pair's, [`Material::combine`]):
+    /// frictionless (`mu = 0`: a single normal row) when `m.friction` is 0, else the friction
+    /// force bounded by `mu · normal force` (`dContactApprox1`; without it ODE would read `mu`
+    /// as a force limit in N); restitution as `dContactBounce` above the bounce velocity when
+    /// positive.
+    fn surface(&self, m: Material) -> dSurfaceParameters {
+        let mut surface = self.base;
+        if m.friction > 0.0 {
+            surface.mode |= dContactApprox1 as c_int;
+            surface.mu = m.friction;
+        }
+        if m.restitution > 0.0 {
+            surface.mode |= dContactBounce as c_int;
+            surface.bounce = m.restitution;
+            surface.bounce_vel = self.bounce_velocity;
+        }
+        surface
+    }
+
+    /// The material of geom `g`, by the index its data pointer holds.
+    ///
+    /// # Safety
+    /// `g` is a live geom.
+    unsafe fn material(&self, g: dGeomID) -> Material {
+        // SAFETY: the caller's contract; the data is an index, never dereferenced.
+        let index = unsafe { dGeomGetData(g) }.addr();
+        self.materials
+            .get(index)
+            .copied()
+            .unwrap_or(self.scene_material)
     }
 }
 
@@ -115,8 +148,9 @@ unsafe fn collide_pair(ctx: &mut Collider, o1: dGeomID, o2: dGeomID) {
             size_of::<dContact>() as c_int,
         );
         let n = usize::try_from(n).unwrap_or(0).min(ctx.buf.len());
+        let surface = ctx.surface(ctx.material(o1).combine(ctx.material(o2)));
         for c in ctx.buf.iter_mut().take(n) {
-            c.surface = ctx.surface;
+            c.surface = surface;
             let joint = dJointCreateContact(ctx.world, ctx.group, c);
             dJointAttach(joint, b1, b2);
         }

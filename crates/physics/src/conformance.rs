@@ -566,3 +566,270 @@ pub fn sweeper_rollout_bits<W: World + ?Sized>(w: &mut W, seed: usize) -> Result
     }
     Ok(bits)
 }
+
+/// Gravity of the reference scenes with weight, m/s² (along −z).
+pub const G: f64 = 9.81;
+
+/// A 0.5 kg block on a vertical slide from the world, no geoms, gravity −[`G`] along z and
+/// gravity compensation `gravcomp` ([`crate::Body::gravcomp`]): it falls with acceleration
+/// `(1 − gravcomp) G`. One physics step per control step.
+pub fn gravcomp_slide(gravcomp: f64) -> Scene {
+    let mut s = slide_block(Vector3::z(), 0.5, 0.0, 0.0);
+    s.name = "gravcomp-slide".into();
+    s.gravity = Vector3::new(0.0, 0.0, -G);
+    s.bodies[0].gravcomp = gravcomp;
+    s
+}
+
+/// A lever on a hinge about y through the origin under gravity −[`G`] along z: a 1 kg rod
+/// (centre of mass 0.2 m out along x, gravity compensation `rod`) with a 0.5 kg weight welded
+/// 0.4 m out (compensation `weight`): one rigid body whose members are compensated differently.
+/// The uncompensated weights pull with the torque [`lever_torque`] about the axis. One physics
+/// step per control step, one motor.
+pub fn gravcomp_lever(rod: f64, weight: f64) -> Scene {
+    let mut s = Scene::new("gravcomp-lever", H, 1);
+    s.gravity = Vector3::new(0.0, 0.0, -G);
+    s.add_body(
+        Body::new(
+            "rod",
+            None,
+            Isometry3::identity(),
+            Inertial::diagonal(
+                1.0,
+                Vector3::new(0.2, 0.0, 0.0),
+                Vector3::new(1e-3, 0.013, 0.013),
+            ),
+        )
+        .with_joint(Joint::hinge("swing", Vector3::y()))
+        .with_gravcomp(rod),
+    );
+    s.add_body(
+        Body::new(
+            "weight",
+            Some(0),
+            Isometry3::translation(0.4, 0.0, 0.0),
+            Inertial::diagonal(0.5, Vector3::zeros(), Vector3::repeat(2e-4)),
+        )
+        .with_gravcomp(weight),
+    );
+    motors(&mut s);
+    s
+}
+
+/// The gravity torque about the hinge of [`gravcomp_lever`] at q = 0: each member's
+/// uncompensated weight `(1 − gravcomp_w) m_w G` at its lever arm `x_w`,
+/// `τ = G Σ (1 − gravcomp_w) m_w x_w` (positive about +y: `(x, 0, 0) × (0, 0, −f)` has y
+/// component `x f`).
+pub fn lever_torque(rod: f64, weight: f64) -> f64 {
+    G * ((1.0 - rod) * 1.0 * 0.2 + (1.0 - weight) * 0.5 * 0.4)
+}
+
+/// Radius of the hockey puck of [`puck`], m (ice-hockey size, docs/tasks.md §4).
+pub const PUCK_RADIUS: f64 = 0.0381;
+/// Half height of the puck, m (0.0254 m tall).
+pub const PUCK_HALF_HEIGHT: f64 = 0.0127;
+/// Mass of the puck, kg.
+pub const PUCK_MASS: f64 = 0.165;
+// Mass of each of the puck's three light carriages, kg.
+const CARRIAGE_MASS: f64 = 0.005;
+
+/// A hockey puck (a cylinder of [`PUCK_RADIUS`], [`PUCK_HALF_HEIGHT`], [`PUCK_MASS`]) resting
+/// on a static floor plane z ≤ 0, gravity −[`G`] along z, frictionless and plastic unless the
+/// geoms say otherwise: the puck's cylinder has friction `puck_friction` and restitution
+/// `puck_restitution`, the floor friction `floor_friction` (`None`: no override). The puck
+/// moves on a chain of slides z (outermost), x, y and a hinge about z, each carriage
+/// 0.005 kg; armature on the x and y slides (one and two carriage masses) makes the
+/// joint-space mass `M = PUCK_MASS + 3 · CARRIAGE_MASS` on every axis, and with z outermost the
+/// floor carries the weight `M G` of everything the x and y slides move, so Coulomb friction
+/// μ decelerates a sliding puck by exactly `μ G`. A knob on top of the puck (a sphere that
+/// touches nothing) has friction 1 and restitution 1: it must not change the puck's contacts
+/// (materials are per geom, not per body). Five physics steps per control step; joints
+/// `(z, x, y, spin)`, no motors. The puck starts with its bottom [`crate::ContactParams`]'s
+/// margin above the floor.
+pub fn puck(
+    puck_friction: Option<f64>,
+    puck_restitution: Option<f64>,
+    floor_friction: Option<f64>,
+) -> Scene {
+    let mut s = Scene::new("puck", H, 5);
+    s.gravity = Vector3::new(0.0, 0.0, -G);
+    let carriage = |name: &str, parent: Option<usize>, pose: Isometry3<f64>| {
+        Body::new(
+            name,
+            parent,
+            pose,
+            Inertial::diagonal(CARRIAGE_MASS, Vector3::zeros(), Vector3::repeat(1e-6)),
+        )
+    };
+    let z0 = PUCK_HALF_HEIGHT + s.contact.margin;
+    let z = s.add_body(
+        carriage("carriage-z", None, Isometry3::translation(0.0, 0.0, z0))
+            .with_joint(Joint::slide("z", Vector3::z())),
+    );
+    let x = s.add_body(
+        carriage("carriage-x", Some(z), Isometry3::identity())
+            .with_joint(Joint::slide("x", Vector3::x()).with_damping_armature(0.0, CARRIAGE_MASS)),
+    );
+    let y = s.add_body(
+        carriage("carriage-y", Some(x), Isometry3::identity()).with_joint(
+            Joint::slide("y", Vector3::y()).with_damping_armature(0.0, 2.0 * CARRIAGE_MASS),
+        ),
+    );
+    let (r, hh, m) = (PUCK_RADIUS, PUCK_HALF_HEIGHT, PUCK_MASS);
+    let mut cylinder = Geom::new(
+        Shape::Cylinder {
+            radius: r,
+            half_length: hh,
+        },
+        Isometry3::identity(),
+    );
+    cylinder.friction = puck_friction;
+    cylinder.restitution = puck_restitution;
+    let knob = Geom::new(
+        Shape::Sphere { radius: 0.01 },
+        Isometry3::translation(0.0, 0.0, hh + 0.02),
+    )
+    .with_friction(1.0)
+    .with_restitution(1.0);
+    s.add_body(
+        Body::new(
+            "puck",
+            Some(y),
+            Isometry3::identity(),
+            Inertial::diagonal(
+                m,
+                Vector3::zeros(),
+                Vector3::new(
+                    m * (3.0 * r * r + 4.0 * hh * hh) / 12.0,
+                    m * (3.0 * r * r + 4.0 * hh * hh) / 12.0,
+                    0.5 * m * r * r,
+                ),
+            ),
+        )
+        .with_joint(Joint::hinge("spin", Vector3::z()))
+        .with_geom(knob)
+        .with_geom(cylinder),
+    );
+    let mut floor = Geom::new(Shape::Plane, Isometry3::identity());
+    floor.friction = floor_friction;
+    s.static_geoms.push(floor);
+    s
+}
+
+/// [`puck`] (frictionless, restitution `puck_restitution`) facing a static wall: a box of half
+/// extents (0.01, 0.2, 0.05) whose face x = [`WALL_FACE`] is 0.25 m ahead of the puck's edge,
+/// restitution `wall_restitution`.
+pub fn puck_and_wall(wall_restitution: f64, puck_restitution: Option<f64>) -> Scene {
+    let mut s = puck(None, puck_restitution, None);
+    s.name = "puck-and-wall".into();
+    s.static_geoms.push(
+        Geom::new(
+            Shape::Box {
+                half_extents: Vector3::new(0.01, 0.2, 0.05),
+            },
+            Isometry3::translation(WALL_FACE + 0.01, 0.0, 0.05),
+        )
+        .with_restitution(wall_restitution),
+    );
+    s
+}
+
+/// The x of the wall face of [`puck_and_wall`], m.
+pub const WALL_FACE: f64 = PUCK_RADIUS + 0.25;
+
+/// The joint-space mass of the puck's translations in [`puck`] (every axis), kg.
+pub fn puck_mass() -> f64 {
+    PUCK_MASS + 3.0 * CARRIAGE_MASS
+}
+
+/// What [`slide_puck`] measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PuckSlide {
+    /// The deceleration between 0.1 s and 0.5 s after the launch, m/s².
+    pub deceleration: f64,
+    /// How far the puck slid along x before it stopped, m.
+    pub distance: f64,
+    /// The largest |y|, |spin| seen: the puck slides straight without turning.
+    pub drift: f64,
+}
+
+/// Lets a [`puck`] world settle on the floor for 0.1 s, launches the puck along +x at `v0` (a
+/// reset to the settled state with that velocity) and steps until it stops (its x velocity is
+/// no longer positive) or 3 s have passed.
+pub fn slide_puck<W: World + ?Sized>(w: &mut W, v0: f64) -> Result<PuckSlide> {
+    let dt = w.model().scene().control_period();
+    let steps = |t: f64| (t / dt).round() as usize;
+    for _ in 0..steps(0.1) {
+        w.step(&[])?;
+    }
+    let mut state = w.joint_state().clone();
+    let x0 = state.q[1];
+    state.qd = vec![0.0, v0, 0.0, 0.0];
+    w.reset(&state)?;
+    let (mut v_early, mut v_late, mut drift) = (f64::NAN, f64::NAN, 0.0f64);
+    for n in 1..=steps(3.0) {
+        w.step(&[])?;
+        let s = w.joint_state();
+        drift = drift.max(s.q[2].abs()).max(s.q[3].abs());
+        if n == steps(0.1) {
+            v_early = s.qd[1];
+        }
+        if n == steps(0.5) {
+            v_late = s.qd[1];
+        }
+        if s.qd[1] <= 0.0 {
+            break;
+        }
+    }
+    Ok(PuckSlide {
+        deceleration: (v_early - v_late) / 0.4,
+        distance: w.joint_state().q[1] - x0,
+        drift,
+    })
+}
+
+/// Lets a [`puck_and_wall`] world settle for 0.1 s, launches the puck at `v0` towards the wall
+/// and returns its x velocity 0.6 s later, after the rebound (the floor is frictionless).
+pub fn rebound_puck<W: World + ?Sized>(w: &mut W, v0: f64) -> Result<f64> {
+    let dt = w.model().scene().control_period();
+    let steps = |t: f64| (t / dt).round() as usize;
+    for _ in 0..steps(0.1) {
+        w.step(&[])?;
+    }
+    let mut state = w.joint_state().clone();
+    state.qd = vec![0.0, v0, 0.0, 0.0];
+    w.reset(&state)?;
+    for _ in 0..steps(0.6) {
+        w.step(&[])?;
+    }
+    Ok(w.joint_state().qd[1])
+}
+
+/// `scene` with every geom's friction and restitution overridden by the scene's own values
+/// (friction 0 where the scene is frictionless): by [`crate::Material::combine`] every contact
+/// keeps the scene's material, so a world must step it bit for bit as `scene`.
+pub fn with_scene_materials(mut scene: Scene) -> Scene {
+    let m = scene.contact.scene_material();
+    for g in scene
+        .bodies
+        .iter_mut()
+        .flat_map(|b| &mut b.geoms)
+        .chain(&mut scene.static_geoms)
+    {
+        g.friction = Some(m.friction);
+        g.restitution = Some(m.restitution);
+    }
+    scene
+}
+
+/// The bits of every joint state of 200 control steps of a [`create_drop`]-like `scene` (one
+/// motor) under fixed controls.
+pub fn rollout_bits<W: World + ?Sized>(w: &mut W) -> Result<Vec<u64>> {
+    let mut bits = Vec::new();
+    for u in controls(200, w.model().nu(), 2.0) {
+        w.step(&u)?;
+        let s = w.joint_state();
+        bits.extend(s.q.iter().chain(&s.qd).map(|x| x.to_bits()));
+    }
+    Ok(bits)
+}

@@ -89,6 +89,7 @@ pub mod world;
 pub use error::{PhysicsError, Result};
 pub use model::{JointFrame, Model, RigidGroup, RigidGroups, SiteKinematics};
 pub use scene::{
-    Actuator, Body, ContactParams, Geom, Inertial, Joint, JointKind, JointState, Scene, Shape, Site,
+    Actuator, Body, ContactParams, Geom, Inertial, Joint, JointKind, JointState, Material, Scene,
+    Shape, Site,
 };
 pub use world::{DampingScheme, Engine, World};

@@ -13,12 +13,18 @@
 //! `cylinder`; `plane` in the world body only) with `size`, `pos`, `quat`, `contype`,
 //! `conaffinity`, `condim`, `margin`, `solref`; static geoms and world sites in `worldbody`;
 //! one `motor` per actuator (`joint`, `gear`, `ctrllimited`, `ctrlrange`); `option` with the
-//! scene's `timestep` and `gravity` and the chosen [`MjcfIntegrator`]. Every number is written
-//! with Rust's round-trip formatting (`{:?}`), so MuJoCo reads back the same `f64`.
+//! scene's `timestep` and `gravity` and the chosen [`MjcfIntegrator`]; a body's `gravcomp`
+//! when it is positive ([`crate::Body::gravcomp`], MuJoCo's attribute of the same meaning).
+//! Every number is written with Rust's round-trip formatting (`{:?}`), so MuJoCo reads back
+//! the same `f64`.
 //!
 //! **Contacts.** `solref = "τ ζ"` (time constant and damping ratio of
 //! [`crate::ContactParams`]) and `margin` on every geom; `condim = 1` (frictionless normal
-//! contact) without friction, `condim = 3` with `friction = "μ 0 0"` otherwise. Nothing more
+//! contact) without friction, `condim = 3` with `friction = "μ 0 0"` otherwise. When a geom
+//! overrides the friction ([`crate::Geom::friction`]), every geom states its own coefficient
+//! ([`crate::ContactParams::geom_material`]): `condim = 3` with `friction = "μ 0 0"` when it
+//! is positive, `condim = 1` with `friction = "0 0 0"` when not, so that MuJoCo's pair rule
+//! (the larger condim, the larger friction) is ours ([`crate::Material::combine`]). Nothing more
 //! is needed for the pair filters: MuJoCo's own (geoms of one body or one welded group, and of
 //! a parent and its child unless the parent is the world) are those of our engines
 //! ([`crate::Geom::conaffinity`]; a body jointed to the world meets static geometry in both).
@@ -26,7 +32,9 @@
 //! **What MuJoCo cannot express**, and what is done instead:
 //!
 //! * a coefficient of restitution: a scene with `restitution > 0` is rejected
-//!   ([`crate::PhysicsError::InvalidScene`]);
+//!   ([`crate::PhysicsError::InvalidScene`]); a geom's own restitution
+//!   ([`crate::Geom::restitution`]) is not exported (MuJoCo's contacts are plastic): such a
+//!   model differs from the scene in its bounces only;
 //! * [`crate::ContactParams::max_contacts`]: MuJoCo's collision functions choose the number of
 //!   contacts per pair (noted in a comment of the file);
 //! * [`Scene::substeps`] and [`Scene::max_speed`]: not model properties in MuJoCo (the
@@ -92,9 +100,16 @@ pub fn to_mjcf(scene: &Scene, integrator: MjcfIntegrator) -> Result<String> {
             None => roots.push(b),
         }
     }
+    let friction_overrides = scene
+        .bodies
+        .iter()
+        .flat_map(|b| &b.geoms)
+        .chain(&scene.static_geoms)
+        .any(|g| g.friction.is_some());
     let writer = Writer {
         scene,
         children: &children,
+        friction_overrides,
     };
     let mut out = String::new();
     writer
@@ -150,6 +165,8 @@ fn check_names(scene: &Scene) -> Result<()> {
 struct Writer<'a> {
     scene: &'a Scene,
     children: &'a [Vec<usize>],
+    /// Whether any geom overrides the scene's friction: every geom then states its own.
+    friction_overrides: bool,
 }
 
 impl Writer<'_> {
@@ -226,7 +243,11 @@ impl Writer<'_> {
         let body = &self.scene.bodies[b];
         write!(out, "{ind}<body")?;
         name_attr(out, &body.name)?;
-        writeln!(out, " {}>", pose_attrs(&body.pose))?;
+        write!(out, " {}", pose_attrs(&body.pose))?;
+        if body.gravcomp > 0.0 {
+            write!(out, " gravcomp=\"{}\"", num(body.gravcomp))?;
+        }
+        writeln!(out, ">")?;
         let i = &body.inertial;
         let t = &i.inertia;
         // The tensor is symmetric (validated); the mean of the two halves is written.
@@ -295,9 +316,18 @@ impl Writer<'_> {
             Shape::Plane => ("plane", "0 0 1".to_owned()),
         };
         let c = &self.scene.contact;
-        let friction = match c.friction {
-            Some(mu) => format!("condim=\"3\" friction=\"{} 0 0\"", num(mu)),
-            None => "condim=\"1\"".to_owned(),
+        let friction = if self.friction_overrides {
+            // MuJoCo combines a pair by the larger condim and the larger friction: a
+            // frictionless geom must say friction 0 (MuJoCo's default is 1).
+            match c.geom_material(geom).friction {
+                mu if mu > 0.0 => format!("condim=\"3\" friction=\"{} 0 0\"", num(mu)),
+                _ => "condim=\"1\" friction=\"0 0 0\"".to_owned(),
+            }
+        } else {
+            match c.friction {
+                Some(mu) => format!("condim=\"3\" friction=\"{} 0 0\"", num(mu)),
+                None => "condim=\"1\"".to_owned(),
+            }
         };
         writeln!(
             out,
@@ -573,6 +603,55 @@ mod tests {
         s.contact.friction = Some(0.7);
         let xml = to_mjcf(&s, MjcfIntegrator::Euler).unwrap();
         assert_eq!(count(&xml, "condim=\"3\" friction=\"0.7 0 0\""), 4);
+    }
+
+    #[test]
+    fn geoms_state_their_own_friction_when_any_overrides_it() {
+        // Frictionless scene; the box 0.3, the plane 0.1: every geom states its coefficient,
+        // and the others say 0 (MuJoCo's default would be 1, and its pair rule takes the max).
+        let mut s = chain();
+        s.bodies[2].geoms[0].friction = Some(0.3);
+        s.static_geoms[0].friction = Some(0.1);
+        s.bodies[2].geoms[0].restitution = Some(0.5); // not exported, not an error
+        let xml = to_mjcf(&s, MjcfIntegrator::Euler).unwrap();
+        assert_eq!(
+            attr(&xml, "<geom type=\"box\"", "friction"),
+            "0.3 0 0",
+            "{xml}"
+        );
+        assert_eq!(attr(&xml, "<geom type=\"box\"", "condim"), "3");
+        assert_eq!(attr(&xml, "<geom type=\"plane\"", "friction"), "0.1 0 0");
+        assert_eq!(attr(&xml, "<geom type=\"capsule\"", "condim"), "1");
+        assert_eq!(attr(&xml, "<geom type=\"capsule\"", "friction"), "0 0 0");
+        assert_eq!(count(&xml, "friction="), 4);
+        assert_eq!(count(&xml, "restitution"), 0);
+        // With the scene's μ 0.7, a geom without an override states 0.7.
+        s.contact.friction = Some(0.7);
+        let xml = to_mjcf(&s, MjcfIntegrator::Euler).unwrap();
+        assert_eq!(attr(&xml, "<geom type=\"sphere\"", "friction"), "0.7 0 0");
+        assert_eq!(attr(&xml, "<geom type=\"box\"", "friction"), "0.3 0 0");
+    }
+
+    #[test]
+    fn gravcomp_is_written_when_positive() {
+        let mut s = chain();
+        s.bodies[0].gravcomp = 1.0;
+        s.bodies[2].gravcomp = 0.25;
+        let xml = to_mjcf(&s, MjcfIntegrator::Euler).unwrap();
+        assert_eq!(attr(&xml, "<body name=\"arm\"", "gravcomp"), "1.0");
+        assert_eq!(attr(&xml, "<body name=\"slider\"", "gravcomp"), "0.25");
+        assert_eq!(
+            count(&xml, "gravcomp"),
+            2,
+            "the hand's 0 is MuJoCo's default"
+        );
+        assert_eq!(
+            count(
+                &to_mjcf(&chain(), MjcfIntegrator::Euler).unwrap(),
+                "gravcomp"
+            ),
+            0
+        );
     }
 
     #[test]

@@ -57,6 +57,14 @@ pub struct RigidGroup {
     pub com: Vector3<f64>,
     /// The compound inertia tensor about `com`, root-frame axes (symmetrised).
     pub inertia: Matrix3<f64>,
+    /// The compensated mass `Σ gravcomp_w m_w` ([`crate::Body::gravcomp`]): a backend
+    /// cancels gravity on the group by the force `−gravcomp_mass · g` at `gravcomp_point`
+    /// (0 when no member is compensated; exactly `mass` when every member has gravcomp 1).
+    pub gravcomp_mass: f64,
+    /// Where that force acts, in the root's body frame: the members' centres of mass weighted
+    /// by `gravcomp_w m_w`, which is exactly `com` when every member has the same gravcomp
+    /// (the force then has no moment about the centre of mass).
+    pub gravcomp_point: Vector3<f64>,
 }
 
 /// The scene's bodies partitioned into [`RigidGroup`]s (see [`Model::rigid_groups`]).
@@ -221,12 +229,29 @@ impl Model {
             for (&w, r) in m.iter().zip(&rel) {
                 body_offset[w] = Translation3::from(-com) * r;
             }
+            let gravcomp_mass: f64 = m
+                .iter()
+                .map(|&w| bodies[w].gravcomp * bodies[w].inertial.mass)
+                .sum();
+            let uniform = m
+                .iter()
+                .all(|&w| bodies[w].gravcomp == bodies[root].gravcomp);
+            let gravcomp_point = if uniform {
+                com
+            } else {
+                m.iter().zip(&rel).fold(Vector3::zeros(), |acc, (&w, r)| {
+                    let b = &bodies[w];
+                    acc + b.gravcomp * b.inertial.mass * (r * Point3::from(b.inertial.com)).coords
+                }) / gravcomp_mass
+            };
             groups.push(RigidGroup {
                 root,
                 members: m,
                 mass,
                 com,
                 inertia,
+                gravcomp_mass,
+                gravcomp_point,
             });
         }
         RigidGroups {
@@ -431,8 +456,9 @@ impl Scene {
     /// symmetric positive-definite inertia; bodies welded to the world rejected (use
     /// [`Scene::static_geoms`]); joints with a non-zero axis, ordered finite limits,
     /// non-negative damping and armature; geoms with positive finite sizes (planes only in
-    /// static geometry); actuators on existing joints with a finite non-zero gear; sites on
-    /// existing bodies; a valid contact model.
+    /// static geometry) and friction (finite, ≥ 0) and restitution (in `[0, 1]`) overrides in
+    /// range; gravity compensation in `[0, 1]`; actuators on existing joints with a finite
+    /// non-zero gear; sites on existing bodies; a valid contact model.
     pub fn validate(&self) -> Result<()> {
         positive("timestep", self.timestep)?;
         positive("max_speed", self.max_speed)?;
@@ -483,12 +509,7 @@ impl Scene {
         if let Some(mu) = c.friction {
             non_negative("contact.friction", mu)?;
         }
-        if !(0.0..=1.0).contains(&c.restitution) {
-            return Err(invalid_scene(
-                "contact.restitution",
-                format!("{} is not in [0, 1]", c.restitution),
-            ));
-        }
+        unit_interval("contact.restitution", c.restitution)?;
         non_negative("contact.margin", c.margin)?;
         if c.max_contacts == 0 {
             return Err(invalid_scene("contact.max_contacts", "must be at least 1"));
@@ -514,6 +535,7 @@ fn validate_body(w: &str, b: usize, body: &Body) -> Result<()> {
         _ => {}
     }
     finite_pose(&format!("{w}.pose"), &body.pose)?;
+    unit_interval(&format!("{w}.gravcomp"), body.gravcomp)?;
     let inertial = &body.inertial;
     positive(&format!("{w}.inertial.mass"), inertial.mass)?;
     finite_vec(&format!("{w}.inertial.com"), &inertial.com)?;
@@ -539,6 +561,12 @@ fn validate_body(w: &str, b: usize, body: &Body) -> Result<()> {
 
 fn validate_geom(w: &str, geom: &Geom, is_static: bool) -> Result<()> {
     finite_pose(&format!("{w}.pose"), &geom.pose)?;
+    if let Some(mu) = geom.friction {
+        non_negative(&format!("{w}.friction"), mu)?;
+    }
+    if let Some(e) = geom.restitution {
+        unit_interval(&format!("{w}.restitution"), e)?;
+    }
     match geom.shape {
         Shape::Box { half_extents } => {
             for i in 0..3 {
@@ -599,6 +627,14 @@ fn non_negative(w: &str, x: f64) -> Result<()> {
             w,
             format!("{x} must be non-negative and finite"),
         ))
+    }
+}
+
+fn unit_interval(w: &str, x: f64) -> Result<()> {
+    if (0.0..=1.0).contains(&x) {
+        Ok(())
+    } else {
+        Err(invalid_scene(w, format!("{x} is not in [0, 1]")))
     }
 }
 

@@ -85,6 +85,10 @@ pub struct Body {
     pub joint: Option<Joint>,
     /// Collision geometry, poses in the body frame.
     pub geoms: Vec<Geom>,
+    /// Gravity compensation in `[0, 1]` (MuJoCo's `gravcomp`): the fraction of the body's
+    /// weight cancelled by a force `−gravcomp · m · g` at its centre of mass, so a body with 1
+    /// is gravity-free and one with 0 (the default) feels the scene's full gravity.
+    pub gravcomp: f64,
 }
 
 impl Body {
@@ -102,6 +106,7 @@ impl Body {
             inertial,
             joint: None,
             geoms: Vec::new(),
+            gravcomp: 0.0,
         }
     }
 
@@ -114,6 +119,12 @@ impl Body {
     /// Adds a geom (builder style).
     pub fn with_geom(mut self, geom: Geom) -> Self {
         self.geoms.push(geom);
+        self
+    }
+
+    /// Sets the gravity compensation (builder style; see [`Body::gravcomp`]).
+    pub fn with_gravcomp(mut self, gravcomp: f64) -> Self {
+        self.gravcomp = gravcomp;
         self
     }
 }
@@ -219,6 +230,14 @@ pub struct Geom {
     /// `contype₁ & conaffinity₂ ≠ 0` or `contype₂ & conaffinity₁ ≠ 0`, and they are not on the
     /// same body or on bodies connected by a joint.
     pub conaffinity: u32,
+    /// This geom's Coulomb friction coefficient (≥ 0), overriding [`ContactParams::friction`]
+    /// for its contacts; `None` (the default) takes the scene's. A pair's coefficient is the
+    /// larger of its two geoms' ([`ContactParams::pair_material`]).
+    pub friction: Option<f64>,
+    /// This geom's coefficient of restitution in `[0, 1]`, overriding
+    /// [`ContactParams::restitution`] for its contacts; `None` (the default) takes the
+    /// scene's. A pair's coefficient is the larger of its two geoms'.
+    pub restitution: Option<f64>,
 }
 
 /// A geometric primitive in its own frame.
@@ -260,6 +279,8 @@ impl Geom {
             pose,
             contype: 1,
             conaffinity: 1,
+            friction: None,
+            restitution: None,
         }
     }
 
@@ -287,6 +308,19 @@ impl Geom {
     pub fn with_collision(mut self, contype: u32, conaffinity: u32) -> Self {
         self.contype = contype;
         self.conaffinity = conaffinity;
+        self
+    }
+
+    /// Sets this geom's friction coefficient (builder style; see [`Geom::friction`]).
+    pub fn with_friction(mut self, friction: f64) -> Self {
+        self.friction = Some(friction);
+        self
+    }
+
+    /// Sets this geom's coefficient of restitution (builder style; see
+    /// [`Geom::restitution`]).
+    pub fn with_restitution(mut self, restitution: f64) -> Self {
+        self.restitution = Some(restitution);
         self
     }
 
@@ -323,7 +357,9 @@ pub struct Site {
 
 /// The contact model shared by every colliding pair: MuJoCo-style soft contacts given as a
 /// time constant and damping ratio (`solref`), per unit effective mass a spring
-/// `k = 1 / (τ² ζ²)` and a damper `c = 2 / τ` (docs/tasks.md §0.6-4).
+/// `k = 1 / (τ² ζ²)` and a damper `c = 2 / τ` (docs/tasks.md §0.6-4). Friction and
+/// restitution are the scene's defaults, which a geom may override ([`Geom::friction`],
+/// [`Geom::restitution`]; the pair rule is [`ContactParams::pair_material`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContactParams {
     /// Contact time constant τ, s (MuJoCo default 0.02).
@@ -363,11 +399,59 @@ impl ContactParams {
         )
     }
 
+    /// The scene's own material: its friction coefficient (0 when `None`, frictionless) and
+    /// restitution.
+    pub fn scene_material(&self) -> Material {
+        Material {
+            friction: self.friction.unwrap_or(0.0),
+            restitution: self.restitution,
+        }
+    }
+
+    /// The material of `geom`: each of its overrides, else the scene's value.
+    pub fn geom_material(&self, geom: &Geom) -> Material {
+        let scene = self.scene_material();
+        Material {
+            friction: geom.friction.unwrap_or(scene.friction),
+            restitution: geom.restitution.unwrap_or(scene.restitution),
+        }
+    }
+
+    /// The material of a contact between geoms `a` and `b`: the two geoms' materials
+    /// combined by [`Material::combine`] (each coefficient the larger of the two). A pair whose
+    /// friction comes out 0 is frictionless (MuJoCo's `condim 1`: a normal force only).
+    pub fn pair_material(&self, a: &Geom, b: &Geom) -> Material {
+        self.geom_material(a).combine(self.geom_material(b))
+    }
+
     /// The error-reduction parameter that realises `(k, c)` in a velocity-level stepper of
     /// step `h`: `ERP = h k / (h k + c)` (0.2 at h = 0.01, ≈ 0.048 at h = 0.002 for the defaults).
     pub fn erp(&self, h: f64) -> f64 {
         let (k, c) = self.stiffness_damping();
         h * k / (h * k + c)
+    }
+}
+
+/// The friction and restitution of a geom, or of a contact between two geoms.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    /// Coulomb friction coefficient (≥ 0; 0 = frictionless).
+    pub friction: f64,
+    /// Coefficient of restitution in `[0, 1]` (0 = plastic).
+    pub restitution: f64,
+}
+
+impl Material {
+    /// The material of a contact between two geoms of materials `self` and `other`: friction
+    /// the larger of the two coefficients (MuJoCo's rule for geoms of equal priority), and
+    /// restitution the larger as well (MuJoCo has none; the larger keeps a bouncy geom bouncy
+    /// against any other, as the max keeps a grippy one grippy). Symmetric, and a geom
+    /// paired with its own material keeps it exactly.
+    pub fn combine(self, other: Material) -> Material {
+        Material {
+            friction: self.friction.max(other.friction),
+            restitution: self.restitution.max(other.restitution),
+        }
     }
 }
 

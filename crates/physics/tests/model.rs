@@ -313,3 +313,109 @@ fn default_contact_maps_to_mujoco_soft_contact() {
     assert!((k - 2500.0).abs() < 1e-9 && (d - 100.0).abs() < 1e-12);
     assert!((c.erp(0.01) - 0.2).abs() < 1e-12);
 }
+
+#[test]
+fn bad_materials_and_gravity_compensation_are_rejected_with_the_offending_item() {
+    let with_geom = |geom: Geom| {
+        let mut s = two_link(0.3, [1.0, 1.0], [0.01, 0.01], 0.0);
+        s.bodies[1].geoms.push(geom);
+        s
+    };
+    let sphere = || Geom::new(Shape::Sphere { radius: 0.1 }, Isometry3::identity());
+    for (geom, item) in [
+        (
+            sphere().with_friction(-0.1),
+            "bodies[1] \"link1\".geoms[0].friction",
+        ),
+        (
+            sphere().with_friction(f64::NAN),
+            "bodies[1] \"link1\".geoms[0].friction",
+        ),
+        (
+            sphere().with_friction(f64::INFINITY),
+            "bodies[1] \"link1\".geoms[0].friction",
+        ),
+        (
+            sphere().with_restitution(1.5),
+            "bodies[1] \"link1\".geoms[0].restitution",
+        ),
+        (
+            sphere().with_restitution(-0.1),
+            "bodies[1] \"link1\".geoms[0].restitution",
+        ),
+        (
+            sphere().with_restitution(f64::NAN),
+            "bodies[1] \"link1\".geoms[0].restitution",
+        ),
+    ] {
+        let e = scene_error(with_geom(geom));
+        assert!(e.starts_with(item), "{e} does not name {item}");
+    }
+    let mut s = two_link(0.3, [1.0, 1.0], [0.01, 0.01], 0.0);
+    s.static_geoms
+        .push(Geom::new(Shape::Plane, Isometry3::identity()).with_friction(-1.0));
+    assert!(scene_error(s).starts_with("static_geoms[0].friction"));
+    for gravcomp in [-0.1, 1.5, f64::NAN, f64::INFINITY] {
+        let mut s = two_link(0.3, [1.0, 1.0], [0.01, 0.01], 0.0);
+        s.bodies[0].gravcomp = gravcomp;
+        let e = scene_error(s);
+        assert!(e.starts_with("bodies[0] \"link0\".gravcomp"), "{e}");
+    }
+    // The bounds themselves are valid.
+    let mut s = with_geom(sphere().with_friction(0.0).with_restitution(1.0));
+    s.bodies[0].gravcomp = 1.0;
+    s.bodies[1].gravcomp = 0.0;
+    assert!(Model::new(s).is_ok());
+}
+
+#[test]
+fn a_pairs_material_is_the_larger_of_each_coefficient() {
+    let mut c = physics::ContactParams::default();
+    let plain = Geom::new(Shape::Sphere { radius: 0.1 }, Isometry3::identity());
+    let grippy = plain.clone().with_friction(0.3);
+    let bouncy = plain.clone().with_restitution(0.5);
+    let m = |friction, restitution| physics::Material {
+        friction,
+        restitution,
+    };
+    // A frictionless, plastic scene: a plain pair is frictionless (friction 0).
+    assert_eq!(c.pair_material(&plain, &plain), m(0.0, 0.0));
+    assert_eq!(c.pair_material(&grippy, &plain), m(0.3, 0.0));
+    assert_eq!(c.pair_material(&plain, &bouncy), m(0.0, 0.5));
+    assert_eq!(c.pair_material(&grippy, &bouncy), m(0.3, 0.5));
+    // The scene's values fill in what a geom does not override, and the larger wins.
+    c.friction = Some(0.5);
+    c.restitution = 0.2;
+    assert_eq!(c.pair_material(&grippy, &plain), m(0.5, 0.2));
+    assert_eq!(c.pair_material(&grippy, &grippy), m(0.3, 0.2));
+    assert_eq!(
+        c.pair_material(&grippy, &bouncy),
+        c.pair_material(&bouncy, &grippy)
+    );
+    assert_eq!(c.pair_material(&bouncy, &bouncy), m(0.5, 0.5));
+    // A geom's 0 does not make a pair frictionless against a geom with friction.
+    let slick = plain.clone().with_friction(0.0);
+    assert_eq!(c.pair_material(&slick, &slick), m(0.0, 0.2));
+    assert_eq!(c.pair_material(&slick, &plain), m(0.5, 0.2));
+}
+
+#[test]
+fn gravity_compensation_acts_at_the_compensated_members_centres_of_mass() {
+    use physics::conformance::gravcomp_lever;
+    // Uniform gravcomp: the force acts at the compound centre of mass, exactly.
+    for g in [0.0, 0.5, 1.0] {
+        let model = Model::new(gravcomp_lever(g, g)).unwrap();
+        let groups = model.rigid_groups();
+        let gr = &groups.groups[0];
+        assert_eq!(gr.gravcomp_point, gr.com);
+        assert_eq!(gr.gravcomp_mass, g * 1.0 + g * 0.5);
+    }
+    // Rod (1 kg at x = 0.2) fully compensated, weight (0.5 kg at x = 0.4) half: Σ gᵢ mᵢ = 1.25
+    // at (1 · 0.2 + 0.25 · 0.4) / 1.25 = 0.24.
+    let model = Model::new(gravcomp_lever(1.0, 0.5)).unwrap();
+    let groups = model.rigid_groups();
+    let gr = &groups.groups[0];
+    assert_eq!(gr.gravcomp_mass, 1.25);
+    assert!((gr.gravcomp_point - Vector3::new(0.24, 0.0, 0.0)).norm() < 1e-15);
+    assert_eq!(gr.mass, 1.5);
+}

@@ -45,9 +45,20 @@ pub const PILQR_BT_REVOLUTE: pilqr_bt_joint_kind = 0;
 pub const PILQR_BT_PRISMATIC: pilqr_bt_joint_kind = 1;
 #[doc = " The kind of a link's joint to its parent."]
 pub type pilqr_bt_joint_kind = ::std::os::raw::c_uint;
-#[doc = " World-wide settings."]
+#[doc = " The friction and restitution of contacts between two materials: one entry of the table in\n pilqr_bt_world_desc."]
 #[repr(C)]
 #[derive(Debug, Default, Copy, Clone)]
+pub struct pilqr_bt_material_pair {
+    #[doc = " Non-zero: contacts between shapes of these two materials take the values below; zero: they\n keep the world's friction and restitution, combined as for shapes without a material."]
+    pub set: i32,
+    #[doc = " Coulomb friction coefficient of the contact (non-negative; 0: frictionless)."]
+    pub friction: f64,
+    #[doc = " Restitution of the contact, in [0, 1]."]
+    pub restitution: f64,
+}
+#[doc = " World-wide settings."]
+#[repr(C)]
+#[derive(Debug, Copy, Clone)]
 pub struct pilqr_bt_world_desc {
     #[doc = " Gravity acceleration, world frame."]
     pub gravity: [f64; 3usize],
@@ -67,6 +78,19 @@ pub struct pilqr_bt_world_desc {
     pub shape_margin: f64,
     #[doc = " Non-zero: joint damping is implicit, inside the joint-space rows (damps qd+); zero: it is\n the explicit torque -c qd at the start of the step."]
     pub implicit_damping: i32,
+    #[doc = " Per-shape materials (pilqr_bt_shape.material): num_materials * num_materials entries, the\n one of materials a and b (1-based) at (a - 1) * num_materials + (b - 1); copied by\n pilqr_bt_world_create. A contact between two shapes that both have a material takes its\n friction and restitution from their entry (when set) instead of the world's. May be null\n when num_materials is 0."]
+    pub material_pairs: *const pilqr_bt_material_pair,
+    #[doc = " Number of materials (non-negative)."]
+    pub num_materials: i32,
+}
+impl Default for pilqr_bt_world_desc {
+    fn default() -> Self {
+        let mut s = ::std::mem::MaybeUninit::<Self>::uninit();
+        unsafe {
+            ::std::ptr::write_bytes(s.as_mut_ptr(), 0, 1);
+            s.assume_init()
+        }
+    }
 }
 #[doc = " A collision primitive placed in its owner's frame (a link's frame, or the world)."]
 #[repr(C)]
@@ -80,6 +104,8 @@ pub struct pilqr_bt_shape {
     pub position: [f64; 3usize],
     #[doc = " Orientation of the shape frame in the owner frame (x, y, z, w)."]
     pub orientation: [f64; 4usize],
+    #[doc = " The shape's material, 1 ... num_materials of the world (see pilqr_bt_world_desc), or 0 for\n none: contacts then use the world's friction and restitution."]
+    pub material: i32,
 }
 #[doc = " One link of a fixed-base tree, in Bullet's terms: its frame is centred on its centre of mass\n with the principal axes of its inertia."]
 #[repr(C)]
@@ -119,6 +145,10 @@ pub struct pilqr_bt_link {
     pub contype: u32,
     #[doc = " Collision bits the link accepts (MuJoCo conaffinity): two objects may touch when\n contype1 & conaffinity2 or contype2 & conaffinity1 is non-zero."]
     pub conaffinity: u32,
+    #[doc = " A constant world-frame force added to the link every step (gravity compensation: minus the\n compensated share of the link's weight), acting at gravcomp_point."]
+    pub gravcomp_force: [f64; 3usize],
+    #[doc = " Where gravcomp_force acts: from the link's COM, in this link's frame (zero: at the COM)."]
+    pub gravcomp_point: [f64; 3usize],
 }
 impl Default for pilqr_bt_link {
     fn default() -> Self {

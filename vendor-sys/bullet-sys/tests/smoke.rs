@@ -175,6 +175,8 @@ fn world_desc(gravity: V3, h: f64) -> pilqr_bt_world_desc {
         restitution: 0.0,
         shape_margin: 1e-3,
         implicit_damping: 1,
+        material_pairs: std::ptr::null(),
+        num_materials: 0,
     }
 }
 
@@ -265,6 +267,7 @@ fn shape(
         size,
         position,
         orientation,
+        material: 0,
     }
 }
 

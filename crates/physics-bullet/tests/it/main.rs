@@ -8,4 +8,5 @@ mod determinism;
 mod dynamics;
 mod kinematics;
 mod limits;
+mod materials;
 mod robustness;

@@ -176,20 +176,29 @@ pub(crate) fn build(params: &OdeParams, scene: &Scene) -> Result<OdeWorld> {
             dBodySetFiniteRotationMode(id, c_int::from(params.finite_rotation));
             dBodySetGyroscopicMode(id, c_int::from(explicit_gyro.is_none()));
         }
+        // The compensating force −gravcomp_mass·g, at its point relative to the centre of mass
+        // (the ODE body origin) in the body frame.
+        let gravcomp =
+            (gr.gravcomp_mass > 0.0).then(|| (-gr.gravcomp_mass * g, gr.gravcomp_point - gr.com));
         bodies.push(BodyRt {
             id,
             root: gr.root,
             com: gr.com,
             explicit_gyro,
+            gravcomp,
         });
     }
 
-    for plan in &plans {
+    for (index, plan) in plans.iter().enumerate() {
         let body = plan.group.map_or(ptr::null_mut(), |g| bodies[g].id);
         // SAFETY: the space and body (if any) are live; sizes are positive (validated) and
         // planes are static (validated).
-        unsafe { add_geom(handles.space, body, plan, grow) }?;
+        unsafe { add_geom(handles.space, body, plan, index, grow) }?;
     }
+    let materials = plans
+        .iter()
+        .map(|p| scene.contact.geom_material(p.geom))
+        .collect();
 
     let mut joints = Vec::with_capacity(model.nq());
     for (j, (b, joint)) in model.joints().enumerate() {
@@ -290,6 +299,7 @@ pub(crate) fn build(params: &OdeParams, scene: &Scene) -> Result<OdeWorld> {
         &scene.contact,
         params,
         scene.timestep,
+        materials,
     );
     let nq = model.nq();
     let mut w = OdeWorld {
@@ -353,12 +363,19 @@ unsafe fn amotor(
 
 /// Creates a planned geom in `space`, inflated by `grow`, on `body` (null = static) with its
 /// collision bits (ODE's category/collide test `(cat₁ & col₂) || (cat₂ & col₁)` is MuJoCo's
-/// contype/conaffinity rule, so category = contype and collide = conaffinity).
+/// contype/conaffinity rule, so category = contype and collide = conaffinity) and `index` (of
+/// its material in the collider) as its data.
 ///
 /// # Safety
 /// `space` and `body` (unless null) are live; this thread has ODE data; the geom is valid
 /// (positive sizes, planes only static).
-unsafe fn add_geom(space: dSpaceID, body: dBodyID, plan: &GeomPlan, grow: f64) -> Result<()> {
+unsafe fn add_geom(
+    space: dSpaceID,
+    body: dBodyID,
+    plan: &GeomPlan,
+    index: usize,
+    grow: f64,
+) -> Result<()> {
     let p = plan.pose.translation.vector;
     let r = plan.pose.rotation;
     let q = [r.w, r.i, r.j, r.k];
@@ -403,6 +420,7 @@ unsafe fn add_geom(space: dSpaceID, body: dBodyID, plan: &GeomPlan, grow: f64) -
                 dGeomSetOffsetQuaternion(g, q.as_ptr());
             }
         }
+        dGeomSetData(g, ptr::without_provenance_mut(index));
         dGeomSetCategoryBits(g, c_ulong::from(plan.geom.contype));
         dGeomSetCollideBits(g, c_ulong::from(plan.geom.conaffinity));
     }

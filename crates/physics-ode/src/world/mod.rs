@@ -38,6 +38,10 @@ struct BodyRt {
     com: Vector3<f64>,
     /// The body-frame inertia, if the gyroscopic torque is applied explicitly.
     explicit_gyro: Option<Matrix3<f64>>,
+    /// Gravity compensation, if any member is compensated: the world-frame force
+    /// `−gravcomp_mass · g` and, in the body frame, where it acts relative to the centre of
+    /// mass ([`physics::RigidGroup`]).
+    gravcomp: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 /// One scene joint and the ODE joints that realise it.
@@ -308,6 +312,11 @@ impl OdeWorld {
                     .cross(&(r.matrix() * i * r.matrix().transpose() * k.avel));
                 // SAFETY: as above; the torque is finite (finite state, checked every step).
                 unsafe { dBodyAddTorque(b.id, t.x, t.y, t.z) };
+            }
+            if let Some((f, p)) = &b.gravcomp {
+                // SAFETY: as above; force and point are finite (validated scene). Against
+                // ODE's own `m g`, a force of exactly −m g (gravcomp 1) cancels to zero.
+                unsafe { dBodyAddForceAtRelPos(b.id, f.x, f.y, f.z, p.x, p.y, p.z) };
             }
         }
         self.collider.count = 0;
