@@ -35,14 +35,16 @@ use cost::{
 };
 use faer::{Col, Mat, MatRef};
 use kl_lqr::InitLqrParams;
-use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, JointState, Model, Scene, Shape, Site};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{invalid, Result};
+use crate::inertia;
 use crate::layout::InitLayout;
 use crate::layout::StateLayout;
+use crate::pr2_arm;
 use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
 /// The control period `dt`, s.
@@ -63,8 +65,12 @@ pub const TRAINING_OFFSETS: [[f64; 3]; 4] = [
     [0.1, 0.0, 0.0],
     [0.1, 0.1, 0.0],
 ];
-/// The PR2 gains `g` of the reference config: torque weights `5e-5/g`, `init_lqr` gains `1/g`.
-pub const PR2_GAINS: [f64; 6] = [3.09, 1.08, 0.393, 0.674, 0.152, 0.098];
+/// The PR2 gains `g` of the reference config: torque weights `5e-5/g`, `init_lqr` gains `1/g`
+/// (the 7-DoF arm's [`pr2_arm::PR2_GAINS`] without the forearm roll, which this arm lacks).
+pub const PR2_GAINS: [f64; 6] = {
+    let g = pr2_arm::PR2_GAINS;
+    [g[0], g[1], g[2], g[3], g[5], g[6]]
+};
 
 /// Joint index of the door hinge (after the six arm joints).
 pub const HINGE: usize = 6;
@@ -89,9 +95,6 @@ const DOOR_POS: [f64; 3] = [0.35, 0.5, 0.3];
 const DOOR_YAW: f64 = 0.2;
 /// The shoulder-pan body's placement before the condition's offset.
 const BASE_POS: [f64; 3] = [0.35, -0.35, 0.5];
-/// The shoulder lift's lower limit as the reference writes it (−0.5236, π/6 rounded).
-#[allow(clippy::approx_constant)]
-const LIFT_LOWER: f64 = -0.5236;
 /// Box density of the handle (MuJoCo's default 1000 kg/m³).
 const DENSITY: f64 = 1000.0;
 
@@ -157,14 +160,11 @@ fn door_box(half: [f64; 3]) -> Geom {
 /// A part of the handle: a box of density 1000 centred at `centre` (door frame), welded to
 /// the door, with the box's own mass and inertia.
 fn handle_part(name: &str, door: usize, centre: [f64; 3], half: [f64; 3]) -> Body {
-    let [a, b, c] = half.map(|h| 2.0 * h);
-    let m = DENSITY * a * b * c;
-    let i = [b * b + c * c, a * a + c * c, a * a + b * b].map(|s| m * s / 12.0);
     Body::new(
         name,
         Some(door),
         at(centre[0], centre[1], centre[2]),
-        diag(m, [0.0; 3], i),
+        inertia::solid_box(DENSITY, half),
     )
     .with_geom(door_box(half))
 }
@@ -178,13 +178,8 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
     let joint = |name: &str, axis: Vector3<f64>, range: (f64, f64), damping: f64| {
         Joint::hinge(name, axis)
             .with_range(range.0, range.1)
-            .with_damping_armature(damping, 0.04)
+            .with_damping_armature(damping, pr2_arm::ARMATURE)
     };
-    let pan_inertia = Matrix3::new(
-        1.2146, 0.0, 0.0, //
-        0.0, 1.2149, -0.0207, //
-        0.0, -0.0207, 0.12095,
-    );
     let pan = s.add_body(
         Body::new(
             "r_shoulder_pan_link",
@@ -194,16 +189,12 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
                 BASE_POS[1] + offset[1],
                 BASE_POS[2] + offset[2],
             ),
-            Inertial {
-                mass: 24.312,
-                com: Vector3::new(0.0, 0.00299, -0.08429),
-                inertia: pan_inertia,
-            },
+            pr2_arm::SHOULDER_PAN.inertial(),
         )
         .with_joint(joint(
             "r_shoulder_pan_joint",
             Vector3::z(),
-            (-2.2854, 1.714602),
+            pr2_arm::PAN_RANGE,
             1.0,
         )),
     );
@@ -215,27 +206,26 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
                 Translation3::new(0.1, 0.0, 0.0),
                 UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -0.13),
             ),
-            diag(10.472, [0.0; 3], [0.12671, 0.048171, 0.12671]),
+            pr2_arm::SHOULDER_LIFT.inertial(),
         )
         .with_joint(joint(
             "r_shoulder_lift_joint",
             Vector3::y(),
-            (LIFT_LOWER, 1.3963),
+            pr2_arm::LIFT_RANGE,
             10.0,
         )),
     );
-    let roll_inertia = [5.56e-5, 1.2536e-3, 1.2536e-3];
     let upper_roll = s.add_body(
         Body::new(
             "r_upper_arm_roll_link",
             Some(lift),
             Isometry3::identity(),
-            diag(0.28484, [0.0; 3], roll_inertia),
+            pr2_arm::ROLL.inertial(),
         )
         .with_joint(joint(
             "r_upper_arm_roll_joint",
             Vector3::x(),
-            (-3.9, 0.8),
+            pr2_arm::UPPER_ROLL_RANGE,
             0.1,
         )),
     );
@@ -243,19 +233,19 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
         "r_upper_arm_link",
         Some(upper_roll),
         Isometry3::identity(),
-        diag(5.4287, [0.2, 0.0, 0.0], [0.0094459, 0.11003, 0.11003]),
+        pr2_arm::UPPER_ARM.inertial(),
     ));
     let elbow = s.add_body(
         Body::new(
             "r_elbow_flex_link",
             Some(upper_arm),
             at(0.4, 0.0, 0.0),
-            diag(1.3572, [0.0; 3], [0.0029466, 0.0021172, 0.0029466]),
+            pr2_arm::ELBOW.inertial(),
         )
         .with_joint(joint(
             "r_elbow_flex_joint",
             Vector3::y(),
-            (-2.3213, 0.0),
+            pr2_arm::ELBOW_RANGE,
             1.0,
         )),
     );
@@ -264,7 +254,7 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
             "r_forearm_roll_link",
             Some(elbow),
             Isometry3::from_parts(Translation3::identity(), rot_z(0.8)),
-            diag(0.28484, [0.0; 3], roll_inertia),
+            pr2_arm::ROLL.inertial(),
         )
         .with_geom(arm_capsule([-0.1, 0.0, 0.0], [0.1, 0.0, 0.0], 0.02)),
     );
@@ -273,7 +263,7 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
             "r_forearm_link",
             Some(forearm_roll),
             Isometry3::identity(),
-            diag(3.0447, [0.1605, 0.0, 0.0], [0.003675, 0.040387, 0.040387]),
+            pr2_arm::FOREARM.inertial(),
         )
         .with_geom(arm_capsule([0.0; 3], [0.321, 0.0, 0.0], 0.05)),
     );
@@ -282,12 +272,12 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
             "r_wrist_flex_link",
             Some(forearm),
             at(0.321, 0.0, 0.0),
-            diag(0.016755, [0.0; 3], [4.46e-6, 7.96e-7, 4.46e-6]),
+            pr2_arm::WRIST_FLEX.inertial(),
         )
         .with_joint(joint(
             "r_wrist_flex_joint",
             Vector3::y(),
-            (-2.094, 0.0),
+            pr2_arm::WRIST_FLEX_RANGE,
             0.1,
         ))
         .with_geom(arm_capsule([0.0, -0.02, 0.0], [0.0, 0.02, 0.0], 0.01)),
@@ -297,7 +287,7 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
             "r_wrist_roll_link",
             Some(wrist_flex),
             Isometry3::from_parts(Translation3::identity(), rot_z(0.2)),
-            diag(0.016755, [0.0; 3], [7.96e-7, 4.46e-6, 4.46e-6]),
+            pr2_arm::WRIST_ROLL.inertial(),
         )
         .with_joint(joint(
             "r_wrist_roll_joint",
@@ -312,7 +302,7 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
             "r_gripper_palm_link",
             Some(wrist_roll),
             Isometry3::identity(),
-            diag(0.83776, [0.05, 0.0, 0.0], [0.001364, 0.001364, 0.0009163]),
+            pr2_arm::PALM.inertial(),
         )
         .with_geom(arm_capsule([0.05, 0.0, -0.02], [0.05, 0.0, 0.02], 0.05)),
     );
@@ -381,7 +371,7 @@ pub fn scene(offset: [f64; 3], substeps: usize) -> Scene {
             name: (*name).into(),
             joint: j,
             gear: 1.0,
-            ctrl_range: Some((-100.0, 100.0)),
+            ctrl_range: Some((-pr2_arm::TORQUE_LIMIT, pr2_arm::TORQUE_LIMIT)),
         });
     }
     s

@@ -11,6 +11,10 @@
 //!   frictionless block contacts.
 //! * [`door`] — door opening (§3): dX = 38, dU = 6, T = 100, 4 training base positions and
 //!   seeded test positions, a hook that must catch a handle through frictionless contacts.
+//! * [`plug`] — power-plug insertion (§5): dX = 32, dU = 7, T = 100, one base position (or
+//!   the reference's four offsets), two prongs into 1 mm-clearance slots with friction, on the
+//!   7-DoF PR2 arm of [`pr2_arm`] (which any task can give a tool; [`inertia`] holds MuJoCo's
+//!   primitive mass properties).
 //!
 //! ## Example
 //!
@@ -59,7 +63,10 @@
 pub mod door;
 pub mod error;
 pub mod fk_cost;
+pub mod inertia;
 pub mod layout;
+pub mod plug;
+pub mod pr2_arm;
 pub mod pusher;
 pub mod reacher;
 pub mod rollout;
@@ -67,7 +74,7 @@ pub mod task;
 pub mod yardstick;
 
 pub use error::{Result, TaskError};
-pub use fk_cost::CostSites;
+pub use fk_cost::{CostSites, SiteResidual};
 pub use layout::{InitLayout, StateLayout};
 pub use rollout::{
     noise, rollout, rollout_observed, run, run_observed, sample_conditions, sample_some,

@@ -70,6 +70,12 @@ pub enum MetricKind {
         /// The state entry.
         index: usize,
     },
+    /// The largest distance of the final state's sites from their targets,
+    /// `max_k ‖p_{s_k} − o_k‖` (the plug's prong tips in their slots).
+    MaxSiteError {
+        /// `(site, target)` pairs, targets in the world frame.
+        targets: Vec<(usize, Vector3<f64>)>,
+    },
 }
 
 /// A task on any physics backend.
@@ -113,6 +119,29 @@ impl Task {
                 ));
             }
             m.check_state(&cond.initial)?;
+        }
+        let sites: Vec<usize> = match &self.metric.kind {
+            MetricKind::SiteDistance { a, b, .. } => vec![a.0, b.0],
+            MetricKind::MaxSiteError { targets } if targets.is_empty() => {
+                return Err(invalid(
+                    format!("task {}.metric", self.name),
+                    "MaxSiteError needs at least one site",
+                ))
+            }
+            MetricKind::MaxSiteError { targets } => targets.iter().map(|t| t.0).collect(),
+            MetricKind::EpisodeMinimum { index } if *index >= layout.dx() => {
+                return Err(invalid(
+                    format!("task {}.metric", self.name),
+                    format!("state entry {index} does not exist (dX = {})", layout.dx()),
+                ))
+            }
+            MetricKind::EpisodeMinimum { .. } => Vec::new(),
+        };
+        if let Some(s) = sites.into_iter().find(|&s| s >= layout.nsites) {
+            return Err(invalid(
+                format!("task {}.metric", self.name),
+                format!("site {s} does not exist (the model has {})", layout.nsites),
+            ));
         }
         Ok(())
     }
@@ -183,8 +212,9 @@ impl Task {
         Ok(cost::eval_samples(&self.condition(c)?.cost, samples)?)
     }
 
-    /// The metric of a one-state episode `x_last` (`dX`): a [`MetricKind::SiteDistance`] is read
-    /// from it, a [`MetricKind::EpisodeMinimum`] is its entry.
+    /// The metric of a one-state episode `x_last` (`dX`): a [`MetricKind::SiteDistance`] or
+    /// [`MetricKind::MaxSiteError`] is read from it, a [`MetricKind::EpisodeMinimum`] is its
+    /// entry.
     pub fn metric(&self, x_last: &[f64]) -> Result<f64> {
         let layout = self.layout();
         if x_last.len() != layout.dx() {
@@ -193,12 +223,12 @@ impl Task {
                 format!("length {} != dX {}", x_last.len(), layout.dx()),
             ));
         }
+        let point = |(s, o): (usize, Vector3<f64>)| {
+            let r = layout.site(s);
+            Vector3::new(x_last[r.start], x_last[r.start + 1], x_last[r.start + 2]) - o
+        };
         Ok(match &self.metric.kind {
             MetricKind::SiteDistance { a, b, axes } => {
-                let point = |(s, o): (usize, Vector3<f64>)| {
-                    let r = layout.site(s);
-                    Vector3::new(x_last[r.start], x_last[r.start + 1], x_last[r.start + 2]) - o
-                };
                 let d = point(*a) - point(*b);
                 (0..3)
                     .filter(|&i| axes[i])
@@ -207,11 +237,15 @@ impl Task {
                     .sqrt()
             }
             MetricKind::EpisodeMinimum { index } => x_last[*index],
+            MetricKind::MaxSiteError { targets } => targets
+                .iter()
+                .map(|&t| point(t).norm())
+                .fold(f64::NEG_INFINITY, f64::max),
         })
     }
 
-    /// The metric of an episode's states `x` (`T × dX`): a site distance of the last state, or
-    /// the minimum of the entry over all of them.
+    /// The metric of an episode's states `x` (`T × dX`): a site distance or site error of the
+    /// last state, or the minimum of the entry over all of them.
     pub fn episode_metric(&self, x: MatRef<'_, f64>) -> Result<f64> {
         let dx = self.layout().dx();
         if x.ncols() != dx || x.nrows() == 0 {
@@ -225,7 +259,7 @@ impl Task {
             ));
         }
         match &self.metric.kind {
-            MetricKind::SiteDistance { .. } => {
+            MetricKind::SiteDistance { .. } | MetricKind::MaxSiteError { .. } => {
                 let last: Vec<f64> = (0..dx).map(|j| x[(x.nrows() - 1, j)]).collect();
                 self.metric(&last)
             }
@@ -245,5 +279,99 @@ impl Task {
     /// Whether a metric value counts as solved.
     pub fn solved(&self, metric: f64) -> bool {
         metric < self.metric.success_below
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, Point3};
+    use physics::{Body, Inertial, Joint, Scene, Site};
+
+    /// A slide along x carrying two sites, 0.1 m apart in y.
+    fn task(kind: MetricKind) -> Result<Task> {
+        let mut s = Scene::new("slider", 0.01, 1);
+        let body = s.add_body(
+            Body::new(
+                "slider",
+                None,
+                Isometry3::identity(),
+                Inertial::diagonal(1.0, Vector3::zeros(), Vector3::repeat(0.1)),
+            )
+            .with_joint(Joint::slide("x", Vector3::x())),
+        );
+        for (name, y) in [("a", 0.0), ("b", 0.1)] {
+            s.sites.push(Site {
+                name: name.into(),
+                body: Some(body),
+                pos: Point3::new(0.0, y, 0.0),
+            });
+        }
+        let model = Arc::new(Model::new(s)?);
+        let task = Task {
+            name: "slider".into(),
+            horizon: 2,
+            conditions: vec![Condition {
+                model,
+                initial: JointState::at_rest(vec![0.0]),
+                cost: TaskCost { terms: Vec::new() },
+            }],
+            init: InitLqrParams::default(),
+            metric: Metric {
+                description: "largest site error, m",
+                kind,
+                success_below: 0.005,
+            },
+        };
+        task.validate()?;
+        Ok(task)
+    }
+
+    #[test]
+    fn max_site_error_is_the_worst_final_site_distance() {
+        let targets = vec![
+            (0, Vector3::new(0.3, 0.0, 0.0)),
+            (1, Vector3::new(0.3, 0.1, 0.004)),
+        ];
+        let t = task(MetricKind::MaxSiteError { targets }).unwrap();
+        // x = [q, q̇, a (3), b (3), velocities (6)].
+        let state = |q: f64| {
+            let mut x = vec![0.0; t.dx()];
+            let sites = t.conditions[0].model.site_positions(&[q]).unwrap();
+            t.layout()
+                .write(&JointState::at_rest(vec![q]), &sites, None, 0.01, &mut x);
+            x
+        };
+        // 6 mm short of the targets along x: a is 6 mm off, b √(6² + 4²) mm.
+        let x = state(0.294);
+        let eb = (0.006f64.powi(2) + 0.004f64.powi(2)).sqrt();
+        let m = t.metric(&x).unwrap();
+        assert!((m - eb).abs() < 1e-15, "{m} vs {eb}");
+        assert!(!t.solved(m));
+        // Over an episode it is the last state's; the first one's is far larger.
+        let x0 = state(0.0);
+        let xs = faer::Mat::from_fn(2, t.dx(), |r, j| if r == 0 { x0[j] } else { x[j] });
+        assert_eq!(t.episode_metric(xs.as_ref()).unwrap(), m);
+        assert!(t.metric(&x0).unwrap() > 0.29);
+        // Closer than 5 mm on both: solved.
+        assert!(t.solved(t.metric(&state(0.2995)).unwrap()));
+    }
+
+    #[test]
+    fn metrics_on_missing_sites_or_entries_are_rejected() {
+        assert!(task(MetricKind::MaxSiteError { targets: vec![] }).is_err());
+        assert!(task(MetricKind::MaxSiteError {
+            targets: vec![(2, Vector3::zeros())]
+        })
+        .is_err());
+        assert!(task(MetricKind::EpisodeMinimum { index: 14 }).is_err());
+        assert!(task(MetricKind::EpisodeMinimum { index: 13 }).is_ok());
+        let far = (5, Vector3::zeros());
+        assert!(task(MetricKind::SiteDistance {
+            a: far,
+            b: (0, Vector3::zeros()),
+            axes: [true; 3]
+        })
+        .is_err());
     }
 }

@@ -7,3 +7,4 @@ mod learning;
 mod model;
 mod mujoco_yardstick;
 mod ode;
+mod plug;
