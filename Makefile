@@ -6,12 +6,13 @@ SHELL := /bin/bash
 DEB_PACKAGES := libbullet-dev libode-dev libclang-dev pkg-config clang
 FUZZ_SECONDS ?= 30
 
-.PHONY: help deps toolchain demo test lint bench fuzz valgrind mujoco-reference mujoco-speed
+.PHONY: help deps toolchain demo test lint reproduce bench fuzz valgrind mujoco-reference mujoco-speed
 
 help:
 	@echo "make demo   - run the main job on built-in defaults"
 	@echo "make test   - formatting, clippy, rustdoc without warnings and the whole test suite, numeric crates again without AVX-512 and without SIMD (what CI runs)"
 	@echo "make lint   - formatting, clippy and rustdoc only"
+	@echo "make reproduce - the paper's comparisons on every task and engine, 5 seeds, into docs/RESULTS.md (hours; resumes where it stopped); QUICK=1: 1 seed, 3 iterations, ODE, into runs/reproduce-quick"
 	@echo "make bench  - criterion benchmarks (benches/)"
 	@echo "make fuzz   - every cargo-fuzz target for FUZZ_SECONDS (default $(FUZZ_SECONDS)) each"
 	@echo "make valgrind - leak check: 1,000 worlds per engine (ODE, Bullet) created, stepped and dropped under valgrind"
@@ -59,6 +60,12 @@ test: deps lint
 	cargo test -p ode-sys --features bindgen --test bindings
 	# The checked-in bindings of the Bullet shim (ffi/bullet/pilqr_bullet.h) against a fresh bindgen run.
 	cargo test -p bullet-sys --features bindgen --test bindings
+
+# The paper's comparisons (pilqr reproduce): every task on every engine at the paper's budgets,
+# 5 seeds, docs/RESULTS.md and its figures from them. Not part of `make test`. QUICK=1 is the
+# end-to-end check (1 seed, 3 iterations, ODE only, into runs/reproduce-quick).
+reproduce: deps toolchain
+	cargo run --release -p pilqr-cli --bin pilqr -- reproduce $(if $(QUICK),--quick)
 
 bench: deps toolchain
 	cargo bench -p pilqr-benches

@@ -12,6 +12,7 @@ mod config;
 mod experiment;
 mod output;
 mod progress;
+mod provenance;
 mod report;
 
 use clap::{Parser, Subcommand};
@@ -39,6 +40,9 @@ enum Command {
     Rollout(cmd::rollout::Args),
     /// Success rate and metric distribution of a policy on seeded episodes.
     Eval(cmd::eval::Args),
+    /// The paper's comparisons on every task and engine at the paper's budgets, and
+    /// docs/RESULTS.md from them (`make reproduce`).
+    Reproduce(cmd::reproduce::Args),
     /// Print the full default configuration of a task and algorithm (TOML, commented).
     Config(cmd::config::Args),
 }
@@ -52,6 +56,7 @@ fn main() -> std::process::ExitCode {
         Command::Update(a) => cmd::update::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Config(a) => cmd::config::run(a),
     };
     match result {

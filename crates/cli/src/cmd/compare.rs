@@ -2,16 +2,17 @@
 //! seeds and initial controller; one plot of the task metric against episodes (mean ± std over
 //! seeds) and a Markdown table of the final metrics.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use plot::{CurvePoint, Figure, Series};
 
 use crate::cmd::train::train_run;
 use crate::cmd::RunFlags;
-use crate::config::{AlgoName, TaskName};
+use crate::config::{AlgoName, RunConfig, TaskName};
 use crate::experiment::{mean_std, Checkpoint, Run, Summary};
 use crate::output::{read_json, write_atomic};
+use crate::provenance;
 use crate::report::{metric_curve, write_figure};
 
 /// Run the comparison.
@@ -42,11 +43,16 @@ pub struct Args {
     pub quiet: bool,
 }
 
-/// One finished run of the comparison.
-struct Finished {
-    algo: AlgoName,
-    summary: Summary,
-    curve: Vec<(f64, f64)>,
+/// One finished run of a comparison.
+pub struct Finished {
+    /// Its algorithm.
+    pub algo: AlgoName,
+    /// Its `summary.json`.
+    pub summary: Summary,
+    /// The metric against episodes per condition ([`metric_curve`]).
+    pub curve: Vec<(f64, f64)>,
+    /// Its folder.
+    pub dir: PathBuf,
 }
 
 /// Runs (or continues) every algorithm × seed, then writes `curve.svg`, `curve.png`, `table.md`.
@@ -57,8 +63,7 @@ pub fn run(args: Args) -> Result<()> {
             crate::config::task_name(args.task)
         ))
     });
-    std::fs::create_dir_all(&out)?;
-    let mut finished = Vec::new();
+    let mut configs = Vec::new();
     for &algo in &args.algos {
         for k in 0..args.seeds {
             let mut config = args.flags.resolve(Some(args.task), Some(algo))?;
@@ -70,37 +75,11 @@ pub fn run(args: Args) -> Result<()> {
                 // The paper's Fig. 3: one condition, the hardest (block beyond reach).
                 config.conditions = vec![0];
             }
-            let dir = out.join(format!("{}-seed{}", algo.as_str(), config.seed));
-            let ck = dir.join("checkpoint.json");
-            let summary_path = dir.join("summary.json");
-            let label = format!("{} seed {}", algo.as_str(), config.seed);
-            let (summary, log) = if summary_path.exists() && ck.exists() {
-                let done: Checkpoint = read_json(&ck)?;
-                if done.iterations_done >= config.iterations {
-                    (read_json::<Summary>(&summary_path)?, done.log)
-                } else {
-                    let mut run = Run::resume(&dir, Some(config.iterations))?;
-                    let s = train_run(&mut run, label, args.quiet)?;
-                    (s, run.log)
-                }
-            } else if ck.exists() {
-                let mut run = Run::resume(&dir, Some(config.iterations))?;
-                let s = train_run(&mut run, label, args.quiet)?;
-                (s, run.log)
-            } else {
-                let mut run = Run::start(config, &dir)?;
-                let s = train_run(&mut run, label, args.quiet)?;
-                (s, run.log)
-            };
-            let curve = metric_curve(&log, &summary);
-            finished.push(Finished {
-                algo,
-                summary,
-                curve,
-            });
+            configs.push(config);
         }
     }
-    let (fig, table) = tabulate(&args, &finished);
+    let finished = run_configs(&configs, &out, "", args.quiet)?;
+    let (fig, table) = tabulate(args.task, &args.algos, args.seeds, &finished);
     write_figure(&fig, &out)?;
     write_atomic(&out.join("table.md"), table.as_bytes())?;
     println!("{table}");
@@ -111,12 +90,99 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The figure (one series per algorithm, mean ± std over seeds) and the Markdown table.
-fn tabulate(args: &Args, runs: &[Finished]) -> (Figure, String) {
+/// Trains every configuration into `out/ALGO-seedK` (`K` = its seed), continuing a run that an
+/// earlier invocation left unfinished and reusing one it finished; progress lines start with
+/// `prefix`.
+pub fn run_configs(
+    configs: &[RunConfig],
+    out: &Path,
+    prefix: &str,
+    quiet: bool,
+) -> Result<Vec<Finished>> {
+    std::fs::create_dir_all(out)?;
+    let mut finished = Vec::new();
+    for (i, config) in configs.iter().enumerate() {
+        let algo = config.algo;
+        let dir = out.join(format!("{}-seed{}", algo.as_str(), config.seed));
+        let ck = dir.join("checkpoint.json");
+        let summary_path = dir.join("summary.json");
+        let label = format!(
+            "{prefix}{} seed {} ({}/{})",
+            algo.as_str(),
+            config.seed,
+            i + 1,
+            configs.len()
+        );
+        let mut run = if ck.exists() {
+            let done: Checkpoint = read_json(&ck)?;
+            if summary_path.exists() && done.iterations_done >= config.iterations {
+                let summary = read_json::<Summary>(&summary_path)?;
+                let curve = metric_curve(&done.log, &summary);
+                finished.push(Finished {
+                    algo,
+                    summary,
+                    curve,
+                    dir,
+                });
+                continue;
+            }
+            Run::resume(&dir, Some(config.iterations))?
+        } else {
+            Run::start(config.clone(), &dir)?
+        };
+        let from = run.iterations_done();
+        let summary = train_run(&mut run, label, quiet)?;
+        provenance::record(&dir, from, run.iterations_done())?;
+        let curve = metric_curve(&run.log, &summary);
+        finished.push(Finished {
+            algo,
+            summary,
+            curve,
+            dir,
+        });
+    }
+    Ok(finished)
+}
+
+/// Mean and std over seeds of the per-seed mean (over conditions) of each condition's final
+/// metric.
+pub fn final_metric(runs: &[&Finished]) -> (f64, f64) {
+    let finals: Vec<f64> = runs
+        .iter()
+        .map(|f| {
+            let c = &f.summary.conditions;
+            c.iter().map(|c| c.final_metric).sum::<f64>() / c.len() as f64
+        })
+        .collect();
+    mean_std(&finals)
+}
+
+/// Mean over seeds and conditions of the evaluation rollouts' success rate.
+pub fn success_rate(runs: &[&Finished]) -> f64 {
+    let success: Vec<f64> = runs
+        .iter()
+        .flat_map(|f| f.summary.conditions.iter().map(|c| c.success_rate))
+        .collect();
+    mean_std(&success).0
+}
+
+/// Mean wall time of a run's stages (simulation, cost, fit, update), s.
+pub fn wall_time(runs: &[&Finished]) -> f64 {
+    runs.iter()
+        .map(|f| {
+            let t = &f.summary.timing;
+            t.simulation + t.cost + t.dynamics_fit + t.update
+        })
+        .sum::<f64>()
+        / runs.len().max(1) as f64
+}
+
+/// The learning curves: the metric against episodes per condition, one series per algorithm,
+/// mean ± std over its seeds, titled `title` (the metric's meaning is appended).
+pub fn figure(title: &str, algos: &[AlgoName], runs: &[Finished]) -> Figure {
     let mut series = Vec::new();
-    let mut rows = Vec::new();
     let (mut metric, mut threshold) = (String::new(), 0.0);
-    for &algo in &args.algos {
+    for &algo in algos {
         let mine: Vec<&Finished> = runs.iter().filter(|f| f.algo == algo).collect();
         let Some(first) = mine.first() else { continue };
         metric.clone_from(&first.summary.metric);
@@ -125,64 +191,52 @@ fn tabulate(args: &Args, runs: &[Finished]) -> (Figure, String) {
         let points = (0..n_points)
             .map(|i| {
                 let ys: Vec<f64> = mine.iter().map(|f| f.curve[i].1).collect();
-                let (mean, std) = mean_std(&ys);
-                CurvePoint {
-                    x: first.curve[i].0,
-                    mean,
-                    std,
-                }
+                CurvePoint::from_samples(first.curve[i].0, &ys)
             })
             .collect();
-        series.push(Series {
-            name: algo.as_str().to_owned(),
-            points,
-        });
-        let finals: Vec<f64> = mine
-            .iter()
-            .map(|f| {
-                let c = &f.summary.conditions;
-                c.iter().map(|c| c.final_metric).sum::<f64>() / c.len() as f64
-            })
-            .collect();
-        let (m, s) = mean_std(&finals);
+        series.push(Series::new(algo.as_str(), points));
+    }
+    Figure {
+        title: format!("{title}: {metric}"),
+        x_label: "episodes per condition".to_owned(),
+        y_label: metric,
+        series,
+        log_y: false,
+        threshold: Some((threshold, "success".to_owned())),
+    }
+}
+
+/// The figure ([`figure`]) and the Markdown table.
+pub fn tabulate(
+    task: TaskName,
+    algos: &[AlgoName],
+    seeds: u64,
+    runs: &[Finished],
+) -> (Figure, String) {
+    let fig = figure(
+        &format!("{} over {seeds} seeds", crate::config::task_name(task)),
+        algos,
+        runs,
+    );
+    let mut rows = Vec::new();
+    for &algo in algos {
+        let mine: Vec<&Finished> = runs.iter().filter(|f| f.algo == algo).collect();
+        let Some(first) = mine.first() else { continue };
+        let (m, s) = final_metric(&mine);
         let solved = mine
             .iter()
             .filter(|f| f.summary.conditions.iter().all(|c| c.solved))
             .count();
-        let success: Vec<f64> = mine
-            .iter()
-            .flat_map(|f| f.summary.conditions.iter().map(|c| c.success_rate))
-            .collect();
-        let wall: f64 = mine
-            .iter()
-            .map(|f| {
-                let t = &f.summary.timing;
-                t.simulation + t.cost + t.dynamics_fit + t.update
-            })
-            .sum::<f64>()
-            / mine.len() as f64;
+        let wall = wall_time(&mine);
         rows.push(vec![
             algo.as_str().to_owned(),
             format!("{m:.4} ± {s:.4}"),
             format!("{solved}/{}", mine.len()),
-            format!("{:.2}", mean_std(&success).0),
+            format!("{:.2}", success_rate(&mine)),
             first.summary.episodes_per_condition.to_string(),
             format!("{wall:.1}"),
         ]);
     }
-    let fig = Figure {
-        title: format!(
-            "{}: {} over {} seeds",
-            crate::config::task_name(args.task),
-            metric,
-            args.seeds
-        ),
-        x_label: "episodes per condition".to_owned(),
-        y_label: metric.clone(),
-        series,
-        log_y: false,
-        threshold: Some((threshold, "success".to_owned())),
-    };
     let headers = [
         "algorithm",
         "final metric (mean ± std over seeds)",
@@ -191,6 +245,7 @@ fn tabulate(args: &Args, runs: &[Finished]) -> (Figure, String) {
         "episodes per condition",
         "wall time per run (s)",
     ];
+    let (metric, threshold) = (&fig.y_label, fig.threshold.as_ref().map_or(0.0, |t| t.0));
     let table = format!(
         "Metric: {metric}, of evaluation rollouts of the final controllers (solved below {threshold}).\n\n{}",
         plot::markdown_table(&headers, &rows)

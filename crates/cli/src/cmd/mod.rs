@@ -4,6 +4,7 @@ pub mod compare;
 pub mod compare_backends;
 pub mod config;
 pub mod eval;
+pub mod reproduce;
 pub mod rollout;
 pub mod train;
 pub mod update;

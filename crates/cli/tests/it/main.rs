@@ -9,3 +9,4 @@ mod doc_citations;
 mod mdgps;
 mod offline_example;
 mod readme;
+mod reproduce;

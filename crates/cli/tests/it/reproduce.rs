@@ -1,0 +1,114 @@
+//! `pilqr reproduce` (`make reproduce QUICK=1`) end to end on a test-sized budget: the results
+//! file, its figures and configurations, provenance, and resumption.
+
+use std::path::Path;
+
+use crate::common::{json, pilqr, run_ok, temp_dir};
+
+/// `pilqr reproduce --quick` on the reacher and the door, `iterations` iterations, 2 samples.
+fn reproduce(runs: &Path, iterations: usize) {
+    run_ok(pilqr().args([
+        "reproduce",
+        "--quick",
+        "--tasks",
+        "reacher,door",
+        "--iterations",
+        &iterations.to_string(),
+        "--samples",
+        "2",
+        "--quiet",
+        "--runs",
+        runs.to_str().unwrap(),
+    ]));
+}
+
+/// The per-seed final metric `RESULTS.md` must show for a run: the mean over conditions of
+/// `summary.json`'s final metrics.
+fn summary_mean(dir: &Path) -> f64 {
+    let s = json(&dir.join("summary.json"));
+    let c = s["conditions"].as_array().unwrap();
+    c.iter()
+        .map(|c| c["final_metric"].as_f64().unwrap())
+        .sum::<f64>()
+        / c.len() as f64
+}
+
+/// The table row of `algo` in the section `### TASK on ode`.
+fn row<'a>(md: &'a str, task: &str, algo: &str) -> &'a str {
+    let section = md
+        .split(&format!("### {task} on ode"))
+        .nth(1)
+        .unwrap_or_else(|| panic!("no {task} section:\n{md}"));
+    section
+        .lines()
+        .find(|l| l.starts_with(&format!("| {algo} ")))
+        .unwrap_or_else(|| panic!("no {algo} row for {task}:\n{md}"))
+}
+
+fn stints(dir: &Path) -> Vec<(u64, u64)> {
+    json(&dir.join("provenance.json"))
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["from_iteration"].as_u64().unwrap(),
+                s["to_iteration"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_quick_reproduction_writes_results_and_resumes() {
+    let runs = temp_dir("reproduce");
+    reproduce(&runs, 1);
+    let md = std::fs::read_to_string(runs.join("RESULTS.md")).unwrap();
+    assert!(md.contains("**QUICK budget**"), "{md}");
+    assert!(md.contains("logical cores"), "no CPU line:\n{md}");
+    // Every algorithm of each task ran on seed 0, and its row shows its summary's numbers.
+    for (task, algos) in [
+        (
+            "reacher",
+            &["pilqr", "lqr-flm", "pi2", "mdgps-lqr-flm", "mdgps-pilqr"][..],
+        ),
+        ("door", &["pilqr", "lqr-flm", "pi2"][..]),
+    ] {
+        for algo in algos {
+            let dir = runs.join(format!("{task}-ode/{algo}-seed0"));
+            let mean = summary_mean(&dir);
+            let r = row(&md, task, algo);
+            assert!(r.contains(&format!("{mean:.4}")), "{r} lacks {mean:.4}");
+            assert_eq!(stints(&dir), vec![(0, 1)], "{}", dir.display());
+        }
+        let svg = std::fs::read_to_string(runs.join(format!("results/{task}-ode.svg"))).unwrap();
+        assert!(svg.contains("<svg"), "not an SVG");
+        let toml = std::fs::read_to_string(runs.join(format!("results/{task}.toml"))).unwrap();
+        assert!(toml.contains(&format!("[{task}]")), "{toml}");
+    }
+    let mdgps = std::fs::read_to_string(runs.join("results/reacher-mdgps.toml")).unwrap();
+    assert!(mdgps.contains("[mdgps]"), "{mdgps}");
+    // The MDGPS rows carry the network's test metric; every claim of both tasks has a verdict.
+    assert!(row(&md, "reacher", "mdgps-pilqr").contains("(network "));
+    let claims = md
+        .lines()
+        .filter(|l| {
+            l.split('|')
+                .any(|cell| matches!(cell.trim(), "agrees" | "**differs**"))
+        })
+        .count();
+    assert_eq!(claims, 2 + 3, "{md}");
+
+    // A longer budget continues every run from its checkpoint; the same budget again trains
+    // nothing.
+    reproduce(&runs, 2);
+    let dir = runs.join("door-ode/pilqr-seed0");
+    assert_eq!(stints(&dir), vec![(0, 1), (1, 2)]);
+    let before = std::fs::read(dir.join("checkpoint.json")).unwrap();
+    reproduce(&runs, 2);
+    assert_eq!(stints(&dir), vec![(0, 1), (1, 2)]);
+    assert_eq!(std::fs::read(dir.join("checkpoint.json")).unwrap(), before);
+    let md = std::fs::read_to_string(runs.join("RESULTS.md")).unwrap();
+    let mean = summary_mean(&dir);
+    assert!(row(&md, "door", "pilqr").contains(&format!("{mean:.4}")));
+}
