@@ -1152,7 +1152,17 @@ fn bad_input_is_an_error_with_a_message() {
     let s = unsafe { pilqr_bt_world_create(ptr::null(), &mut out) };
     expect_error(s, NULL, &[fn_name, "desc is null"]);
     type SpoilDesc = fn(&mut pilqr_bt_world_desc);
-    let bad_descs: [(&str, SpoilDesc); 10] = [
+    static GRIPPY: [pilqr_bt_material_pair; 1] = [pilqr_bt_material_pair {
+        set: 1,
+        friction: -0.5,
+        restitution: 0.0,
+    }];
+    static BOUNCY: [pilqr_bt_material_pair; 1] = [pilqr_bt_material_pair {
+        set: 1,
+        friction: 0.5,
+        restitution: 1.5,
+    }];
+    let bad_descs: [(&str, SpoilDesc); 13] = [
         ("gravity[1] is not finite", |d| d.gravity[1] = f64::NAN),
         ("h must be positive", |d| d.h = 0.0),
         ("h must be positive", |d| d.h = f64::INFINITY),
@@ -1163,12 +1173,26 @@ fn bad_input_is_an_error_with_a_message() {
         ("restitution must be in [0, 1]", |d| d.restitution = 2.0),
         ("shape_margin must be positive", |d| d.shape_margin = 0.0),
         ("shape_margin must be positive", |d| d.shape_margin = -1e-3),
+        ("num_materials -1 must be in 0 ... 4096", |d| {
+            d.num_materials = -1
+        }),
+        ("material_pairs[0].friction must be non-negative", |d| {
+            d.num_materials = 1;
+            d.material_pairs = GRIPPY.as_ptr();
+        }),
+        ("material_pairs[0].restitution must be in [0, 1]", |d| {
+            d.num_materials = 1;
+            d.material_pairs = BOUNCY.as_ptr();
+        }),
     ];
     for (msg, spoil) in bad_descs {
         let mut d = good_desc;
         spoil(&mut d);
         expect_error(create(&d), INVALID, &[fn_name, msg]);
     }
+    let mut d = good_desc;
+    d.num_materials = 1;
+    expect_error(create(&d), NULL, &[fn_name, "material_pairs is null"]);
 
     // pilqr_bt_world_destroy: null is a no-op.
     // SAFETY: null is allowed.
@@ -1306,6 +1330,14 @@ fn bad_input_is_an_error_with_a_message() {
             Box::new(|l| l.pivot_to_com[0] = f64::NAN),
         ),
         (
+            "links[0].gravcomp_force[2] is not finite",
+            Box::new(|l| l.gravcomp_force[2] = f64::NAN),
+        ),
+        (
+            "links[0].gravcomp_point[0] is not finite",
+            Box::new(|l| l.gravcomp_point[0] = f64::INFINITY),
+        ),
+        (
             "links[0].damping must be non-negative",
             Box::new(|l| l.damping = -0.1),
         ),
@@ -1420,6 +1452,14 @@ fn bad_input_is_an_error_with_a_message() {
         tilted.orientation[3] = f64::NAN;
         let s = pilqr_bt_add_static(world.ptr, &tilted, 1, 1);
         expect_error(s, INVALID, &[fn_name, "shape.orientation[3] is not finite"]);
+        let mut slick = floor();
+        slick.material = 1; // the world has no materials
+        let s = pilqr_bt_add_static(world.ptr, &slick, 1, 1);
+        expect_error(
+            s,
+            RANGE,
+            &[fn_name, "shape.material 1 out of range (0 or 1 ... 0)"],
+        );
         assert_eq!(pilqr_bt_add_static(world.ptr, &floor(), 1, 1), PILQR_BT_OK);
     }
 
