@@ -67,7 +67,13 @@
 //!   the diagonal, every cross term of rows on one multibody).
 //! * **Contacts** (docs/tasks.md §0.6-4): error reduction `contact.erp(h)`, mixing
 //!   [`BulletParams::contact_cfm`], Coulomb friction `contact.friction` (each object gets `√μ`,
-//!   as Bullet multiplies the two), restitution alike. MuJoCo's `contype`/`conaffinity` rule
+//!   as Bullet multiplies the two), restitution alike. When a geom overrides friction or
+//!   restitution ([`physics::Geom::friction`]), every shape gets its material's number and the
+//!   shim a table of each pair's material ([`physics::Material::combine`]: the maximum of
+//!   each); a contact-added callback gives a contact point between two shapes (compound
+//!   children, found by Bullet's child index) their pair's values unless those are the scene's
+//!   own, which the per-object square roots already give. A scene without overrides keeps the
+//!   square roots alone. MuJoCo's `contype`/`conaffinity` rule
 //!   filters the broadphase pairs; links of one multibody with their parents never touch
 //!   (Bullet's link colliders), other pairs of one tree may. The geoms of one rigid group form
 //!   one compound collider, so they must share their collision bits (else
@@ -77,6 +83,10 @@
 //!   ([`BulletParams::inflate_margin`]), so bodies rest `margin` apart. Boxes and cylinders
 //!   carry the collision margin
 //!   [`BulletParams::shape_margin`] inside their outer size.
+//! * **Gravity compensation** ([`physics::Body::gravcomp`]): each link gets the constant force
+//!   `−gravcomp_mass · g` of its rigid group ([`physics::RigidGroup`]) every physics step, at
+//!   the group's compensation point (a torque about the centre of mass only when its members'
+//!   gravcomp differ); against Bullet's own `m g` a gravcomp of 1 cancels exactly.
 //! * **Parity settings** (docs/engines.md §2): link and base damping 0, no sleeping, the
 //!   generalized velocity clamp raised to 10⁴, `stepSimulation(h, 0, h)`: exactly one step of
 //!   `h` per physics step, [`physics::Scene::substeps`] of them per control step.

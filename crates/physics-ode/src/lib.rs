@@ -103,10 +103,17 @@
 //!   meets static geometry. Up to `contact.max_contacts` contacts per pair, each
 //!   `dContactSoftERP` with `ERP = h k / (h k + c)`, `(k, c) = (1/(τ²ζ²), 2/τ)`
 //!   ([`physics::ContactParams::erp`]; ≈ 0.048 at `h = 0.002` for MuJoCo's defaults) and
-//!   `dContactSoftCFM` [`OdeParams::contact_cfm`]; frictionless (`mu = 0`, one row) unless
-//!   the scene sets a coefficient (then `dContactApprox1`: friction bounded by `mu` times the
-//!   normal force); `dContactBounce` when restitution > 0. The margin is honoured by
-//!   inflating geoms ([`OdeParams::inflate_margin`]).
+//!   `dContactSoftCFM` [`OdeParams::contact_cfm`]. Friction and restitution are the pair's
+//!   ([`physics::ContactParams::pair_material`]: each geom's override, else the scene's,
+//!   combined by the maximum), chosen per pair in the near callback from each geom's material
+//!   (found through its `dGeomSetData` index): frictionless (`mu = 0`, one row) when the
+//!   pair's coefficient is 0, else `dContactApprox1` (friction bounded by `mu` times the
+//!   normal force); `dContactBounce` when the pair's restitution is positive. The margin is
+//!   honoured by inflating geoms ([`OdeParams::inflate_margin`]).
+//! * **Gravity compensation** ([`physics::Body::gravcomp`]): an ODE body whose welded group
+//!   has compensated members gets `dBodyAddForceAtRelPos(−gravcomp_mass · g)` at the group's
+//!   compensation point ([`physics::RigidGroup`]; the centre of mass when the members agree)
+//!   every physics step; against ODE's own `m g` a gravcomp of 1 cancels exactly.
 //! * **Stepping.** One control step = `scene.substeps` physics steps with the control held;
 //!   each: armature rows, joint torques, `dSpaceCollide`, `dWorldStep(world, h)`,
 //!   `dJointGroupEmpty`, read and unwrap the joints, check every body (finite, speed ≤

@@ -5,8 +5,10 @@
 //! attached to its parent by at most one [`Joint`] (hinge or slide, with limits, viscous
 //! damping and **armature**), collision [`Geom`]s (box, sphere, capsule, cylinder, static
 //! plane) filtered by MuJoCo-style bitmasks, torque [`Actuator`]s (gear, control range),
-//! observed [`Site`]s, one soft [`ContactParams`] model, gravity, the physics step `h` and the
-//! substeps per control step. Frames follow MuJoCo's model semantics so the reference models
+//! observed [`Site`]s, one soft [`ContactParams`] model with per-geom friction and restitution
+//! overrides (a pair takes the larger of each, [`Material::combine`]), gravity with per-body
+//! compensation ([`Body::gravcomp`], MuJoCo's), the physics step `h` and the substeps per
+//! control step. Frames follow MuJoCo's model semantics so the reference models
 //! transcribe directly (see [`scene`]).
 //!
 //! ## Example

@@ -18,7 +18,8 @@
 //!
 //! A world (opaque handle, [`pilqr_bt_world_create`] from a [`pilqr_bt_world_desc`]: gravity, step
 //! `h`, limit and contact ERP, contact CFM, friction, restitution, shape margin, implicit or
-//! explicit joint damping) owns Bullet's collision configuration, dispatcher, `btDbvtBroadphase`,
+//! explicit joint damping, and a table of per-shape material pairs, [`pilqr_bt_material_pair`])
+//! owns Bullet's collision configuration, dispatcher, `btDbvtBroadphase`,
 //! solver, `btMultiBodyDynamicsWorld` and every object in it, and removes each object from the
 //! world before deleting it. It holds:
 //!
@@ -36,6 +37,13 @@
 //!   `contype₁ & conaffinity₂` or `contype₂ & conaffinity₁` is non-zero (parent and child never);
 //! * static boxes, spheres, capsules, cylinders and planes (the half space z ≤ 0 of the shape
 //!   frame) with their bits ([`pilqr_bt_add_static`]).
+//!
+//! A shape may name a material (`pilqr_bt_shape::material`, 1-based; 0: none): a contact point
+//! between two shapes with materials takes the friction and restitution of their table entry
+//! when it is set, through Bullet's process-wide `gContactAddedCallback` (installed once, by the
+//! first world creation of the process, and acting only on objects that carry materials); any
+//! other point keeps Bullet's product of the objects' square roots. A link's
+//! `gravcomp_force` is added at its COM (moved to `gravcomp_point` by a torque) every step.
 //!
 //! Every joint with armature or implicit damping gets one row of a joint-space constraint, solved
 //! with the joint limits (stock `btMultiBodyJointLimitConstraint`) and contacts as one LCP by
@@ -85,7 +93,7 @@
 //! | function | the caller guarantees |
 //! | --- | --- |
 //! | [`pilqr_bt_scalar_size`], [`pilqr_bt_last_error`] | nothing (the message pointer is valid until the next shim call on this thread) |
-//! | [`pilqr_bt_world_create`] | `desc` is null or valid for one read; `out` is null or valid for one pointer write |
+//! | [`pilqr_bt_world_create`] | `desc` is null or valid for one read, its `material_pairs` null or valid for `num_materials²` reads (for the call only: the shim copies them); `out` is null or valid for one pointer write |
 //! | [`pilqr_bt_world_destroy`] | `world` is not used again (null is a no-op) |
 //! | [`pilqr_bt_add_multibody`] | `desc` is null or valid; its `links` null or valid for `num_links` reads, and each link's `shapes` null or valid for `num_shapes` reads (for the call only: the shim copies them); `out_index` null or writable |
 //! | [`pilqr_bt_add_static`] | `shape` is null or valid for one read |

@@ -116,6 +116,7 @@ fn wall_rebound_is_the_pairs_restitution() {
             -v / v0
         );
         assert!((-v / v0 - e).abs() <= 0.02, "rebound {v} for e = {e}");
+        assert_eq!(w.solver_fallbacks().unwrap(), 0, "wall e {wall}");
     }
 }
 
