@@ -59,7 +59,7 @@ thread_local std::string t_last_error;
 constexpr btScalar kMaxCoordinateVelocity = 1e4;
 
 // The most materials a world takes (its pair table has the square of this many entries).
-constexpr int32_t kMaxMaterials = 4096;
+constexpr int32_t kMaxMaterials = 1024;
 
 // Raised inside the shim to leave an entry point with a status and a message.
 struct Failure {

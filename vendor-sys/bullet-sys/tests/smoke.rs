@@ -1173,7 +1173,7 @@ fn bad_input_is_an_error_with_a_message() {
         ("restitution must be in [0, 1]", |d| d.restitution = 2.0),
         ("shape_margin must be positive", |d| d.shape_margin = 0.0),
         ("shape_margin must be positive", |d| d.shape_margin = -1e-3),
-        ("num_materials -1 must be in 0 ... 4096", |d| {
+        ("num_materials -1 must be in 0 ... 1024", |d| {
             d.num_materials = -1
         }),
         ("material_pairs[0].friction must be non-negative", |d| {
