@@ -97,6 +97,7 @@
 //! | [`CostAction`] | `½ Σ_j wu_j u_j²` |
 //! | [`CostState`] | `loss(wp·r_t; x_t[idx] − target)` (reference `CostState`, `r_t` the ramp) |
 //! | [`CostWaypoint`] | as `CostState` with a target piecewise linear in t between knots |
+//! | [`CostLinearWaypoints`] | `loss(A_k x_t)` with unit weights, `A_k` a sparse linear map per time segment `k` (reference `CostLinWP`) |
 //! | [`CostBilinear`] | `u_tᵀ S_t (x_t − target)`, `S` `[T][dU][dX]` |
 //! | [`CostTimeWeighted`] | `r_t · ℓ'_t` for an inner term and a ramp |
 //! | [`CostSum`] | `Σ_k w_k ℓ^k_t` (reference `CostSum`); [`WeightedSum`] the same over any term type |
@@ -115,11 +116,13 @@
 #![allow(non_snake_case)]
 
 pub mod error;
+pub mod linear_waypoints;
 pub mod loss;
 pub mod ramp;
 pub mod terms;
 
 pub use error::{CostError, Result};
+pub use linear_waypoints::{CostLinearWaypoints, WaypointSegment};
 pub use loss::{
     evall1l2term, evallogl2term, LogHessian, Loss, LossDerivatives, LossShape, LossWorkspace,
 };

@@ -9,3 +9,4 @@ mod config;
 mod finite_diff;
 mod golden_costs;
 mod golden_synthetic;
+mod linear_waypoints;

@@ -15,10 +15,7 @@ use faer::Mat;
 use nalgebra::{DMatrix, DVector, Isometry3, Point3};
 use physics::conformance::inertia_error;
 use physics::{Engine, JointState, Model, World};
-use tasks::door::{
-    self, CostLinearWaypoints, DoorConfig, WaypointSegment, ABOVE_HANDLE, HANDLE, HINGE,
-    HOOK_BOTTOM, HOOK_TOP,
-};
+use tasks::door::{self, DoorConfig, ABOVE_HANDLE, HANDLE, HINGE, HOOK_BOTTOM, HOOK_TOP};
 use tasks::InitLayout;
 use tasks::{StateLayout, Task, Trajectory};
 
@@ -557,74 +554,6 @@ fn cost_terms_evaluate_as_specified() {
         "the hook top enters at t = 25"
     );
     assert!(d.lu(0)[0] > 0.0);
-}
-
-#[test]
-fn linear_waypoint_derivatives_match_finite_differences() {
-    let task = task();
-    let l = task.layout();
-    let term = CostLinearWaypoints::new(
-        vec![
-            WaypointSegment {
-                end: 0.5,
-                rows: vec![vec![(l.site(1).start, 1.0), (l.site(2).start, -1.0)]],
-            },
-            WaypointSegment {
-                end: 1.0,
-                rows: vec![
-                    vec![(3, 2.0), (l.site(0).start + 2, -1.0)],
-                    vec![(l.site(3).start + 1, 0.5)],
-                ],
-            },
-        ],
-        Loss::l1l2(0.1, 1.0, 1e-5),
-        task.dx(),
-    )
-    .unwrap();
-    let x0 = task.initial_state(0).unwrap();
-    let xs = Mat::from_fn(4, x0.len(), |t, j| x0[j] + 0.01 * (t + j) as f64);
-    let us = Mat::zeros(4, 6);
-    let d = term.eval(xs.as_ref(), us.as_ref()).unwrap();
-    let eps = 1e-6;
-    for t in [1, 2] {
-        for j in 0..x0.len() {
-            let mut p = xs.clone();
-            let mut m = xs.clone();
-            p[(t, j)] += eps;
-            m[(t, j)] -= eps;
-            let lp = term.eval(p.as_ref(), us.as_ref()).unwrap().l()[t];
-            let lm = term.eval(m.as_ref(), us.as_ref()).unwrap().l()[t];
-            let fd = (lp - lm) / (2.0 * eps);
-            assert!(
-                (fd - d.lx(t)[j]).abs() < 1e-6 * (1.0 + fd.abs()),
-                "t {t} j {j}"
-            );
-        }
-    }
-    // Segment ends are ceil(T τ): with T = 4 and τ = 0.5, steps 0, 1 and 2, 3.
-    assert_eq!(d.lx(1)[3], 0.0);
-    assert!(d.lx(2)[3] != 0.0);
-    assert!(d.lxx(2)[(3, 3)] > 0.0);
-}
-
-#[test]
-fn linear_waypoints_reject_bad_segments() {
-    let seg = |end: f64, rows: Vec<Vec<(usize, f64)>>| WaypointSegment { end, rows };
-    let loss = Loss::l1l2(0.1, 1.0, 1e-5);
-    let ok = || vec![vec![(0, 1.0)]];
-    assert!(CostLinearWaypoints::new(vec![seg(1.0, ok())], loss, 1).is_ok());
-    assert!(CostLinearWaypoints::new(vec![], loss, 1).is_err());
-    assert!(CostLinearWaypoints::new(vec![seg(0.5, ok())], loss, 1).is_err());
-    assert!(CostLinearWaypoints::new(vec![seg(0.6, ok()), seg(0.5, ok())], loss, 1).is_err());
-    assert!(CostLinearWaypoints::new(vec![seg(1.0, vec![])], loss, 1).is_err());
-    assert!(CostLinearWaypoints::new(vec![seg(1.0, vec![vec![(1, 1.0)]])], loss, 1).is_err());
-    assert!(CostLinearWaypoints::new(vec![seg(1.0, vec![vec![(0, f64::NAN)]])], loss, 1).is_err());
-    let bad_loss = Loss::l1l2(0.1, 1.0, 0.0);
-    assert!(CostLinearWaypoints::new(vec![seg(1.0, ok())], bad_loss, 1).is_err());
-    let term = CostLinearWaypoints::new(vec![seg(1.0, ok())], loss, 2).unwrap();
-    assert!(term
-        .eval(Mat::zeros(2, 3).as_ref(), Mat::zeros(2, 1).as_ref())
-        .is_err());
 }
 
 #[test]
