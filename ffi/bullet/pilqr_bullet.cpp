@@ -602,9 +602,10 @@ struct pilqr_bt_world {
       any = any || shapes[i].material > 0;
     }
     if (!any) return;
-    o->setUserPointer(m.get());
-    o->setCollisionFlags(o->getCollisionFlags() | btCollisionObject::CF_CUSTOM_MATERIAL_CALLBACK);
+    // Owned by the world before the object refers to it (push_back may throw).
     object_materials.push_back(std::move(m));
+    o->setUserPointer(object_materials.back().get());
+    o->setCollisionFlags(o->getCollisionFlags() | btCollisionObject::CF_CUSTOM_MATERIAL_CALLBACK);
   }
 };
 

@@ -822,8 +822,8 @@ pub fn with_scene_materials(mut scene: Scene) -> Scene {
     scene
 }
 
-/// The bits of every joint state of 200 control steps of a [`create_drop`]-like `scene` (one
-/// motor) under fixed controls.
+/// The bits of every joint state of 200 control steps of `w` under the [`controls`] of
+/// amplitude 2 (one per actuator).
 pub fn rollout_bits<W: World + ?Sized>(w: &mut W) -> Result<Vec<u64>> {
     let mut bits = Vec::new();
     for u in controls(200, w.model().nu(), 2.0) {

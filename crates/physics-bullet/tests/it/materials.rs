@@ -135,3 +135,24 @@ fn the_scenes_own_materials_as_overrides_change_no_bit() {
         );
     }
 }
+
+#[test]
+fn material_and_gravcomp_scenes_repeat_bit_for_bit() {
+    // A fresh world, the same world after a reset, and another fresh world agree exactly.
+    let scene = puck(Some(0.15), Some(0.3), Some(0.3));
+    let mut a = build(&scene);
+    let first = slide_puck(&mut a, 2.0).unwrap();
+    a.reset(&physics::JointState::at_rest(vec![0.0; 4]))
+        .unwrap();
+    assert_eq!(slide_puck(&mut a, 2.0).unwrap(), first);
+    assert_eq!(slide_puck(&mut build(&scene), 2.0).unwrap(), first);
+    let scene = puck_and_wall(0.5, Some(0.2));
+    let v = rebound_puck(&mut build(&scene), 1.0).unwrap();
+    assert_eq!(
+        v.to_bits(),
+        rebound_puck(&mut build(&scene), 1.0).unwrap().to_bits()
+    );
+    let lever = gravcomp_lever(0.5, 0.25);
+    let (mut a, mut b) = (build(&lever), build(&lever));
+    assert_eq!(rollout_bits(&mut a).unwrap(), rollout_bits(&mut b).unwrap());
+}
