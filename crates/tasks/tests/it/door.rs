@@ -10,7 +10,7 @@
 //! there; the door can only turn while an arm geom presses on the handle or slab (frictionless
 //! contacts), so the hinge stays exactly at 0 until the first contact.
 
-use cost::{CostFunction, Loss};
+use cost::CostFunction;
 use faer::Mat;
 use nalgebra::{DMatrix, DVector, Isometry3, Point3};
 use physics::conformance::inertia_error;
