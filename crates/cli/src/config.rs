@@ -25,6 +25,8 @@ pub enum TaskName {
     Pusher,
     /// Door opening with the hooked 6-DoF arm (docs/tasks.md §3).
     Door,
+    /// Power-plug insertion with the 7-DoF PR2 arm (docs/tasks.md §5).
+    Plug,
 }
 
 /// The trajectory optimisers.
@@ -201,6 +203,49 @@ impl DoorOptions {
     }
 }
 
+/// Plug settings (docs/tasks.md §5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlugOptions {
+    /// Physics steps per 0.05 s control step.
+    pub substeps: usize,
+    /// `single` (the arm base at its nominal position) or `offsets` (the reference's four
+    /// base offsets).
+    pub conditions: PlugConditionSet,
+}
+
+/// The plug's conditions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlugConditionSet {
+    /// One condition (the paper's single-instance comparison).
+    Single,
+    /// Four conditions: the base moved by (±0.08, ±0.08, 0).
+    Offsets,
+}
+
+impl Default for PlugOptions {
+    fn default() -> Self {
+        Self {
+            substeps: tasks::plug::PlugConfig::default().substeps,
+            conditions: PlugConditionSet::Single,
+        }
+    }
+}
+
+impl PlugOptions {
+    /// The task crate's configuration.
+    pub fn to_task_config(&self) -> tasks::plug::PlugConfig {
+        tasks::plug::PlugConfig {
+            substeps: self.substeps,
+            conditions: match self.conditions {
+                PlugConditionSet::Single => tasks::plug::PlugConditions::Single,
+                PlugConditionSet::Offsets => tasks::plug::PlugConditions::Offsets,
+            },
+        }
+    }
+}
+
 /// Loss shape of the pusher's site terms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -323,7 +368,7 @@ impl StepBounds {
         Self {
             kl_step: match task {
                 TaskName::Pusher => Linspace::new(0.6, 0.2),
-                TaskName::Reacher | TaskName::Door => Linspace::new(0.4, 0.2),
+                TaskName::Reacher | TaskName::Door | TaskName::Plug => Linspace::new(0.4, 0.2),
             },
             min_step_mult: Linspace::new(0.01, 0.5),
             max_step_mult: Linspace::new(10.0, 5.0),
@@ -507,6 +552,9 @@ pub struct RunConfig {
     /// Door settings (present for the door).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub door: Option<DoorOptions>,
+    /// Plug settings (present for the plug).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plug: Option<PlugOptions>,
     /// The dynamics model of PILQR and LQR-FLM.
     pub dynamics: DynamicsOptions,
     /// PILQR.
@@ -532,10 +580,14 @@ impl RunConfig {
             iterations: match task {
                 TaskName::Pusher | TaskName::Door => 20,
                 TaskName::Reacher => 10,
+                // The paper's 20-25 real-robot iterations, upper end (docs/tasks.md §5).
+                TaskName::Plug => 25,
             },
             samples: match task {
                 TaskName::Pusher | TaskName::Door => 20,
                 TaskName::Reacher => 3,
+                // 10 rollouts per iteration, as on the real PR2.
+                TaskName::Plug => 10,
             },
             seed: 0,
             threads: 0,
@@ -544,6 +596,7 @@ impl RunConfig {
             reacher: (task == TaskName::Reacher).then(ReacherOptions::default),
             pusher: (task == TaskName::Pusher).then(PusherOptions::default),
             door: (task == TaskName::Door).then(DoorOptions::default),
+            plug: (task == TaskName::Plug).then(PlugOptions::default),
             dynamics: DynamicsOptions::default(),
             pilqr: PilqrOptions {
                 bounds: StepBounds::for_task(task),
@@ -620,7 +673,7 @@ impl RunConfig {
             (None, Some(t)) => t,
             (None, None) => match task_table(&value) {
                 Some(t) => t,
-                None => bail!("the config names no `task` (reacher, pusher or door)"),
+                None => bail!("the config names no `task` (reacher, pusher, door or plug)"),
             },
         };
         let algo = match (pick(&value, "algo")?, algo) {
@@ -672,6 +725,7 @@ impl RunConfig {
             ("reacher", TaskName::Reacher, self.reacher.is_some()),
             ("pusher", TaskName::Pusher, self.pusher.is_some()),
             ("door", TaskName::Door, self.door.is_some()),
+            ("plug", TaskName::Plug, self.plug.is_some()),
         ];
         for (name, task, present) in tables {
             if present && task != self.task {
@@ -692,6 +746,9 @@ impl RunConfig {
             }
             TaskName::Door => {
                 tasks::door::task(&self.door.clone().unwrap_or_default().to_task_config())?
+            }
+            TaskName::Plug => {
+                tasks::plug::task(&self.plug.clone().unwrap_or_default().to_task_config())?
             }
         })
     }
@@ -806,6 +863,7 @@ pub fn task_name(task: TaskName) -> &'static str {
         TaskName::Reacher => "reacher",
         TaskName::Pusher => "pusher",
         TaskName::Door => "door",
+        TaskName::Plug => "plug",
     }
 }
 
@@ -815,6 +873,7 @@ fn task_table(value: &toml::Table) -> Option<TaskName> {
         ("reacher", TaskName::Reacher),
         ("pusher", TaskName::Pusher),
         ("door", TaskName::Door),
+        ("plug", TaskName::Plug),
     ]
     .into_iter()
     .filter(|(key, _)| value.contains_key(*key));
@@ -858,7 +917,7 @@ const HEADER: &str = "\
 /// Comments of the documented keys (dotted paths).
 fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
-        "task" => "reacher | pusher | door",
+        "task" => "reacher | pusher | door | plug",
         "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm | mdgps-pilqr",
         "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
@@ -880,6 +939,8 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "door.init_layout" => "explicit | contiguous (init_lqr indices; contiguous = the reference)",
         "door.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s)",
         "door.test_seed" => "seed of the test positions",
+        "plug.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s)",
+        "plug.conditions" => "single (one base position, the paper's comparison) | offsets (the reference's four base offsets, +-0.08 m)",
         "pusher.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s; both engines pass the MuJoCo tests down to 5)",
         "dynamics.model" => "gmm (regression under a GMM prior kept across iterations) | lr",
         "dynamics.prior.max_clusters" => "GMM clusters at most",
@@ -969,6 +1030,27 @@ mod tests {
             RunConfig::from_toml("task = \"pusher\"\nfidelity = \"exactish\"\n", None, None)
                 .is_err()
         );
+    }
+
+    /// The plug's defaults (25 × 10, one condition) and its `[plug]` table: the four offset
+    /// conditions are one key away, and the table alone names the task.
+    #[test]
+    fn the_plug_table_selects_its_conditions() {
+        let d = RunConfig::defaults(TaskName::Plug, AlgoName::Pilqr);
+        assert_eq!((d.iterations, d.samples), (25, 10));
+        assert_eq!(d.plug, Some(PlugOptions::default()));
+        assert_eq!(d.build_task().unwrap().conditions.len(), 1); // ok: unit test
+        let c = RunConfig::from_toml(
+            "[plug]\nconditions = \"offsets\"\nsubsteps = 5\n",
+            None,
+            Some(AlgoName::LqrFlm),
+        )
+        .unwrap(); // ok: unit test
+        assert_eq!(c.task, TaskName::Plug);
+        let task = c.build_task().unwrap(); // ok: unit test
+        assert_eq!(task.conditions.len(), 4);
+        assert_eq!(task.conditions[0].model.scene().substeps, 5);
+        assert!(doc_of("plug.conditions").is_some() && doc_of("plug.substeps").is_some());
     }
 
     /// A config without a `task` key takes the task of its one task table, never a default.

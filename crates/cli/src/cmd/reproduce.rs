@@ -201,6 +201,23 @@ fn claims(task: TaskName) -> Vec<Claim> {
                 Expect::SuccessAtMost(0.0),
             ),
         ],
+        TaskName::Plug => vec![
+            claim(
+                AlgoName::Pilqr,
+                "inserts the plug on every rollout at convergence",
+                Expect::SolvesAll,
+            ),
+            claim(
+                AlgoName::LqrFlm,
+                "inserts it on 60 % of the rollouts at convergence",
+                Expect::SuccessAtMost(0.6),
+            ),
+            claim(
+                AlgoName::Pi2,
+                "never reaches the socket",
+                Expect::SuccessAtMost(0.0),
+            ),
+        ],
     }
 }
 

@@ -388,6 +388,59 @@ fn the_door_trains_on_both_engines_with_its_own_metric() {
 }
 
 #[test]
+fn the_plug_trains_on_both_engines_with_its_prong_metric() {
+    let dir = temp_dir("plug");
+    // The defaults: 25 iterations of 10 samples on one condition, the [plug] table.
+    let out = run_ok(pilqr().args(["config", "--task", "plug", "--algo", "pilqr"]));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("iterations = 25") && text.contains("samples = 10"),
+        "{text}"
+    );
+    assert!(
+        text.contains("[plug]") && text.contains("conditions = \"single\""),
+        "{text}"
+    );
+    for backend in ["ode", "bullet"] {
+        let out = dir.join(backend);
+        run_ok(
+            pilqr()
+                .args(["train", "--task", "plug", "--backend", backend])
+                .args(["--iterations", "2", "--samples", "3", "--quiet", "--out"])
+                .arg(&out),
+        );
+        let summary = json(&out.join("summary.json"));
+        assert_eq!(
+            summary["metric"],
+            "largest final prong-tip distance from its target, m"
+        );
+        assert_eq!(summary["success_below"], 0.005);
+        let conditions = summary["conditions"].as_array().unwrap();
+        assert_eq!(conditions.len(), 1);
+        // Two short iterations do not bring the plug half a metre to the socket.
+        let m = conditions[0]["final_metric"].as_f64().unwrap();
+        assert!(m.is_finite() && m > 0.005, "{backend}: {m}");
+        let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+        assert!(config.contains("[plug]"), "{config}");
+    }
+    // A [plug] table in a door config is refused.
+    let path = dir.join("mixed.toml");
+    std::fs::write(
+        &path,
+        "task = \"door\"\nalgo = \"pilqr\"\n[plug]\nsubsteps = 5\n",
+    )
+    .unwrap();
+    run_err(
+        pilqr()
+            .args(["train", "--config"])
+            .arg(&path)
+            .arg("--out")
+            .arg(dir.join("mixed")),
+        "[plug]",
+    );
+}
+
+#[test]
 fn user_errors_end_with_one_clear_message() {
     let dir = temp_dir("errors");
     // clap's own errors (unknown task or algorithm) exit non-zero with usage, never a panic.
