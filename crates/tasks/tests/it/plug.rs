@@ -263,31 +263,34 @@ fn scripted_insertion<E: Engine>(engine: &E) {
 fn misaligned_push<E: Engine>(engine: &E) {
     let task = task();
     let mut world = engine.build(task.conditions[0].model.scene()).unwrap();
-    // Every point 4 mm sideways (+y): each prong's near face lands 1 mm beside its slot.
-    let shifted = TARGETS.map(|p| [p[0], p[1] + 0.004, p[2]]);
-    let (traj, contacts) = drive(&mut world, &task, shifted);
     let l = task.layout();
-    let lowest = (0..task.horizon)
-        .flat_map(|t| [TIP_LEFT, TIP_RIGHT].map(|s| traj.x[(t, l.site(s).start + 2)]))
-        .fold(f64::INFINITY, f64::min);
-    let metric = task.episode_metric(traj.x.as_ref()).unwrap();
-    println!(
-        "{}: misaligned push, lowest tip {:.2e} m above the face, final metric {metric:.4} m, \
-         {} contacts at the end",
-        engine.name(),
-        lowest - SOCKET_TOP,
-        contacts[task.horizon - 1]
-    );
-    assert!(
-        lowest > SOCKET_TOP - 5e-4,
-        "{}: a tip reached {lowest} (face at {SOCKET_TOP})",
-        engine.name()
-    );
-    assert!(
-        contacts[task.horizon - 1] > 0,
-        "the prongs rest on the face"
-    );
-    assert!(!task.solved(metric) && metric > 0.015, "{metric}");
+    // Every point 4 mm sideways along y (each prong's near face lands 1 mm beside its slot),
+    // or 3 mm along x (each prong overhangs its slot's far edge by 1 mm).
+    for (dx, dy) in [(0.0, 0.004), (0.003, 0.0)] {
+        let shifted = TARGETS.map(|p| [p[0] + dx, p[1] + dy, p[2]]);
+        let (traj, contacts) = drive(&mut world, &task, shifted);
+        let lowest = (0..task.horizon)
+            .flat_map(|t| [TIP_LEFT, TIP_RIGHT].map(|s| traj.x[(t, l.site(s).start + 2)]))
+            .fold(f64::INFINITY, f64::min);
+        let metric = task.episode_metric(traj.x.as_ref()).unwrap();
+        println!(
+            "{}: push shifted by ({dx}, {dy}), lowest tip {:.2e} m above the face, final metric \
+             {metric:.4} m, {} contacts at the end",
+            engine.name(),
+            lowest - SOCKET_TOP,
+            contacts[task.horizon - 1]
+        );
+        assert!(
+            lowest > SOCKET_TOP - 5e-4,
+            "{}: a tip reached {lowest} (face at {SOCKET_TOP})",
+            engine.name()
+        );
+        assert!(
+            contacts[task.horizon - 1] > 0,
+            "the prongs rest on the face"
+        );
+        assert!(!task.solved(metric) && metric > 0.015, "{metric}");
+    }
 }
 
 fn bits(t: &Trajectory) -> Vec<u64> {
