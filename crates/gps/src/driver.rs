@@ -25,6 +25,12 @@
 //! and the samples' stored noise (with on-policy samples, the network's noise replayed through
 //! the local policy, as the reference).
 //!
+//! MDGPS-PI² ([`LocalUpdate::Pi2`], the reference's `AlgorithmPIGPS`) replaces steps 4 and 5 by
+//! [`pi2::pi2_update`] of each local policy on its samples' costs (Eq. 2–4, the per-step KL
+//! bound on the sample weights): no step rule and no constraint towards `p̄_m`. The dynamics are
+//! still fitted in step 1, for the report's predicted costs and `KL(p_m ‖ p̄_m)` only (the
+//! reference skips the fit, `fit_dynamics: False`); the update does not read them.
+//!
 //! The driver holds everything that is carried across iterations ([`MdgpsState`]: the network
 //! with its whitening and variance, Adam's moments, the local policies, the duals `η_m`, the
 //! step multiplier, the dynamics models with their GMM priors, the policy priors and the
@@ -111,6 +117,10 @@ pub enum LocalUpdate {
     LqrFlm,
     /// PILQR with its LQR-FLM step against the linearisation (MDGPS-PILQR).
     Pilqr(Box<PilqrCStep>),
+    /// PI² on the sampled costs from the local policy (MDGPS-PI², the reference's
+    /// `AlgorithmPIGPS`): model-free, no step rule; the network enters through the S-step and
+    /// the samples (on-policy sampling) only.
+    Pi2(Box<pi2::Pi2Params>),
 }
 
 /// Settings of the MDGPS driver. The defaults are the reference's (`ALG_MDGPS`,
@@ -341,13 +351,15 @@ pub struct ConditionReport {
     pub predicted_cost: f64,
     /// The network linearisation's Laplace cost under the fitted model.
     pub nn_cost: f64,
-    /// `Σ_t KL(p ‖ p̄)` of the C-step's new policy.
+    /// `Σ_t KL(p ‖ p̄)` of the C-step's new policy (MDGPS-PILQR: of its LQR-FLM step).
     pub kl: f64,
-    /// The C-step's bound `kl_step·step_mult·T` (MDGPS-PILQR: `Σ_t ε_t`).
+    /// The C-step's bound `kl_step·step_mult·T` (MDGPS-PILQR: `Σ_t ε_t`; MDGPS-PI²: the sample
+    /// weights' bound `Σ_t kl_threshold`, or with fixed temperatures their KL to uniform).
     pub epsilon: f64,
-    /// The C-step's dual (the next warm start; MDGPS-PILQR: the mean over steps).
+    /// The C-step's dual (the next warm start; MDGPS-PILQR: the mean over steps; MDGPS-PI²: the
+    /// mean temperature used).
     pub eta: f64,
-    /// The step multiplier used (MDGPS-PILQR: the condition's mean over steps).
+    /// The step multiplier used (MDGPS-PILQR: the condition's mean over steps; MDGPS-PI²: 1).
     pub step_mult: f64,
     /// MDGPS-PILQR from the second iteration: the `res_percent` rule's ratio of the totals.
     pub residual_ratio: Option<f64>,
@@ -430,7 +442,7 @@ impl Mdgps {
             eta: vec![config.initial_eta; m],
             step_mult: config.initial_step_mult,
             per_step: match &config.local_update {
-                LocalUpdate::LqrFlm => Vec::new(),
+                LocalUpdate::LqrFlm | LocalUpdate::Pi2(_) => Vec::new(),
                 LocalUpdate::Pilqr(_) => (0..m)
                     .map(|_| PerStepState {
                         eta: vec![config.initial_eta; du_t(&initial)],
@@ -503,8 +515,8 @@ impl Mdgps {
             }
         }
         match &config.local_update {
-            LocalUpdate::LqrFlm => check_len(
-                "MDGPS-LQR-FLM: per-step states (none)",
+            LocalUpdate::LqrFlm | LocalUpdate::Pi2(_) => check_len(
+                "MDGPS-LQR-FLM / MDGPS-PI²: per-step states (none)",
                 0,
                 state.per_step.len(),
             )?,
@@ -679,9 +691,14 @@ impl Mdgps {
             nn_lin.push(lin);
         }
 
-        // 4–5. MDGPS-PILQR: the res_percent rule and the PILQR update per condition.
-        if let LocalUpdate::Pilqr(p) = &cfg.local_update {
-            let (new_local, reports) = pilqr_c_step(st, p, batches, &models, &nn_lin)?;
+        // 4–5. MDGPS-PILQR: the res_percent rule and the PILQR update per condition;
+        // MDGPS-PI²: PI² per condition.
+        let local_steps = match &cfg.local_update {
+            LocalUpdate::LqrFlm => None,
+            LocalUpdate::Pilqr(p) => Some(pilqr_c_step(st, p, batches, &models, &nn_lin)?),
+            LocalUpdate::Pi2(p) => Some(pi2_c_step(st, p, batches, &models, &nn_lin)?),
+        };
+        if let Some((new_local, reports)) = local_steps {
             return self.finish_iteration(
                 st,
                 IterationParts {
@@ -1042,6 +1059,61 @@ fn pilqr_c_step(
             residual_ratio,
         });
         st.per_step[i].eta.clone_from(&update.lqr.eta);
+        new_local.push(update.policy);
+    }
+    Ok((new_local, reports))
+}
+
+/// MDGPS-PI²'s steps 4–5 per condition: PI² on the sampled costs from the local policy; the
+/// report's predicted costs and `KL(p ‖ p̄)` come from the fitted models.
+fn pi2_c_step(
+    st: &MdgpsState,
+    params: &pi2::Pi2Params,
+    batches: &[ConditionBatch<'_>],
+    models: &[(LinGaussDynamics, lingauss::CostExpansion)],
+    nn_lin: &[LinGaussPolicy],
+) -> Result<(Vec<LinGaussPolicy>, Vec<ConditionReport>)> {
+    let mut new_local = Vec::with_capacity(batches.len());
+    let mut reports = Vec::with_capacity(batches.len());
+    for (i, b) in batches.iter().enumerate() {
+        let (dynamics, expansion) = &models[i];
+        let cs = expansion.cs.as_ref();
+        let update =
+            pi2::pi2_update(&st.local[i], b.batch.samples, cs, params).map_err(|source| {
+                GpsError::Pilqr {
+                    stage: "C-step (PI²)",
+                    condition: i,
+                    source: source.into(),
+                }
+            })?;
+        let c_err = |source| GpsError::Condition {
+            stage: "C-step (PI²)",
+            condition: i,
+            source: Box::new(source),
+        };
+        let predicted_cost =
+            laplace_cost(&update.policy, dynamics, &expansion.cost).map_err(c_err)?;
+        let nn_cost = laplace_cost(&nn_lin[i], dynamics, &expansion.cost).map_err(c_err)?;
+        let kl = lingauss::forward(&update.policy, dynamics)
+            .and_then(|m| lingauss::traj_distr_kl(&m, &update.policy, &nn_lin[i]))
+            .map_err(|e| c_err(e.into()))?
+            .total;
+        let (mean, std) = cost_stats(cs);
+        let t_len = update.eta_used.len().max(1) as f64;
+        reports.push(ConditionReport {
+            sampled_cost_mean: mean,
+            sampled_cost_std: std,
+            predicted_cost,
+            nn_cost,
+            kl,
+            epsilon: match &params.temperature {
+                pi2::TemperatureRule::Dual { kl_threshold } => kl_threshold * t_len,
+                pi2::TemperatureRule::Fixed(_) => update.weights_kl.iter().sum(),
+            },
+            eta: update.eta_used.iter().sum::<f64>() / t_len,
+            step_mult: 1.0,
+            residual_ratio: None,
+        });
         new_local.push(update.policy);
     }
     Ok((new_local, reports))

@@ -16,16 +16,18 @@
 //! 6. train the network on u = K_m x + k_m with precisions Σ_m⁻¹   (SStepTargets, train, policy_variance)
 //! ```
 //!
-//! [`Mdgps`] runs that loop over all conditions (MDGPS-LQR-FLM, or MDGPS-PILQR with
+//! [`Mdgps`] runs that loop over all conditions (MDGPS-LQR-FLM; MDGPS-PILQR with
 //! [`LocalUpdate::Pilqr`]: PILQR's `res_percent` rule and its update with the LQR-FLM step
-//! against the linearisation, [`pilqr::pilqr_update_against`]): one [`Mdgps::iterate`] on
+//! against the linearisation, [`pilqr::pilqr_update_against`]; or MDGPS-PI² with
+//! [`LocalUpdate::Pi2`], the reference's PIGPS: steps 4–5 replaced by PI² on the sampled costs,
+//! Eq. 2–4, from the local policy, no step rule): one [`Mdgps::iterate`] on
 //! the samples of every condition from any source, the targets of all conditions stacked into
 //! one S-step, the state carried across iterations and serialisable ([`MdgpsState`]) so that a
 //! run resumes bit for bit. Sampling is the caller's: off-policy from the local policies, or
 //! on-policy from the network ([`NetworkPolicy::state_feedback`], the control of a
 //! `tasks::run` rollout, with `tasks::sample_some_with`).
 //!
-//! `pilqr train --algo mdgps-lqr-flm | mdgps-pilqr` drives it on the tasks (the CLI crate,
+//! `pilqr train --algo mdgps-lqr-flm | mdgps-pilqr | mdgps-pi2` drives it on the tasks (the CLI crate,
 //! which also logs the network on the reacher's test set after every iteration), and
 //! `pilqr eval` runs the trained network. On the reacher in the paper's Fig. 4 budget (16 conditions × 3
 //! samples × 10 iterations, the 16-32-32-2 network, the GMM policy prior, `kl_step` 1 with the
@@ -40,7 +42,7 @@
 //! settings of the reacher, per-step bounds `linspace(0.4, 0.2)`) does worse so far: 0.117,
 //! 0.201 and 0.187 m with seeds 0, 1, 2, its local controllers stalling near 0.15 m.
 //!
-//! Still to come (issue 18): the MDGPS-PI² C-step; reaching the paper's ≤ 0.03 m with
+//! Still to come (issue 18): reaching the paper's ≤ 0.03 m with
 //! MDGPS-PILQR on both engines; the reacher rows of `docs/RESULTS.md` from `make reproduce`;
 //! the door; and the S-step and linearisation benchmarks. A C-step that finds no positive-definite solution
 //! (seen on the reacher with `kl_step` 3, or with the `laplace` rule in `[0.5, 3]`) ends the

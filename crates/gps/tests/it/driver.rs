@@ -18,6 +18,15 @@ use tasks::Task;
 const CONDITIONS: [usize; 2] = [0, 5];
 const SAMPLES: usize = 2;
 
+/// Samples per condition and iteration: [`SAMPLES`], or 6 for MDGPS-PI², whose weighted
+/// covariances need more samples than controls to stay positive definite.
+fn samples_for(alg: &Mdgps) -> usize {
+    match alg.config().local_update {
+        gps::LocalUpdate::Pi2(_) => 6,
+        _ => SAMPLES,
+    }
+}
+
 fn task() -> Task {
     reacher::task(&ReacherConfig::default()).expect("reacher")
 }
@@ -83,7 +92,7 @@ fn sample(task: &Task, alg: &Mdgps, seed: u64) -> Vec<TrajectorySamples> {
             &engine,
             task,
             &CONDITIONS,
-            SAMPLES,
+            samples_for(alg),
             seed,
             |w, x0, _, eps| {
                 let control = net.state_feedback(eps).expect("noise width");
@@ -97,7 +106,7 @@ fn sample(task: &Task, alg: &Mdgps, seed: u64) -> Vec<TrajectorySamples> {
             task,
             &CONDITIONS,
             alg.local_policies(),
-            SAMPLES,
+            samples_for(alg),
             seed,
         )
         .expect("rollouts")
@@ -540,4 +549,81 @@ fn mdgps_pilqr_typed_errors() {
         Mdgps::new(cfg, initial, dynamics(), 16),
         Err(GpsError::Shape { .. })
     ));
+}
+
+fn pi2_config(on_policy: bool) -> MdgpsConfig {
+    MdgpsConfig {
+        local_update: gps::LocalUpdate::Pi2(Box::default()),
+        ..config(true, on_policy)
+    }
+}
+
+/// MDGPS-PI²'s C-step is PI² itself on each condition's samples and sampled costs from its
+/// local policy (the network enters only through the S-step); the loop is deterministic on 1
+/// and 2 threads and resumes bit for bit, off- and on-policy.
+#[test]
+fn mdgps_pi2_steps_each_local_policy_by_pi2_and_resumes() {
+    let task = task();
+    let mut alg = fresh(&task, pi2_config(false));
+    let batches = sample(&task, &alg, 5);
+    let derivs: Vec<_> = CONDITIONS
+        .iter()
+        .zip(&batches)
+        .map(|(&c, s)| task.cost_derivatives(c, s).expect("costs"))
+        .collect();
+    let expected: Vec<_> = (0..CONDITIONS.len())
+        .map(|i| {
+            let b = &batches[i];
+            let cs = Mat::from_fn(b.len(), b.horizon(), |n, t| derivs[i][n].l()[t]);
+            pi2::pi2_update(
+                &alg.local_policies()[i],
+                b,
+                cs.as_ref(),
+                &pi2::Pi2Params::default(),
+            )
+            .expect("pi2")
+        })
+        .collect();
+    let obs: Vec<Mat<f64>> = batches.iter().map(state_rows).collect();
+    let input: Vec<ConditionBatch<'_>> = (0..CONDITIONS.len())
+        .map(|i| ConditionBatch::new(&batches[i], &derivs[i], obs[i].as_ref()))
+        .collect();
+    let inits = vec![ClusterInit::Seeded(0), ClusterInit::Seeded(1)];
+    let report = alg.iterate(&input, &inits).expect("iteration");
+    for (i, e) in expected.iter().enumerate() {
+        assert_eq!(
+            serde_json::to_string(&alg.local_policies()[i]).unwrap(),
+            serde_json::to_string(&e.policy).unwrap(),
+            "condition {i}"
+        );
+        let c = &report.conditions[i];
+        let t_len = e.eta_used.len() as f64;
+        assert_eq!(c.eta, e.eta_used.iter().sum::<f64>() / t_len);
+        assert_eq!((c.step_mult, c.residual_ratio), (1.0, None));
+        assert!(c.kl.is_finite() && c.kl > 0.0, "KL(p ‖ p̄) = {}", c.kl);
+    }
+    assert!(report.step_adjust.is_none());
+
+    let (one, reports) = run(1, 3, pi2_config(false));
+    let (two, _) = run(2, 3, pi2_config(false));
+    assert_eq!(one, two, "state differs between 1 and 2 threads");
+    // The S-step losses stay finite; with 2 samples PI² shrinks the covariances fast, so the
+    // precision-weighted loss grows by orders of magnitude and need not fall within an update.
+    for r in &reports {
+        let (first, last) = r.s_step_loss;
+        assert!(first.is_finite() && last.is_finite(), "{:?}", r.s_step_loss);
+    }
+    for on_policy in [false, true] {
+        let cfg = pi2_config(on_policy);
+        let mut whole = fresh(&task, cfg.clone());
+        let mut halves = fresh(&task, cfg.clone());
+        step(&task, &mut whole);
+        step(&task, &mut halves);
+        let state: MdgpsState = serde_json::from_str(&json(&halves)).expect("read state");
+        assert!(state.per_step.is_empty());
+        let mut resumed = Mdgps::from_state(cfg.clone(), state).expect("from state");
+        step(&task, &mut whole);
+        step(&task, &mut resumed);
+        assert_eq!(json(&whole), json(&resumed), "on-policy {on_policy}");
+    }
 }
