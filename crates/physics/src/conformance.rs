@@ -7,6 +7,7 @@
 use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
 
 use crate::error::{invalid_input, Result};
+use crate::puck::HOCKEY_PUCK;
 use crate::scene::{Actuator, Body, Geom, Inertial, Joint, JointState, Scene, Shape, Site};
 use crate::{Model, World};
 
@@ -625,27 +626,21 @@ pub fn lever_torque(rod: f64, weight: f64) -> f64 {
 }
 
 /// Radius of the hockey puck of [`puck`], m (ice-hockey size, docs/tasks.md §4).
-pub const PUCK_RADIUS: f64 = 0.0381;
+pub const PUCK_RADIUS: f64 = HOCKEY_PUCK.radius;
 /// Half height of the puck, m (0.0254 m tall).
-pub const PUCK_HALF_HEIGHT: f64 = 0.0127;
+pub const PUCK_HALF_HEIGHT: f64 = HOCKEY_PUCK.half_height;
 /// Mass of the puck, kg.
-pub const PUCK_MASS: f64 = 0.165;
-// Mass of each of the puck's three light carriages, kg.
-const CARRIAGE_MASS: f64 = 0.005;
+pub const PUCK_MASS: f64 = HOCKEY_PUCK.mass;
 
-/// A hockey puck (a cylinder of [`PUCK_RADIUS`], [`PUCK_HALF_HEIGHT`], [`PUCK_MASS`]) resting
-/// on a static floor plane z ≤ 0, gravity −[`G`] along z, frictionless and plastic unless the
-/// geoms say otherwise: the puck's cylinder has friction `puck_friction` and restitution
-/// `puck_restitution`, the floor friction `floor_friction` (`None`: no override). The puck
-/// moves on a chain of slides z (outermost), x, y and a hinge about z, each carriage
-/// 0.005 kg; armature on the x and y slides (one and two carriage masses) makes the
-/// joint-space mass `M = PUCK_MASS + 3 · CARRIAGE_MASS` on every axis, and with z outermost the
-/// floor carries the weight `M G` of everything the x and y slides move, so Coulomb friction
-/// μ decelerates a sliding puck by exactly `μ G`. A knob on top of the puck (a sphere that
-/// touches nothing) has friction 1 and restitution 1: it must not change the puck's contacts
-/// (materials are per geom, not per body). Five physics steps per control step; joints
-/// `(z, x, y, spin)`, no motors. The puck starts with its bottom [`crate::ContactParams`]'s
-/// margin above the floor.
+/// A hockey puck ([`HOCKEY_PUCK`] on its slides and hinge, [`crate::puck`]) resting on a
+/// static floor plane z ≤ 0, gravity −[`G`] along z, frictionless and plastic unless the geoms
+/// say otherwise: the puck's cylinder has friction `puck_friction` and restitution
+/// `puck_restitution`, the floor friction `floor_friction` (`None`: no override). Coulomb
+/// friction μ decelerates the sliding puck by exactly `μ G`. A knob on top of the puck (a
+/// sphere that touches nothing) has friction 1 and restitution 1: it must not change the
+/// puck's contacts (materials are per geom, not per body). Five physics steps per control
+/// step; joints `(z, x, y, spin)`, no motors. The puck starts with its bottom
+/// [`crate::ContactParams`]'s margin above the floor.
 pub fn puck(
     puck_friction: Option<f64>,
     puck_restitution: Option<f64>,
@@ -653,63 +648,17 @@ pub fn puck(
 ) -> Scene {
     let mut s = Scene::new("puck", H, 5);
     s.gravity = Vector3::new(0.0, 0.0, -G);
-    let carriage = |name: &str, parent: Option<usize>, pose: Isometry3<f64>| {
-        Body::new(
-            name,
-            parent,
-            pose,
-            Inertial::diagonal(CARRIAGE_MASS, Vector3::zeros(), Vector3::repeat(1e-6)),
-        )
-    };
-    let z0 = PUCK_HALF_HEIGHT + s.contact.margin;
-    let z = s.add_body(
-        carriage("carriage-z", None, Isometry3::translation(0.0, 0.0, z0))
-            .with_joint(Joint::slide("z", Vector3::z())),
-    );
-    let x = s.add_body(
-        carriage("carriage-x", Some(z), Isometry3::identity())
-            .with_joint(Joint::slide("x", Vector3::x()).with_damping_armature(0.0, CARRIAGE_MASS)),
-    );
-    let y = s.add_body(
-        carriage("carriage-y", Some(x), Isometry3::identity()).with_joint(
-            Joint::slide("y", Vector3::y()).with_damping_armature(0.0, 2.0 * CARRIAGE_MASS),
-        ),
-    );
-    let (r, hh, m) = (PUCK_RADIUS, PUCK_HALF_HEIGHT, PUCK_MASS);
-    let mut cylinder = Geom::new(
-        Shape::Cylinder {
-            radius: r,
-            half_length: hh,
-        },
-        Isometry3::identity(),
-    );
+    let mut cylinder = HOCKEY_PUCK.cylinder();
     cylinder.friction = puck_friction;
     cylinder.restitution = puck_restitution;
     let knob = Geom::new(
         Shape::Sphere { radius: 0.01 },
-        Isometry3::translation(0.0, 0.0, hh + 0.02),
+        Isometry3::translation(0.0, 0.0, PUCK_HALF_HEIGHT + 0.02),
     )
     .with_friction(1.0)
     .with_restitution(1.0);
-    s.add_body(
-        Body::new(
-            "puck",
-            Some(y),
-            Isometry3::identity(),
-            Inertial::diagonal(
-                m,
-                Vector3::zeros(),
-                Vector3::new(
-                    m * (3.0 * r * r + 4.0 * hh * hh) / 12.0,
-                    m * (3.0 * r * r + 4.0 * hh * hh) / 12.0,
-                    0.5 * m * r * r,
-                ),
-            ),
-        )
-        .with_joint(Joint::hinge("spin", Vector3::z()))
-        .with_geom(knob)
-        .with_geom(cylinder),
-    );
+    let z0 = PUCK_HALF_HEIGHT + s.contact.margin;
+    HOCKEY_PUCK.add(&mut s, Vector3::new(0.0, 0.0, z0), vec![knob, cylinder]);
     let mut floor = Geom::new(Shape::Plane, Isometry3::identity());
     floor.friction = floor_friction;
     s.static_geoms.push(floor);
@@ -739,7 +688,7 @@ pub const WALL_FACE: f64 = PUCK_RADIUS + 0.25;
 
 /// The joint-space mass of the puck's translations in [`puck`] (every axis), kg.
 pub fn puck_mass() -> f64 {
-    PUCK_MASS + 3.0 * CARRIAGE_MASS
+    HOCKEY_PUCK.joint_mass()
 }
 
 /// What [`slide_puck`] measured.

@@ -9,7 +9,8 @@
 //! overrides (a pair takes the larger of each, [`Material::combine`]), gravity with per-body
 //! compensation ([`Body::gravcomp`], MuJoCo's), the physics step `h` and the substeps per
 //! control step. Frames follow MuJoCo's model semantics so the reference models
-//! transcribe directly (see [`scene`]).
+//! transcribe directly (see [`scene`]). A [`Puck`] is a cylinder sliding on a floor, built
+//! from slides and a hinge ([`puck`]).
 //!
 //! ## Example
 //!
@@ -85,11 +86,13 @@ pub mod conformance;
 pub mod error;
 pub mod mjcf;
 pub mod model;
+pub mod puck;
 pub mod scene;
 pub mod world;
 
 pub use error::{PhysicsError, Result};
 pub use model::{JointFrame, Model, RigidGroup, RigidGroups, SiteKinematics};
+pub use puck::Puck;
 pub use scene::{
     Actuator, Body, ContactParams, Geom, Inertial, Joint, JointKind, JointState, Material, Scene,
     Shape, Site,
