@@ -15,6 +15,9 @@
 //!   the reference's four offsets), two prongs into 1 mm-clearance slots with friction, on the
 //!   7-DoF PR2 arm of [`pr2_arm`] (which any task can give a tool; [`inertia`] holds MuJoCo's
 //!   primitive mass properties).
+//! * [`hockey`] — hockey (§4): dX = 52, dU = 7, T = 100, the PR2 arm with a stick striking a
+//!   puck that slides under friction into a goal 1.4 m away (one goal offset, or the network's
+//!   three), a gravity-free arm and a puck under gravity with per-pair materials.
 //!
 //! ## Example
 //!
@@ -63,6 +66,7 @@
 pub mod door;
 pub mod error;
 pub mod fk_cost;
+pub mod hockey;
 pub mod inertia;
 pub mod layout;
 pub mod plug;

@@ -76,6 +76,21 @@ pub enum MetricKind {
         /// `(site, target)` pairs, targets in the world frame.
         targets: Vec<(usize, Vector3<f64>)>,
     },
+    /// The signed distance of the final state's site `site` from a box of half extents `half`
+    /// centred on site `centre`, over the selected world axes: with
+    /// `e_i = |p_i − c_i| − half_i`, outside the box the Euclidean distance
+    /// `‖max(e, 0)‖`, inside minus the distance to the nearest face, `max_i e_i < 0` (the
+    /// hockey puck in its goal: scored below 0).
+    OutsideBox {
+        /// The site that should end inside.
+        site: usize,
+        /// The site at the box's centre.
+        centre: usize,
+        /// Half extents along the world axes, m (≥ 0 on the selected axes).
+        half: Vector3<f64>,
+        /// Which world axes count (at least one).
+        axes: [bool; 3],
+    },
 }
 
 /// A task on any physics backend.
@@ -136,6 +151,16 @@ impl Task {
                 ))
             }
             MetricKind::EpisodeMinimum { .. } => Vec::new(),
+            MetricKind::OutsideBox { half, axes, .. }
+                if !axes.iter().any(|&a| a)
+                    || (0..3).any(|i| axes[i] && !(half[i] >= 0.0 && half[i].is_finite())) =>
+            {
+                return Err(invalid(
+                    format!("task {}.metric", self.name),
+                    "OutsideBox needs an axis and finite, non-negative half extents on its axes",
+                ))
+            }
+            MetricKind::OutsideBox { site, centre, .. } => vec![*site, *centre],
         };
         if let Some(s) = sites.into_iter().find(|&s| s >= layout.nsites) {
             return Err(invalid(
@@ -212,9 +237,9 @@ impl Task {
         Ok(cost::eval_samples(&self.condition(c)?.cost, samples)?)
     }
 
-    /// The metric of a one-state episode `x_last` (`dX`): a [`MetricKind::SiteDistance`] or
-    /// [`MetricKind::MaxSiteError`] is read from it, a [`MetricKind::EpisodeMinimum`] is its
-    /// entry.
+    /// The metric of a one-state episode `x_last` (`dX`): a [`MetricKind::SiteDistance`],
+    /// [`MetricKind::MaxSiteError`] or [`MetricKind::OutsideBox`] is read from it, a
+    /// [`MetricKind::EpisodeMinimum`] is its entry.
     pub fn metric(&self, x_last: &[f64]) -> Result<f64> {
         let layout = self.layout();
         if x_last.len() != layout.dx() {
@@ -241,11 +266,26 @@ impl Task {
                 .iter()
                 .map(|&t| point(t).norm())
                 .fold(f64::NEG_INFINITY, f64::max),
+            MetricKind::OutsideBox {
+                site,
+                centre,
+                half,
+                axes,
+            } => {
+                let d = point((*site, Vector3::zeros())) - point((*centre, Vector3::zeros()));
+                let e: Vec<f64> = (0..3)
+                    .filter(|&i| axes[i])
+                    .map(|i| d[i].abs() - half[i])
+                    .collect();
+                let outside = e.iter().map(|v| v.max(0.0).powi(2)).sum::<f64>().sqrt();
+                let inside = e.iter().copied().fold(f64::NEG_INFINITY, f64::max).min(0.0);
+                outside + inside
+            }
         })
     }
 
-    /// The metric of an episode's states `x` (`T × dX`): a site distance or site error of the
-    /// last state, or the minimum of the entry over all of them.
+    /// The metric of an episode's states `x` (`T × dX`): a site distance, site error or box
+    /// distance of the last state, or the minimum of the entry over all of them.
     pub fn episode_metric(&self, x: MatRef<'_, f64>) -> Result<f64> {
         let dx = self.layout().dx();
         if x.ncols() != dx || x.nrows() == 0 {
@@ -259,7 +299,9 @@ impl Task {
             ));
         }
         match &self.metric.kind {
-            MetricKind::SiteDistance { .. } | MetricKind::MaxSiteError { .. } => {
+            MetricKind::SiteDistance { .. }
+            | MetricKind::MaxSiteError { .. }
+            | MetricKind::OutsideBox { .. } => {
                 let last: Vec<f64> = (0..dx).map(|j| x[(x.nrows() - 1, j)]).collect();
                 self.metric(&last)
             }
@@ -366,6 +408,19 @@ mod tests {
         .is_err());
         assert!(task(MetricKind::EpisodeMinimum { index: 14 }).is_err());
         assert!(task(MetricKind::EpisodeMinimum { index: 13 }).is_ok());
+        let boxed = |centre: usize, half: f64, axes: [bool; 3]| {
+            task(MetricKind::OutsideBox {
+                site: 0,
+                centre,
+                half: Vector3::repeat(half),
+                axes,
+            })
+        };
+        assert!(boxed(1, 0.1, [true, true, false]).is_ok());
+        assert!(boxed(2, 0.1, [true; 3]).is_err());
+        assert!(boxed(1, -0.1, [true; 3]).is_err());
+        assert!(boxed(1, f64::NAN, [true; 3]).is_err());
+        assert!(boxed(1, 0.1, [false; 3]).is_err());
         let far = (5, Vector3::zeros());
         assert!(task(MetricKind::SiteDistance {
             a: far,

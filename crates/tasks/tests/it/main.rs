@@ -3,6 +3,7 @@
 //! learning check on the reacher.
 
 mod door;
+mod hockey;
 mod learning;
 mod model;
 mod mujoco_yardstick;
