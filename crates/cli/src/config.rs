@@ -45,6 +45,9 @@ pub enum AlgoName {
     /// MDGPS with PILQR as the C-step (its LQR-FLM step constrained against the network, the
     /// `[pilqr]` settings).
     MdgpsPilqr,
+    /// MDGPS with PI² as the C-step (the reference's PIGPS: PI² from the local controllers on
+    /// the sampled costs, the `[pi2]` settings; no step rule).
+    MdgpsPi2,
 }
 
 impl AlgoName {
@@ -56,12 +59,16 @@ impl AlgoName {
             AlgoName::Pi2 => "pi2",
             AlgoName::MdgpsLqrFlm => "mdgps-lqr-flm",
             AlgoName::MdgpsPilqr => "mdgps-pilqr",
+            AlgoName::MdgpsPi2 => "mdgps-pi2",
         }
     }
 
     /// Whether the algorithm trains a global (network) policy.
     pub fn is_mdgps(self) -> bool {
-        matches!(self, AlgoName::MdgpsLqrFlm | AlgoName::MdgpsPilqr)
+        matches!(
+            self,
+            AlgoName::MdgpsLqrFlm | AlgoName::MdgpsPilqr | AlgoName::MdgpsPi2
+        )
     }
 }
 
@@ -681,7 +688,7 @@ impl RunConfig {
             (None, Some(a)) => a,
             (None, None) => {
                 bail!(
-                    "the config names no `algo` (pilqr, lqr-flm, pi2, mdgps-lqr-flm or mdgps-pilqr)"
+                    "the config names no `algo` (pilqr, lqr-flm, pi2, mdgps-lqr-flm, mdgps-pilqr or mdgps-pi2)"
                 )
             }
         };
@@ -783,18 +790,24 @@ impl RunConfig {
     }
 
     /// The MDGPS driver's settings for horizon `t_len` (`None` for the other algorithms):
-    /// `[mdgps]` with the dynamics fit of `[dynamics]`, and for MDGPS-PILQR the C-step of
-    /// `[pilqr]` (bounds, `res_percent` rule, update).
+    /// `[mdgps]` with the dynamics fit of `[dynamics]`, for MDGPS-PILQR the C-step of
+    /// `[pilqr]` (bounds, `res_percent` rule, update), for MDGPS-PI² that of `[pi2]`.
     pub fn mdgps_config(&self, t_len: usize) -> Option<gps::MdgpsConfig> {
         let m = self.mdgps.as_ref()?;
         let mut c = m.to_driver_config(&self.dynamics.fit);
-        if self.algo == AlgoName::MdgpsPilqr {
-            let p = self.pilqr_config(t_len);
-            c.local_update = gps::LocalUpdate::Pilqr(Box::new(gps::PilqrCStep {
-                base_kl_step: p.base_kl_step,
-                step_adjust: Some(p.step_adjust),
-                update: p.update,
-            }));
+        match self.algo {
+            AlgoName::MdgpsPilqr => {
+                let p = self.pilqr_config(t_len);
+                c.local_update = gps::LocalUpdate::Pilqr(Box::new(gps::PilqrCStep {
+                    base_kl_step: p.base_kl_step,
+                    step_adjust: Some(p.step_adjust),
+                    update: p.update,
+                }));
+            }
+            AlgoName::MdgpsPi2 => {
+                c.local_update = gps::LocalUpdate::Pi2(Box::new(self.pi2.clone()))
+            }
+            _ => {}
         }
         Some(c)
     }
@@ -918,7 +931,7 @@ const HEADER: &str = "\
 fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
         "task" => "reacher | pusher | door | plug",
-        "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm | mdgps-pilqr",
+        "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm | mdgps-pilqr | mdgps-pi2",
         "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
         "iterations" => "iterations of the algorithm",

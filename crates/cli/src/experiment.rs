@@ -61,7 +61,7 @@ impl Optimizer {
                 config.lqr_flm_config(t_len),
             ))),
             AlgoName::Pi2 => Self::Pi2(Box::new(Pi2Only::new(initial, config.pi2.clone()))),
-            AlgoName::MdgpsLqrFlm | AlgoName::MdgpsPilqr => bail!(
+            AlgoName::MdgpsLqrFlm | AlgoName::MdgpsPilqr | AlgoName::MdgpsPi2 => bail!(
                 "{} trains every condition together and has no per-condition optimiser: use \
                  `pilqr train`",
                 config.algo.as_str()

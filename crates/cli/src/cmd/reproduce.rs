@@ -121,7 +121,11 @@ impl Args {
 fn algorithms(task: TaskName) -> Vec<AlgoName> {
     let mut algos = vec![AlgoName::Pilqr, AlgoName::LqrFlm, AlgoName::Pi2];
     if task == TaskName::Reacher {
-        algos.extend([AlgoName::MdgpsLqrFlm, AlgoName::MdgpsPilqr]);
+        algos.extend([
+            AlgoName::MdgpsLqrFlm,
+            AlgoName::MdgpsPilqr,
+            AlgoName::MdgpsPi2,
+        ]);
     }
     algos
 }
@@ -134,10 +138,16 @@ enum Expect {
     SolvesAll,
     /// Fewer condition-seeds solved than this algorithm solves.
     FewerSolvedThan(AlgoName),
-    /// Success rate of the evaluation rollouts (over conditions and seeds) at most this.
+    /// Success rate of the evaluation rollouts (over conditions and seeds) at least this.
+    SuccessAtLeast(f64),
+    /// Success rate at most this.
     SuccessAtMost(f64),
+    /// Success rate within `tolerance` of `rate`.
+    SuccessNear { rate: f64, tolerance: f64 },
     /// The network's mean metric on the test episodes (mean over seeds) at most this.
     NetworkMetricAtMost(f64),
+    /// The network's mean test metric above this algorithm's.
+    NetworkWorseThan(AlgoName),
 }
 
 /// One claim of the paper (docs/tasks.md §7) about one algorithm on one task.
@@ -165,6 +175,11 @@ fn claims(task: TaskName) -> Vec<Claim> {
                 AlgoName::MdgpsLqrFlm,
                 "about as good as MDGPS-PILQR on the reacher (Fig. 4)",
                 Expect::NetworkMetricAtMost(0.03),
+            ),
+            claim(
+                AlgoName::MdgpsPi2,
+                "noticeably worse than MDGPS-PILQR (Fig. 4)",
+                Expect::NetworkWorseThan(AlgoName::MdgpsPilqr),
             ),
         ],
         TaskName::Pusher => vec![
@@ -205,12 +220,15 @@ fn claims(task: TaskName) -> Vec<Claim> {
             claim(
                 AlgoName::Pilqr,
                 "inserts the plug on every rollout at convergence",
-                Expect::SolvesAll,
+                Expect::SuccessAtLeast(1.0),
             ),
             claim(
                 AlgoName::LqrFlm,
-                "inserts it on 60 % of the rollouts at convergence",
-                Expect::SuccessAtMost(0.6),
+                "inserts it on 60 % of the rollouts at convergence (here: within ±20 points)",
+                Expect::SuccessNear {
+                    rate: 0.6,
+                    tolerance: 0.2,
+                },
             ),
             claim(
                 AlgoName::Pi2,
@@ -242,20 +260,40 @@ impl Claim {
                     ),
                 )
             }
+            Expect::SuccessAtLeast(r) => (rate >= r, format!("success rate {rate:.2}")),
             Expect::SuccessAtMost(r) => (rate <= r, format!("success rate {rate:.2}")),
-            Expect::NetworkMetricAtMost(limit) => {
-                let tests: Vec<f64> = runs
-                    .iter()
-                    .filter_map(|f| f.summary.network_test.as_ref().map(|t| t.metric_mean))
-                    .collect();
-                if tests.len() < runs.len() || tests.is_empty() {
-                    return (false, "no network test recorded".to_owned());
+            Expect::SuccessNear { rate: r, tolerance } => (
+                (rate - r).abs() <= tolerance,
+                format!("success rate {rate:.2}"),
+            ),
+            Expect::NetworkMetricAtMost(limit) => match network_metric(&runs) {
+                Some((m, s)) => (m <= limit, format!("network test metric {m:.4} ± {s:.4}")),
+                None => (false, "no network test recorded".to_owned()),
+            },
+            Expect::NetworkWorseThan(other) => {
+                let theirs: Vec<&Finished> = all.iter().filter(|f| f.algo == other).collect();
+                match (network_metric(&runs), network_metric(&theirs)) {
+                    (Some((m, s)), Some((o, _))) => (
+                        m > o,
+                        format!(
+                            "network test metric {m:.4} ± {s:.4}, {} {o:.4}",
+                            other.as_str()
+                        ),
+                    ),
+                    _ => (false, "no network test recorded".to_owned()),
                 }
-                let (m, s) = mean_std(&tests);
-                (m <= limit, format!("network test metric {m:.4} ± {s:.4}"))
             }
         }
     }
+}
+
+/// Mean and std over seeds of the network's test metric, `None` unless every run has one.
+fn network_metric(runs: &[&Finished]) -> Option<(f64, f64)> {
+    let tests: Vec<f64> = runs
+        .iter()
+        .filter_map(|f| f.summary.network_test.as_ref().map(|t| t.metric_mean))
+        .collect();
+    (!tests.is_empty() && tests.len() == runs.len()).then(|| mean_std(&tests))
 }
 
 /// Condition-seed pairs solved, and their number.
@@ -664,6 +702,43 @@ mod tests {
             run(AlgoName::MdgpsPilqr, &[false], 0.0, None),
         ];
         assert_eq!(net.check(&runs), (false, "no network test recorded".into()));
+    }
+
+    #[test]
+    fn success_near_and_network_comparisons() {
+        let near = claim(
+            AlgoName::LqrFlm,
+            Expect::SuccessNear {
+                rate: 0.6,
+                tolerance: 0.2,
+            },
+        );
+        assert!(near.check(&[run(AlgoName::LqrFlm, &[true], 0.5, None)]).0);
+        assert!(!near.check(&[run(AlgoName::LqrFlm, &[false], 0.0, None)]).0);
+        let all = claim(AlgoName::Pilqr, Expect::SuccessAtLeast(1.0));
+        assert!(all.check(&[run(AlgoName::Pilqr, &[true], 1.0, None)]).0);
+        assert!(!all.check(&[run(AlgoName::Pilqr, &[true], 0.9, None)]).0);
+        let worse = claim(
+            AlgoName::MdgpsPi2,
+            Expect::NetworkWorseThan(AlgoName::MdgpsPilqr),
+        );
+        let runs = vec![
+            run(AlgoName::MdgpsPilqr, &[false], 0.0, Some(0.05)),
+            run(AlgoName::MdgpsPi2, &[false], 0.0, Some(0.2)),
+        ];
+        assert_eq!(
+            worse.check(&runs),
+            (
+                true,
+                "network test metric 0.2000 ± 0.0000, mdgps-pilqr 0.0500".into()
+            )
+        );
+        let runs = vec![
+            run(AlgoName::MdgpsPilqr, &[false], 0.0, Some(0.3)),
+            run(AlgoName::MdgpsPi2, &[false], 0.0, Some(0.2)),
+        ];
+        assert!(!worse.check(&runs).0);
+        assert!(!worse.check(&runs[1..]).0, "nothing to compare with");
     }
 
     #[test]

@@ -14,9 +14,11 @@ fn tiny_config(dir: &Path, on_policy: bool) -> PathBuf {
 }
 
 fn tiny_config_of(dir: &Path, algo: &str, on_policy: bool) -> PathBuf {
+    // PI²'s weighted covariances need more samples than controls.
+    let samples = if algo == "mdgps-pi2" { 6 } else { 2 };
     let path = dir.join(format!("tiny-{algo}-{on_policy}.toml"));
     let text = format!(
-        "task = \"reacher\"\nalgo = \"{algo}\"\nconditions = [0, 3]\nsamples = 2\n\
+        "task = \"reacher\"\nalgo = \"{algo}\"\nconditions = [0, 3]\nsamples = {samples}\n\
          seed = 4\n[mdgps]\nhidden = [8, 8]\nsample_on_policy = {on_policy}\n\
          test_episodes = 3\n[mdgps.train]\niterations = 60\n"
     );
@@ -187,12 +189,18 @@ fn mdgps_on_policy_sampling_resumes_bit_identically() {
     assert_ne!(a[3..], b[3..]);
 }
 
-/// MDGPS-PILQR: the `[pilqr]` C-step; trains, resumes bit-identically, differs from
-/// MDGPS-LQR-FLM.
+/// MDGPS-PILQR (the `[pilqr]` C-step) and MDGPS-PI² (the `[pi2]` one): each trains, resumes
+/// bit-identically and differs from MDGPS-LQR-FLM.
 #[test]
-fn mdgps_pilqr_trains_and_resumes() {
-    let dir = temp_dir("mdgps-pilqr");
-    let cfg = tiny_config_of(&dir, "mdgps-pilqr", false);
+fn mdgps_pilqr_and_mdgps_pi2_train_and_resume() {
+    for algo in ["mdgps-pilqr", "mdgps-pi2"] {
+        mdgps_variant_trains_and_resumes(algo);
+    }
+}
+
+fn mdgps_variant_trains_and_resumes(algo: &str) {
+    let dir = temp_dir(algo);
+    let cfg = tiny_config_of(&dir, algo, false);
     let straight = dir.join("straight");
     train(&cfg, &straight, 3, 2);
     let resumed = dir.join("resumed");
@@ -210,7 +218,7 @@ fn mdgps_pilqr_trains_and_resumes() {
     }
     assert_eq!(log_numbers(&straight), log_numbers(&resumed));
     let config = text(&straight.join("config.toml"));
-    assert!(config.contains("algo = \"mdgps-pilqr\""), "{config}");
+    assert!(config.contains(&format!("algo = \"{algo}\"")), "{config}");
     let lqr = dir.join("lqr");
     train(&tiny_config(&dir, false), &lqr, 3, 2);
     assert!(text(&straight.join("network.json")) != text(&lqr.join("network.json")));

@@ -70,7 +70,14 @@ fn a_quick_reproduction_writes_results_and_resumes() {
     for (task, algos) in [
         (
             "reacher",
-            &["pilqr", "lqr-flm", "pi2", "mdgps-lqr-flm", "mdgps-pilqr"][..],
+            &[
+                "pilqr",
+                "lqr-flm",
+                "pi2",
+                "mdgps-lqr-flm",
+                "mdgps-pilqr",
+                "mdgps-pi2",
+            ][..],
         ),
         ("door", &["pilqr", "lqr-flm", "pi2"][..]),
     ] {
@@ -97,7 +104,7 @@ fn a_quick_reproduction_writes_results_and_resumes() {
                 .any(|cell| matches!(cell.trim(), "agrees" | "**differs**"))
         })
         .count();
-    assert_eq!(claims, 2 + 3, "{md}");
+    assert_eq!(claims, 3 + 3, "{md}");
 
     // A longer budget continues every run from its checkpoint; the same budget again trains
     // nothing.
