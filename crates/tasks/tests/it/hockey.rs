@@ -535,6 +535,11 @@ fn the_goal_walls_enclose_the_interior_for_every_offset() {
         };
         assert!(hockey::task(&config).is_err());
     }
+    let no_steps = HockeyConfig {
+        substeps: 0,
+        ..HockeyConfig::default()
+    };
+    assert!(hockey::task(&no_steps).is_err());
 }
 
 #[test]
