@@ -325,6 +325,28 @@ fn scripted_strike<E: Engine>(engine: &E) {
     assert!(task.solved(metric), "{}: {metric}", engine.name());
     // At rest in the goal: the score is final.
     assert!(speed(last) < 1e-6, "{}", speed(last));
+    // A soft swing hits the puck too, but it stops short of the goal mouth: no score.
+    let soft = drive(
+        &mut world,
+        &task,
+        Swing {
+            speed: 1.5,
+            ..SWING
+        },
+    );
+    let end = puck_xy(&task, &soft, last);
+    let metric = task.episode_metric(soft.x.as_ref()).unwrap();
+    println!(
+        "{}: soft strike, final centre ({:.4}, {:.4}) m, metric {metric:.4} m",
+        engine.name(),
+        end[0],
+        end[1]
+    );
+    assert!(end[1] - hockey::PUCK_START[1] > 0.1, "{end:?}");
+    assert!(
+        end[1] < hockey::GOAL_MOUTH_Y && !task.solved(metric),
+        "{metric}"
+    );
 }
 
 /// Launch speed of the sliding check, m/s (it stops short of the goal mouth).
