@@ -15,9 +15,9 @@
 //! bottom, so it never reaches the floor: the one floor contact lies under the centre, and
 //! friction decelerates the puck by `μ g` against its velocity without a torque (Bullet's
 //! cylinder–plane contact is a single point on the rim, which spins a sliding puck and sends
-//! it in circles). The goal's three walls
-//! ([`goal_walls`]) are static boxes 0.10 m tall, 0.02 m thick, around the interior
-//! x ∈ 0.65 + δ ± 0.19, y ∈ [1.20, 1.40]; δ is the condition's lateral offset.
+//! it in circles). The goal's three walls ([`goal_walls`]) are static boxes 0.10 m tall,
+//! 0.02 m thick, around the interior x ∈ 0.65 + δ ± 0.19, y ∈ [1.20, 1.40]; δ is the
+//! condition's lateral offset.
 //!
 //! Contacts (per-geom materials, the pair taking the larger of each coefficient): puck–floor
 //! μ 0.15, plastic; puck–stick μ 0.3, restitution 0.5; puck–walls μ 0.3, restitution 0.3;
@@ -44,9 +44,8 @@
 //! [`CostSites`] (the puck's Jacobian reaches its slides). Metric: the signed distance of the
 //! puck centre from the goal interior in the plane at `t = T − 1` ([`MetricKind::OutsideBox`],
 //! the interior a box about the goal-target site, so one metric serves every offset), scored
-//! below 0. Initial controller: `init_lqr` as the
-//! reference's real-PR2 example (gains `1/g`, `init_var` 1, stiffness 0.5, stiffness_vel 0.25,
-//! final_weight 50) on the arm's joints.
+//! below 0. Initial controller: `init_lqr` as the reference's real-PR2 example (gains `1/g`,
+//! `init_var` 1, stiffness 0.5, stiffness_vel 0.25, final_weight 50) on the arm's joints.
 //!
 //! Why contact-rich, and what LQR-FLM cannot model: the outcome is fixed by an impact of a few
 //! milliseconds between blade and puck, after which the puck only slides under friction; the
