@@ -6,14 +6,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use plot::{CurvePoint, Figure, Series};
+use serde::{Deserialize, Serialize};
 
 use crate::cmd::train::train_run;
 use crate::cmd::RunFlags;
 use crate::config::{AlgoName, RunConfig, TaskName};
 use crate::experiment::{mean_std, Checkpoint, Run, Summary};
-use crate::output::{read_json, write_atomic};
+use crate::output::{read_json, write_atomic, write_json};
 use crate::provenance;
-use crate::report::{metric_curve, write_figure};
+use crate::report::{self, metric_curve, write_figure};
 
 /// Run the comparison.
 #[derive(clap::Args, Debug)]
@@ -47,12 +48,16 @@ pub struct Args {
 pub struct Finished {
     /// Its algorithm.
     pub algo: AlgoName,
+    /// Its seed.
+    pub seed: u64,
     /// Its `summary.json`.
     pub summary: Summary,
     /// The metric against episodes per condition ([`metric_curve`]).
     pub curve: Vec<(f64, f64)>,
     /// Its folder.
     pub dir: PathBuf,
+    /// Why it stopped early, if it did.
+    pub failure: Option<Failure>,
 }
 
 /// Runs (or continues) every algorithm × seed, then writes `curve.svg`, `curve.png`, `table.md`.
@@ -90,9 +95,25 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// Why a run stopped before its last iteration (`failure.json` in its folder).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Failure {
+    /// The iteration (0-based) that failed; the run's controllers are those before it.
+    pub iteration: usize,
+    /// The error, with its causes.
+    pub error: String,
+}
+
 /// Trains every configuration into `out/ALGO-seedK` (`K` = its seed), continuing a run that an
 /// earlier invocation left unfinished and reusing one it finished; progress lines start with
 /// `prefix`.
+///
+/// A run whose training fails (the method breaking down, e.g. PI²'s weights collapsing, or the
+/// simulator diverging) is a result, not the end of the comparison: its last checkpoint's
+/// controllers are evaluated, the error is kept in `failure.json`, and later invocations reuse
+/// it rather than failing again (delete the folder to retry). Errors before training (a bad
+/// configuration, unreadable files) and of the evaluation still end the comparison.
 pub fn run_configs(
     configs: &[RunConfig],
     out: &Path,
@@ -106,6 +127,7 @@ pub fn run_configs(
         let dir = out.join(format!("{}-seed{}", algo.as_str(), config.seed));
         let ck = dir.join("checkpoint.json");
         let summary_path = dir.join("summary.json");
+        let failure_path = dir.join("failure.json");
         let label = format!(
             "{prefix}{} seed {} ({}/{})",
             algo.as_str(),
@@ -113,32 +135,62 @@ pub fn run_configs(
             i + 1,
             configs.len()
         );
-        let mut run = if ck.exists() {
+        if ck.exists() && summary_path.exists() {
             let done: Checkpoint = read_json(&ck)?;
-            if summary_path.exists() && done.iterations_done >= config.iterations {
+            let failure: Option<Failure> = if failure_path.exists() {
+                Some(read_json(&failure_path)?)
+            } else {
+                None
+            };
+            if failure.is_some() || done.iterations_done >= config.iterations {
                 let summary = read_json::<Summary>(&summary_path)?;
                 let curve = metric_curve(&done.log, &summary);
                 finished.push(Finished {
                     algo,
+                    seed: config.seed,
                     summary,
                     curve,
                     dir,
+                    failure,
                 });
                 continue;
             }
+        }
+        let mut run = if ck.exists() {
             Run::resume(&dir, Some(config.iterations))?
         } else {
             Run::start(config.clone(), &dir)?
         };
         let from = run.iterations_done();
-        let summary = train_run(&mut run, label, quiet)?;
-        provenance::record(&dir, from, run.iterations_done())?;
-        let curve = metric_curve(&run.log, &summary);
+        let (summary, log, failure) = match train_run(&mut run, label.clone(), quiet) {
+            Ok(summary) => (summary, run.log, None),
+            Err(e) => {
+                let failure = Failure {
+                    iteration: run.iterations_done(),
+                    error: crate::output::error_text(&e),
+                };
+                eprintln!(
+                    "{label}: stopped at iteration {}: {}",
+                    failure.iteration, failure.error
+                );
+                // The controllers of the last checkpoint (an iteration that fails part-way
+                // may have updated some conditions in memory).
+                let mut last = Run::resume(&dir, None)?;
+                let summary = last.finish()?;
+                report::write_run_curves(&last, &summary)?;
+                write_json(&failure_path, &failure)?;
+                (summary, last.log, Some(failure))
+            }
+        };
+        provenance::record(&dir, from, summary.iterations)?;
+        let curve = metric_curve(&log, &summary);
         finished.push(Finished {
             algo,
+            seed: config.seed,
             summary,
             curve,
             dir,
+            failure,
         });
     }
     Ok(finished)
@@ -247,8 +299,32 @@ pub fn tabulate(
     ];
     let (metric, threshold) = (&fig.y_label, fig.threshold.as_ref().map_or(0.0, |t| t.0));
     let table = format!(
-        "Metric: {metric}, of evaluation rollouts of the final controllers (solved below {threshold}).\n\n{}",
-        plot::markdown_table(&headers, &rows)
+        "Metric: {metric}, of evaluation rollouts of the final controllers (solved below {threshold}).\n\n{}{}",
+        plot::markdown_table(&headers, &rows),
+        stopped_runs(runs)
     );
     (fig, table)
+}
+
+/// A Markdown list of the runs that stopped early (empty if none): which run, at which
+/// iteration, why; their rows count the controllers they had.
+pub fn stopped_runs(runs: &[Finished]) -> String {
+    let mut out = String::new();
+    for f in runs {
+        if let Some(failure) = &f.failure {
+            if out.is_empty() {
+                out.push_str(
+                    "\nRuns that stopped early (evaluated with the controllers they had):\n\n",
+                );
+            }
+            out.push_str(&format!(
+                "- {} seed {}: stopped at iteration {}: {}\n",
+                f.algo.as_str(),
+                f.seed,
+                failure.iteration,
+                failure.error
+            ));
+        }
+    }
+    out
 }

@@ -19,7 +19,9 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::ValueEnum;
 
-use crate::cmd::compare::{figure, final_metric, run_configs, success_rate, wall_time, Finished};
+use crate::cmd::compare::{
+    figure, final_metric, run_configs, stopped_runs, success_rate, wall_time, Finished,
+};
 use crate::config::{task_name, AlgoName, BackendName, RunConfig, TaskName};
 use crate::experiment::mean_std;
 use crate::output::write_atomic;
@@ -557,7 +559,10 @@ fn task_section(r: &TaskResult) -> String {
                     .network_test
                     .as_ref()
                     .map_or_else(String::new, |t| format!(" (network {:.4})", t.metric_mean));
-                format!("{mean:.4}{net}")
+                let stopped = f.failure.as_ref().map_or_else(String::new, |e| {
+                    format!(" (stopped at iteration {})", e.iteration)
+                });
+                format!("{mean:.4}{net}{stopped}")
             })
             .collect();
         rows.push(vec![
@@ -580,6 +585,7 @@ fn task_section(r: &TaskResult) -> String {
         ],
         &rows,
     ));
+    md.push_str(&stopped_runs(&r.runs));
     let _ = writeln!(md, "\n![{name}](results/{name}.svg)\n");
     md
 }
@@ -614,6 +620,7 @@ mod tests {
         });
         Finished {
             algo,
+            seed: 0,
             summary: Summary {
                 task: "t".into(),
                 algo: algo.as_str().into(),
@@ -627,6 +634,7 @@ mod tests {
             },
             curve: Vec::new(),
             dir: PathBuf::new(),
+            failure: None,
         }
     }
 

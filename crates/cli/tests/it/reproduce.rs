@@ -119,3 +119,44 @@ fn a_quick_reproduction_writes_results_and_resumes() {
     let mean = summary_mean(&dir);
     assert!(row(&md, "door", "pilqr").contains(&format!("{mean:.4}")));
 }
+
+/// A run whose method fails part-way (here PI² with a single sample per iteration) does not end
+/// the comparison: its last controllers are evaluated, the table names the failure, and the
+/// next invocation reuses it instead of failing again.
+#[test]
+fn a_run_that_fails_is_reported_and_not_retried() {
+    let out = temp_dir("compare-failure");
+    let compare = || {
+        run_ok(
+            pilqr()
+                .args(["compare", "--task", "reacher", "--algos", "pi2,lqr-flm"])
+                .args(["--seeds", "1", "--iterations", "2", "--samples", "1"])
+                .args(["--condition", "0", "--quiet", "--out"])
+                .arg(&out),
+        )
+    };
+    compare();
+    let dir = out.join("pi2-seed0");
+    let failure = json(&dir.join("failure.json"));
+    assert_eq!(failure["iteration"], 0);
+    let error = failure["error"].as_str().unwrap();
+    assert!(error.contains("at least 2 samples"), "{error}");
+    // The message names each cause once.
+    assert_eq!(error.matches("at least 2 samples").count(), 1, "{error}");
+    let summary = json(&dir.join("summary.json"));
+    assert_eq!(summary["iterations"], 0);
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(
+        table.contains("pi2 seed 0: stopped at iteration 0"),
+        "{table}"
+    );
+    // LQR-FLM's run (its dynamics fit needs 2 samples too) was tried after PI²'s failed.
+    let lqr = json(&out.join("lqr-flm-seed0/failure.json"));
+    assert!(
+        lqr["error"].as_str().unwrap().contains("dynamics fit"),
+        "{lqr}"
+    );
+    assert!(table.contains("lqr-flm seed 0: stopped at iteration 0"));
+    compare();
+    assert_eq!(stints(&dir), vec![(0, 0)], "the failed run was retried");
+}
