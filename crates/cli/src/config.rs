@@ -27,6 +27,9 @@ pub enum TaskName {
     Door,
     /// Power-plug insertion with the 7-DoF PR2 arm (docs/tasks.md §5).
     Plug,
+    /// Hockey: a stick on the 7-DoF PR2 arm strikes a puck into a goal 1.4 m away
+    /// (docs/tasks.md §4).
+    Hockey,
 }
 
 /// The trajectory optimisers.
@@ -253,6 +256,40 @@ impl PlugOptions {
     }
 }
 
+/// Hockey settings (docs/tasks.md §4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HockeyOptions {
+    /// Physics steps per 0.05 s control step.
+    pub substeps: usize,
+    /// Start at the pre-strike pose instead of with the pan turned back (the easier variant).
+    pub start_at_strike: bool,
+    /// The goals' lateral offsets δ (m), one condition each.
+    pub goal_offsets: Vec<f64>,
+}
+
+impl Default for HockeyOptions {
+    fn default() -> Self {
+        let d = tasks::hockey::HockeyConfig::default();
+        Self {
+            substeps: d.substeps,
+            start_at_strike: d.start_at_strike,
+            goal_offsets: d.goal_offsets,
+        }
+    }
+}
+
+impl HockeyOptions {
+    /// The task crate's configuration.
+    pub fn to_task_config(&self) -> tasks::hockey::HockeyConfig {
+        tasks::hockey::HockeyConfig {
+            substeps: self.substeps,
+            start_at_strike: self.start_at_strike,
+            goal_offsets: self.goal_offsets.clone(),
+        }
+    }
+}
+
 /// Loss shape of the pusher's site terms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -375,7 +412,9 @@ impl StepBounds {
         Self {
             kl_step: match task {
                 TaskName::Pusher => Linspace::new(0.6, 0.2),
-                TaskName::Reacher | TaskName::Door | TaskName::Plug => Linspace::new(0.4, 0.2),
+                TaskName::Reacher | TaskName::Door | TaskName::Plug | TaskName::Hockey => {
+                    Linspace::new(0.4, 0.2)
+                }
             },
             min_step_mult: Linspace::new(0.01, 0.5),
             max_step_mult: Linspace::new(10.0, 5.0),
@@ -562,6 +601,9 @@ pub struct RunConfig {
     /// Plug settings (present for the plug).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plug: Option<PlugOptions>,
+    /// Hockey settings (present for hockey).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hockey: Option<HockeyOptions>,
     /// The dynamics model of PILQR and LQR-FLM.
     pub dynamics: DynamicsOptions,
     /// PILQR.
@@ -587,14 +629,14 @@ impl RunConfig {
             iterations: match task {
                 TaskName::Pusher | TaskName::Door => 20,
                 TaskName::Reacher => 10,
-                // The paper's 20-25 real-robot iterations, upper end (docs/tasks.md §5).
-                TaskName::Plug => 25,
+                // The paper's 20-25 real-robot iterations, upper end (docs/tasks.md §4, §5).
+                TaskName::Plug | TaskName::Hockey => 25,
             },
             samples: match task {
                 TaskName::Pusher | TaskName::Door => 20,
                 TaskName::Reacher => 3,
                 // 10 rollouts per iteration, as on the real PR2.
-                TaskName::Plug => 10,
+                TaskName::Plug | TaskName::Hockey => 10,
             },
             seed: 0,
             threads: 0,
@@ -604,6 +646,7 @@ impl RunConfig {
             pusher: (task == TaskName::Pusher).then(PusherOptions::default),
             door: (task == TaskName::Door).then(DoorOptions::default),
             plug: (task == TaskName::Plug).then(PlugOptions::default),
+            hockey: (task == TaskName::Hockey).then(HockeyOptions::default),
             dynamics: DynamicsOptions::default(),
             pilqr: PilqrOptions {
                 bounds: StepBounds::for_task(task),
@@ -680,7 +723,7 @@ impl RunConfig {
             (None, Some(t)) => t,
             (None, None) => match task_table(&value) {
                 Some(t) => t,
-                None => bail!("the config names no `task` (reacher, pusher, door or plug)"),
+                None => bail!("the config names no `task` (reacher, pusher, door, plug or hockey)"),
             },
         };
         let algo = match (pick(&value, "algo")?, algo) {
@@ -733,6 +776,7 @@ impl RunConfig {
             ("pusher", TaskName::Pusher, self.pusher.is_some()),
             ("door", TaskName::Door, self.door.is_some()),
             ("plug", TaskName::Plug, self.plug.is_some()),
+            ("hockey", TaskName::Hockey, self.hockey.is_some()),
         ];
         for (name, task, present) in tables {
             if present && task != self.task {
@@ -756,6 +800,9 @@ impl RunConfig {
             }
             TaskName::Plug => {
                 tasks::plug::task(&self.plug.clone().unwrap_or_default().to_task_config())?
+            }
+            TaskName::Hockey => {
+                tasks::hockey::task(&self.hockey.clone().unwrap_or_default().to_task_config())?
             }
         })
     }
@@ -877,6 +924,7 @@ pub fn task_name(task: TaskName) -> &'static str {
         TaskName::Pusher => "pusher",
         TaskName::Door => "door",
         TaskName::Plug => "plug",
+        TaskName::Hockey => "hockey",
     }
 }
 
@@ -887,6 +935,7 @@ fn task_table(value: &toml::Table) -> Option<TaskName> {
         ("pusher", TaskName::Pusher),
         ("door", TaskName::Door),
         ("plug", TaskName::Plug),
+        ("hockey", TaskName::Hockey),
     ]
     .into_iter()
     .filter(|(key, _)| value.contains_key(*key));
@@ -930,7 +979,7 @@ const HEADER: &str = "\
 /// Comments of the documented keys (dotted paths).
 fn doc_of(path: &str) -> Option<&'static str> {
     Some(match path {
-        "task" => "reacher | pusher | door | plug",
+        "task" => "reacher | pusher | door | plug | hockey",
         "algo" => "pilqr | lqr-flm | pi2 | mdgps-lqr-flm | mdgps-pilqr | mdgps-pi2",
         "backend" => "ode | bullet",
         "conditions" => "condition indices to train; [] = all (pusher: 0-3, 0 is the hard strike-and-coast one)",
@@ -953,6 +1002,9 @@ fn doc_of(path: &str) -> Option<&'static str> {
         "door.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s)",
         "door.test_seed" => "seed of the test positions",
         "plug.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s)",
+        "hockey.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s)",
+        "hockey.start_at_strike" => "start at the pre-strike pose (the easier variant) instead of with the pan turned back 0.5 rad",
+        "hockey.goal_offsets" => "lateral goal offsets in m, one condition each ([0]: the TVLG comparison; [-0.5, 0, 0.5]: the network's goal set)",
         "plug.conditions" => "single (one base position, the paper's comparison) | offsets (the reference's four base offsets, +-0.08 m)",
         "pusher.substeps" => "physics steps per 0.05 s control step (25: h = 0.002 s; both engines pass the MuJoCo tests down to 5)",
         "dynamics.model" => "gmm (regression under a GMM prior kept across iterations) | lr",

@@ -47,10 +47,11 @@ pub struct RunFlags {
     /// pusher: 0, the hard one].
     #[arg(long, value_parser = parse_conditions)]
     pub condition: Option<ConditionList>,
-    /// Iterations [default: the task's, pusher 20, reacher 10].
+    /// Iterations [default: the task's: reacher 10, pusher and door 20, plug and hockey 25].
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// Samples per condition and iteration [default: pusher 20, reacher 3].
+    /// Samples per condition and iteration [default: reacher 3, pusher and door 20, plug and
+    /// hockey 10].
     #[arg(long)]
     pub samples: Option<usize>,
     /// Seed of every random draw [default: 0].
@@ -92,7 +93,10 @@ impl RunFlags {
             Some(path) => read_config(path, task, algo)?,
             None => {
                 let Some(task) = task else {
-                    bail!("name a task with --task (reacher, pusher or door) or give --config");
+                    bail!(
+                        "name a task with --task (reacher, pusher, door, plug or hockey) or give \
+                         --config"
+                    );
                 };
                 RunConfig::defaults(task, algo.unwrap_or(AlgoName::Pilqr))
             }

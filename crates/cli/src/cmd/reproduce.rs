@@ -218,6 +218,23 @@ fn claims(task: TaskName) -> Vec<Claim> {
                 Expect::SuccessAtMost(0.0),
             ),
         ],
+        TaskName::Hockey => vec![
+            claim(
+                AlgoName::Pilqr,
+                "learns to score consistently (Fig. 6; here: success rate ≥ 0.9)",
+                Expect::SuccessAtLeast(0.9),
+            ),
+            claim(
+                AlgoName::LqrFlm,
+                "hits the puck occasionally but not towards the goal",
+                Expect::SuccessAtMost(0.0),
+            ),
+            claim(
+                AlgoName::Pi2,
+                "never hits the puck (here: never scores)",
+                Expect::SuccessAtMost(0.0),
+            ),
+        ],
         TaskName::Plug => vec![
             claim(
                 AlgoName::Pilqr,

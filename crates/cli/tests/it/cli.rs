@@ -338,43 +338,39 @@ fn compare_backends_reports_both_engines_against_mujoco_and_each_other() {
     );
 }
 
-#[test]
-fn the_door_trains_on_both_engines_with_its_own_metric() {
-    let dir = temp_dir("door");
+/// Trains `task` briefly on both engines with `args` and checks what every task's run carries:
+/// the metric's meaning and threshold in `summary.json`, the task's table in the resolved
+/// `config.toml`; then a config of `other` with this task's table is refused. Returns each
+/// engine's summary.
+fn trains_on_both_engines(
+    task: &str,
+    args: &[&str],
+    metric: &str,
+    success_below: f64,
+    other: &str,
+) -> Vec<serde_json::Value> {
+    let dir = temp_dir(task);
+    let mut summaries = Vec::new();
     for backend in ["ode", "bullet"] {
         let out = dir.join(backend);
         run_ok(
             pilqr()
-                .args([
-                    "train",
-                    "--task",
-                    "door",
-                    "--backend",
-                    backend,
-                    "--condition",
-                    "0",
-                ])
-                .args(["--iterations", "1", "--samples", "2", "--quiet", "--out"])
+                .args(["train", "--task", task, "--backend", backend, "--quiet"])
+                .args(args)
+                .arg("--out")
                 .arg(&out),
         );
         let summary = json(&out.join("summary.json"));
-        assert_eq!(
-            summary["metric"],
-            "minimum hinge angle over the episode, rad"
-        );
-        assert_eq!(summary["success_below"], -0.5);
-        // The initial controller barely moves the door: its minimum angle is near 0, not opened.
-        let m = summary["conditions"][0]["final_metric"].as_f64().unwrap();
-        assert!(m <= 1e-9 && m > -0.5, "{backend}: {m}");
-        // The resolved config carries the [door] table and reproduces the run.
+        assert_eq!(summary["metric"], metric, "{task} on {backend}");
+        assert_eq!(summary["success_below"], success_below);
         let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
-        assert!(config.contains("[door]"), "{config}");
+        assert!(config.contains(&format!("[{task}]")), "{config}");
+        summaries.push(summary);
     }
-    // A [door] table in a pusher config is refused.
     let path = dir.join("mixed.toml");
     std::fs::write(
         &path,
-        "task = \"pusher\"\nalgo = \"pilqr\"\n[door]\nsubsteps = 5\n",
+        format!("task = \"{other}\"\nalgo = \"pilqr\"\n[{task}]\nsubsteps = 5\n"),
     )
     .unwrap();
     run_err(
@@ -383,61 +379,81 @@ fn the_door_trains_on_both_engines_with_its_own_metric() {
             .arg(&path)
             .arg("--out")
             .arg(dir.join("mixed")),
-        "[door]",
+        &format!("[{task}]"),
     );
+    summaries
+}
+
+/// The first condition's final metric of a summary.
+fn first_metric(summary: &serde_json::Value) -> f64 {
+    summary["conditions"][0]["final_metric"].as_f64().unwrap()
 }
 
 #[test]
-fn the_plug_trains_on_both_engines_with_its_prong_metric() {
-    let dir = temp_dir("plug");
-    // The defaults: 25 iterations of 10 samples on one condition, the [plug] table.
-    let out = run_ok(pilqr().args(["config", "--task", "plug", "--algo", "pilqr"]));
+fn the_door_trains_on_both_engines_with_its_own_metric() {
+    let summaries = trains_on_both_engines(
+        "door",
+        &["--condition", "0", "--iterations", "1", "--samples", "2"],
+        "minimum hinge angle over the episode, rad",
+        -0.5,
+        "pusher",
+    );
+    for s in &summaries {
+        // The initial controller barely moves the door: its minimum angle is near 0, not opened.
+        let m = first_metric(s);
+        assert!(m <= 1e-9 && m > -0.5, "{m}");
+    }
+}
+
+/// The task's defaults in `pilqr config`: 25 iterations of 10 samples and its table.
+fn real_robot_defaults(task: &str, table_line: &str) {
+    let out = run_ok(pilqr().args(["config", "--task", task, "--algo", "pilqr"]));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.contains("iterations = 25") && text.contains("samples = 10"),
         "{text}"
     );
     assert!(
-        text.contains("[plug]") && text.contains("conditions = \"single\""),
+        text.contains(&format!("[{task}]")) && text.contains(table_line),
         "{text}"
     );
-    for backend in ["ode", "bullet"] {
-        let out = dir.join(backend);
-        run_ok(
-            pilqr()
-                .args(["train", "--task", "plug", "--backend", backend])
-                .args(["--iterations", "2", "--samples", "3", "--quiet", "--out"])
-                .arg(&out),
-        );
-        let summary = json(&out.join("summary.json"));
-        assert_eq!(
-            summary["metric"],
-            "largest final prong-tip distance from its target, m"
-        );
-        assert_eq!(summary["success_below"], 0.005);
-        let conditions = summary["conditions"].as_array().unwrap();
-        assert_eq!(conditions.len(), 1);
-        // Two short iterations do not bring the plug half a metre to the socket.
-        let m = conditions[0]["final_metric"].as_f64().unwrap();
-        assert!(m.is_finite() && m > 0.005, "{backend}: {m}");
-        let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
-        assert!(config.contains("[plug]"), "{config}");
-    }
-    // A [plug] table in a door config is refused.
-    let path = dir.join("mixed.toml");
-    std::fs::write(
-        &path,
-        "task = \"door\"\nalgo = \"pilqr\"\n[plug]\nsubsteps = 5\n",
-    )
-    .unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--config"])
-            .arg(&path)
-            .arg("--out")
-            .arg(dir.join("mixed")),
-        "[plug]",
+}
+
+#[test]
+fn the_plug_trains_on_both_engines_with_its_prong_metric() {
+    real_robot_defaults("plug", "conditions = \"single\"");
+    let summaries = trains_on_both_engines(
+        "plug",
+        &["--iterations", "2", "--samples", "3"],
+        "largest final prong-tip distance from its target, m",
+        0.005,
+        "door",
     );
+    for s in &summaries {
+        assert_eq!(s["conditions"].as_array().unwrap().len(), 1);
+        // Two short iterations do not bring the plug half a metre to the socket.
+        let m = first_metric(s);
+        assert!(m.is_finite() && m > 0.005, "{m}");
+    }
+}
+
+#[test]
+fn hockey_trains_on_both_engines_with_its_goal_metric() {
+    real_robot_defaults("hockey", "goal_offsets = [0.0]");
+    let summaries = trains_on_both_engines(
+        "hockey",
+        &["--iterations", "1", "--samples", "2"],
+        "signed distance of the final puck centre from the goal interior, m",
+        0.0,
+        "plug",
+    );
+    for s in &summaries {
+        assert_eq!(s["conditions"].as_array().unwrap().len(), 1);
+        // The initial controller starts with the stick turned away: the puck stays where it
+        // was, outside the goal 1.4 m away.
+        let m = first_metric(s);
+        assert!(m > 1.0, "{m}");
+    }
 }
 
 #[test]
@@ -445,12 +461,12 @@ fn user_errors_end_with_one_clear_message() {
     let dir = temp_dir("errors");
     // clap's own errors (unknown task or algorithm) exit non-zero with usage, never a panic.
     let out = pilqr()
-        .args(["train", "--task", "hockey", "--out"])
+        .args(["train", "--task", "juggling", "--out"])
         .arg(dir.join("x"))
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'hockey'"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'juggling'"));
     run_err(
         pilqr().args(["train", "--out"]).arg(dir.join("x")),
         "--task",
