@@ -188,7 +188,7 @@ fn the_printed_default_config_parses_back_and_unknown_keys_are_errors() {
             "task = \"pusher\"\nalgo = \"pilqr\"\n[reacher]\nsubsteps = 4\n",
             "[reacher]",
         ),
-        ("task = \"hockey\"\n", "unknown task `hockey`"),
+        ("task = \"juggling\"\n", "unknown task `juggling`"),
         ("task = [1\n", "malformed TOML"),
     ] {
         std::fs::write(&bad, text).unwrap();
