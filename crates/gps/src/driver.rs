@@ -769,10 +769,8 @@ impl Mdgps {
                 &cfg.c_step,
             )
             .map_err(cond("C-step"))?;
-            let predicted_cost =
-                laplace_cost(&sol.policy, dynamics, &expansion.cost).map_err(cond("C-step"))?;
-            let nn_cost =
-                laplace_cost(&nn_lin[i], dynamics, &expansion.cost).map_err(cond("C-step"))?;
+            let (predicted_cost, nn_cost) =
+                laplace_costs("C-step", i, &sol.policy, &nn_lin[i], &models[i])?;
             let (mean, std) = cost_stats(expansion.cs.as_ref());
             reports.push(ConditionReport {
                 sampled_cost_mean: mean,
@@ -1037,14 +1035,8 @@ fn pilqr_c_step(
         };
         let update = pilqr::pilqr_update_against(&input, &nn_lin[i], &p.update, &mut workspace)
             .map_err(cond("C-step (PILQR)"))?;
-        let c_err = |source| GpsError::Condition {
-            stage: "C-step (PILQR)",
-            condition: i,
-            source: Box::new(source),
-        };
-        let predicted_cost =
-            laplace_cost(&update.policy, dynamics, &expansion.cost).map_err(c_err)?;
-        let nn_cost = laplace_cost(&nn_lin[i], dynamics, &expansion.cost).map_err(c_err)?;
+        let (predicted_cost, nn_cost) =
+            laplace_costs("C-step (PILQR)", i, &update.policy, &nn_lin[i], &models[i])?;
         let (mean, std) = cost_stats(cs);
         let t_len = epsilon.len() as f64;
         reports.push(ConditionReport {
@@ -1086,17 +1078,15 @@ fn pi2_c_step(
                     source: source.into(),
                 }
             })?;
-        let c_err = |source| GpsError::Condition {
-            stage: "C-step (PI²)",
-            condition: i,
-            source: Box::new(source),
-        };
-        let predicted_cost =
-            laplace_cost(&update.policy, dynamics, &expansion.cost).map_err(c_err)?;
-        let nn_cost = laplace_cost(&nn_lin[i], dynamics, &expansion.cost).map_err(c_err)?;
+        let (predicted_cost, nn_cost) =
+            laplace_costs("C-step (PI²)", i, &update.policy, &nn_lin[i], &models[i])?;
         let kl = lingauss::forward(&update.policy, dynamics)
             .and_then(|m| lingauss::traj_distr_kl(&m, &update.policy, &nn_lin[i]))
-            .map_err(|e| c_err(e.into()))?
+            .map_err(|e| GpsError::Condition {
+                stage: "C-step (PI²)",
+                condition: i,
+                source: Box::new(e.into()),
+            })?
             .total;
         let (mean, std) = cost_stats(cs);
         let t_len = update.eta_used.len().max(1) as f64;
@@ -1117,6 +1107,26 @@ fn pi2_c_step(
         new_local.push(update.policy);
     }
     Ok((new_local, reports))
+}
+
+/// The Laplace costs of condition `i`'s new local policy and of the network's linearisation
+/// under its fitted model (the report's `predicted_cost`, `nn_cost`); errors name `stage`.
+fn laplace_costs(
+    stage: &'static str,
+    i: usize,
+    policy: &LinGaussPolicy,
+    nn_lin: &LinGaussPolicy,
+    (dynamics, expansion): &(LinGaussDynamics, lingauss::CostExpansion),
+) -> Result<(f64, f64)> {
+    let err = |source| GpsError::Condition {
+        stage,
+        condition: i,
+        source: Box::new(source),
+    };
+    Ok((
+        laplace_cost(policy, dynamics, &expansion.cost).map_err(err)?,
+        laplace_cost(nn_lin, dynamics, &expansion.cost).map_err(err)?,
+    ))
 }
 
 /// Mean and standard deviation (ddof 0) over samples (rows) of the summed costs.

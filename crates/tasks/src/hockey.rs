@@ -58,7 +58,6 @@
 use std::sync::Arc;
 
 use cost::{CostAction, CostConfig, Loss, Ramp};
-use kl_lqr::InitLqrParams;
 use nalgebra::{Isometry3, Point3, Vector3};
 use physics::puck::HOCKEY_PUCK;
 use physics::{Body, ContactParams, Geom, JointState, Model, Scene, Shape, Site};
@@ -66,7 +65,6 @@ use physics::{Body, ContactParams, Geom, JointState, Model, Scene, Shape, Site};
 use crate::error::{invalid, Result};
 use crate::fk_cost::{CostSites, SiteResidual};
 use crate::inertia;
-use crate::layout::InitLayout;
 use crate::pr2_arm::{self, ArmGeoms, Tool, ARM_DOF, PR2_GAINS};
 use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
@@ -392,15 +390,7 @@ pub fn task(config: &HockeyConfig) -> Result<Task> {
         name: "hockey".into(),
         horizon: HORIZON,
         conditions,
-        init: InitLqrParams {
-            init_var: 1.0,
-            stiffness: 0.5,
-            stiffness_vel: 0.25,
-            final_weight: 50.0,
-            init_gains: PR2_GAINS.iter().map(|g| 1.0 / g).collect(),
-            init_acc: vec![0.0; ARM_DOF],
-            indices: Some(InitLayout::Explicit.actuated(ARM_DOF, NQ)),
-        },
+        init: pr2_arm::real_pr2_init(NQ),
         metric: Metric {
             description: "signed distance of the final puck centre from the goal interior, m",
             kind: MetricKind::OutsideBox {

@@ -56,14 +56,12 @@
 use std::sync::Arc;
 
 use cost::{CostAction, CostConfig, Loss, Ramp};
-use kl_lqr::InitLqrParams;
 use nalgebra::{Isometry3, Point3, Vector3};
 use physics::{Body, ContactParams, Geom, JointState, Model, Scene, Shape, Site};
 
 use crate::error::Result;
 use crate::fk_cost::{CostSites, SiteResidual};
 use crate::inertia;
-use crate::layout::InitLayout;
 use crate::pr2_arm::{self, ArmGeoms, Tool, ARM_DOF, PR2_GAINS};
 use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
@@ -319,15 +317,7 @@ pub fn task_from_offsets(config: &PlugConfig, offsets: &[[f64; 3]]) -> Result<Ta
         name: "plug".into(),
         horizon: HORIZON,
         conditions,
-        init: InitLqrParams {
-            init_var: 1.0,
-            stiffness: 0.5,
-            stiffness_vel: 0.25,
-            final_weight: 50.0,
-            init_gains: PR2_GAINS.iter().map(|g| 1.0 / g).collect(),
-            init_acc: vec![0.0; ARM_DOF],
-            indices: Some(InitLayout::Explicit.actuated(ARM_DOF, ARM_DOF)),
-        },
+        init: pr2_arm::real_pr2_init(ARM_DOF),
         metric: Metric {
             description: "largest final prong-tip distance from its target, m",
             kind: MetricKind::MaxSiteError {

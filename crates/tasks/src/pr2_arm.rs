@@ -32,6 +32,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use physics::{Actuator, Body, Geom, Inertial, Joint, Scene, Shape};
 
 use crate::inertia;
+use crate::layout::InitLayout;
 
 /// Joints (and motors) of the arm.
 pub const ARM_DOF: usize = 7;
@@ -159,6 +160,21 @@ pub struct ArmIndices {
     pub first_joint: usize,
     /// Index of the shoulder pan's motor; the arm's motors are the next [`ARM_DOF`].
     pub first_actuator: usize,
+}
+
+/// The initial controller of GPS's real-PR2 example (docs/tasks.md §4, §5): `init_lqr` with
+/// gains `1/g` ([`PR2_GAINS`]), `init_var` 1, stiffness 0.5, stiffness_vel 0.25, final weight
+/// 50, on the arm's angles `x[0..7]` and their velocities from `x[velocities]` on.
+pub fn real_pr2_init(velocities: usize) -> kl_lqr::InitLqrParams {
+    kl_lqr::InitLqrParams {
+        init_var: 1.0,
+        stiffness: 0.5,
+        stiffness_vel: 0.25,
+        final_weight: 50.0,
+        init_gains: PR2_GAINS.iter().map(|g| 1.0 / g).collect(),
+        init_acc: vec![0.0; ARM_DOF],
+        indices: Some(InitLayout::Explicit.actuated(ARM_DOF, velocities)),
+    }
 }
 
 /// Adds the arm with its shoulder-pan body at `base` (world frame), `tool` in its tool frame,

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::cmd::train::train_run;
 use crate::cmd::RunFlags;
 use crate::config::{AlgoName, RunConfig, TaskName};
-use crate::experiment::{mean_std, Checkpoint, Run, Summary};
+use crate::experiment::{mean_std, Checkpoint, LogRow, Run, Summary};
 use crate::output::{read_json, write_atomic, write_json};
 use crate::provenance;
 use crate::report::{self, metric_curve, write_figure};
@@ -125,9 +125,6 @@ pub fn run_configs(
     for (i, config) in configs.iter().enumerate() {
         let algo = config.algo;
         let dir = out.join(format!("{}-seed{}", algo.as_str(), config.seed));
-        let ck = dir.join("checkpoint.json");
-        let summary_path = dir.join("summary.json");
-        let failure_path = dir.join("failure.json");
         let label = format!(
             "{prefix}{} seed {} ({}/{})",
             algo.as_str(),
@@ -135,54 +132,10 @@ pub fn run_configs(
             i + 1,
             configs.len()
         );
-        if ck.exists() && summary_path.exists() {
-            let done: Checkpoint = read_json(&ck)?;
-            let failure: Option<Failure> = if failure_path.exists() {
-                Some(read_json(&failure_path)?)
-            } else {
-                None
-            };
-            if failure.is_some() || done.iterations_done >= config.iterations {
-                let summary = read_json::<Summary>(&summary_path)?;
-                let curve = metric_curve(&done.log, &summary);
-                finished.push(Finished {
-                    algo,
-                    seed: config.seed,
-                    summary,
-                    curve,
-                    dir,
-                    failure,
-                });
-                continue;
-            }
-        }
-        let mut run = if ck.exists() {
-            Run::resume(&dir, Some(config.iterations))?
-        } else {
-            Run::start(config.clone(), &dir)?
+        let (summary, log, failure) = match reuse(config, &dir)? {
+            Some(done) => done,
+            None => train_or_stop(config, &dir, label, quiet)?,
         };
-        let from = run.iterations_done();
-        let (summary, log, failure) = match train_run(&mut run, label.clone(), quiet) {
-            Ok(summary) => (summary, run.log, None),
-            Err(e) => {
-                let failure = Failure {
-                    iteration: run.iterations_done(),
-                    error: crate::output::error_text(&e),
-                };
-                eprintln!(
-                    "{label}: stopped at iteration {}: {}",
-                    failure.iteration, failure.error
-                );
-                // The controllers of the last checkpoint (an iteration that fails part-way
-                // may have updated some conditions in memory).
-                let mut last = Run::resume(&dir, None)?;
-                let summary = last.finish()?;
-                report::write_run_curves(&last, &summary)?;
-                write_json(&failure_path, &failure)?;
-                (summary, last.log, Some(failure))
-            }
-        };
-        provenance::record(&dir, from, summary.iterations)?;
         let curve = metric_curve(&log, &summary);
         finished.push(Finished {
             algo,
@@ -194,6 +147,64 @@ pub fn run_configs(
         });
     }
     Ok(finished)
+}
+
+/// A run's summary, log and failure.
+type Outcome = (Summary, Vec<LogRow>, Option<Failure>);
+
+/// The outcome of the run in `dir` if an earlier invocation finished it for `config`'s
+/// iterations or recorded its failure.
+fn reuse(config: &RunConfig, dir: &Path) -> Result<Option<Outcome>> {
+    let (ck, summary_path, failure_path) = (
+        dir.join("checkpoint.json"),
+        dir.join("summary.json"),
+        dir.join("failure.json"),
+    );
+    if !(ck.exists() && summary_path.exists()) {
+        return Ok(None);
+    }
+    let done: Checkpoint = read_json(&ck)?;
+    let failure: Option<Failure> = if failure_path.exists() {
+        Some(read_json(&failure_path)?)
+    } else {
+        None
+    };
+    if failure.is_none() && done.iterations_done < config.iterations {
+        return Ok(None);
+    }
+    Ok(Some((read_json(&summary_path)?, done.log, failure)))
+}
+
+/// Starts or continues the run in `dir` and trains it to `config`'s iterations; if training
+/// fails, evaluates the last checkpoint's controllers (an iteration that fails part-way may
+/// have updated some conditions in memory) and records the failure.
+fn train_or_stop(config: &RunConfig, dir: &Path, label: String, quiet: bool) -> Result<Outcome> {
+    let mut run = if dir.join("checkpoint.json").exists() {
+        Run::resume(dir, Some(config.iterations))?
+    } else {
+        Run::start(config.clone(), dir)?
+    };
+    let from = run.iterations_done();
+    let outcome = match train_run(&mut run, label.clone(), quiet) {
+        Ok(summary) => (summary, run.log, None),
+        Err(e) => {
+            let failure = Failure {
+                iteration: run.iterations_done(),
+                error: crate::output::error_text(&e),
+            };
+            eprintln!(
+                "{label}: stopped at iteration {}: {}",
+                failure.iteration, failure.error
+            );
+            let mut last = Run::resume(dir, None)?;
+            let summary = last.finish()?;
+            report::write_run_curves(&last, &summary)?;
+            write_json(&dir.join("failure.json"), &failure)?;
+            (summary, last.log, Some(failure))
+        }
+    };
+    provenance::record(dir, from, outcome.0.iterations)?;
+    Ok(outcome)
 }
 
 /// Mean and std over seeds of the per-seed mean (over conditions) of each condition's final

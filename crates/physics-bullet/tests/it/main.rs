@@ -8,5 +8,6 @@ mod determinism;
 mod dynamics;
 mod kinematics;
 mod limits;
+#[path = "../../../physics/tests/backend/materials.rs"]
 mod materials;
 mod robustness;

@@ -1,7 +1,12 @@
 //! Per-body gravity compensation and per-geom contact materials (docs/engines.md §2.1): the
 //! shared scenes of `physics::conformance` against their analytic values.
+//!
+//! One file for every backend: each backend's test binary includes it
+//! (`#[path = "../../../physics/tests/backend/materials.rs"] mod materials;`) beside a
+//! `common` module with `build(&Scene) -> impl World` and `solver_is_exact(&world, what)`.
 
-use crate::common::*;
+use crate::common::{build, solver_is_exact};
+use physics::conformance::*;
 use physics::World;
 
 /// Semi-implicit Euler from rest under a constant acceleration `a` (along −z): after `n`
@@ -80,6 +85,7 @@ fn check_slide(scene: &physics::Scene, mu: f64) {
     assert!((slide.deceleration - a).abs() <= 0.01 * a, "{slide:?}");
     assert!((slide.distance - d).abs() <= 0.01 * d, "{slide:?}");
     assert!(slide.drift < 1e-6, "{slide:?}");
+    solver_is_exact(&w, &scene.name);
 }
 
 #[test]
@@ -114,6 +120,7 @@ fn wall_rebound_is_the_pairs_restitution() {
             -v / v0
         );
         assert!((-v / v0 - e).abs() <= 0.02, "rebound {v} for e = {e}");
+        solver_is_exact(&w, &format!("wall e {wall}"));
     }
 }
 
