@@ -83,7 +83,7 @@ pub fn run(args: Args) -> Result<()> {
             configs.push(config);
         }
     }
-    let finished = run_configs(&configs, &out, "", args.quiet)?;
+    let finished = run_configs(&configs, &out, "", args.quiet, true)?;
     let (fig, table) = tabulate(args.task, &args.algos, args.seeds, &finished);
     write_figure(&fig, &out)?;
     write_atomic(&out.join("table.md"), table.as_bytes())?;
@@ -107,7 +107,8 @@ pub struct Failure {
 
 /// Trains every configuration into `out/ALGO-seedK` (`K` = its seed), continuing a run that an
 /// earlier invocation left unfinished and reusing one it finished; progress lines start with
-/// `prefix`.
+/// `prefix`. With `train` false nothing is trained: only the runs an earlier invocation
+/// finished (or recorded as failed) are returned.
 ///
 /// A run whose training fails (the method breaking down, e.g. PI²'s weights collapsing, or the
 /// simulator diverging) is a result, not the end of the comparison: its last checkpoint's
@@ -119,6 +120,7 @@ pub fn run_configs(
     out: &Path,
     prefix: &str,
     quiet: bool,
+    train: bool,
 ) -> Result<Vec<Finished>> {
     std::fs::create_dir_all(out)?;
     let mut finished = Vec::new();
@@ -134,7 +136,8 @@ pub fn run_configs(
         );
         let (summary, log, failure) = match reuse(config, &dir)? {
             Some(done) => done,
-            None => train_or_stop(config, &dir, label, quiet)?,
+            None if train => train_or_stop(config, &dir, label, quiet)?,
+            None => continue,
         };
         let curve = metric_curve(&log, &summary);
         finished.push(Finished {

@@ -63,6 +63,10 @@ pub struct Args {
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
+    /// Train nothing: write `RESULTS.md` from the runs that are finished (or recorded as
+    /// failed), naming the ones still missing.
+    #[arg(long)]
+    pub report_only: bool,
 }
 
 /// The budget and scope of one reproduction, resolved from [`Args`].
@@ -77,6 +81,7 @@ struct Plan {
     docs: PathBuf,
     quick: bool,
     quiet: bool,
+    report_only: bool,
 }
 
 impl Args {
@@ -114,6 +119,7 @@ impl Args {
             docs,
             quick: self.quick,
             quiet: self.quiet,
+            report_only: self.report_only,
         }
     }
 }
@@ -338,6 +344,8 @@ struct TaskResult {
     task: TaskName,
     backend: BackendName,
     runs: Vec<Finished>,
+    /// Runs of the plan not finished yet (`--report-only`).
+    missing: usize,
 }
 
 /// Runs the plan, rewriting `RESULTS.md` after every task and backend.
@@ -365,10 +373,15 @@ pub fn run(args: Args) -> Result<()> {
             }
             let group = format!("{}-{}", task_name(task), value_name(backend));
             let out = plan.runs.join(&group);
-            let runs = run_configs(&configs, &out, &format!("{group}: "), plan.quiet)?;
+            let train = !plan.report_only;
+            let runs = run_configs(&configs, &out, &format!("{group}: "), plan.quiet, train)?;
+            if runs.is_empty() {
+                continue;
+            }
             let result = TaskResult {
                 task,
                 backend,
+                missing: configs.len() - runs.len(),
                 runs,
             };
             let title = format!(
@@ -507,7 +520,14 @@ fn results_markdown(plan: &Plan, done: &[TaskResult], elapsed: f64) -> Result<St
             if !r.runs.iter().any(|f| f.algo == claim.algo) {
                 continue;
             }
-            let (agrees, measured) = claim.check(&r.runs);
+            let (agrees, mut measured) = claim.check(&r.runs);
+            if r.missing > 0 {
+                measured.push_str(&format!(
+                    " (so far: {} of {} runs of this task and engine)",
+                    r.runs.len(),
+                    r.runs.len() + r.missing
+                ));
+            }
             rows.push(vec![
                 task_name(r.task).to_owned(),
                 value_name(r.backend),
@@ -558,6 +578,15 @@ fn task_section(r: &TaskResult) -> String {
         first.summary.success_below,
         first.summary.episodes_per_condition
     );
+    if r.missing > 0 {
+        let _ = writeln!(
+            md,
+            "**{} of {} runs not finished yet**: the table and the claims cover the {} finished.\n",
+            r.missing,
+            r.missing + r.runs.len(),
+            r.runs.len()
+        );
+    }
     let mut rows = Vec::new();
     for algo in algorithms(r.task) {
         let mine: Vec<&Finished> = r.runs.iter().filter(|f| f.algo == algo).collect();

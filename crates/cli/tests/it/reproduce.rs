@@ -118,6 +118,32 @@ fn a_quick_reproduction_writes_results_and_resumes() {
     let md = std::fs::read_to_string(runs.join("RESULTS.md")).unwrap();
     let mean = summary_mean(&dir);
     assert!(row(&md, "door", "pilqr").contains(&format!("{mean:.4}")));
+
+    // --report-only trains nothing: a deleted run stays missing and is counted as such.
+    std::fs::remove_dir_all(runs.join("door-ode/pi2-seed0")).unwrap();
+    run_ok(pilqr().args([
+        "reproduce",
+        "--quick",
+        "--tasks",
+        "reacher,door",
+        "--iterations",
+        "2",
+        "--samples",
+        "2",
+        "--quiet",
+        "--report-only",
+        "--runs",
+        runs.to_str().unwrap(),
+    ]));
+    assert!(!runs.join("door-ode/pi2-seed0").exists());
+    let md = std::fs::read_to_string(runs.join("RESULTS.md")).unwrap();
+    assert!(md.contains("**1 of 3 runs not finished yet**"), "{md}");
+    assert!(md.contains("(so far: 2 of 3 runs"), "{md}");
+    assert!(!md
+        .split("### door on ode")
+        .nth(1)
+        .unwrap()
+        .contains("| pi2 "));
 }
 
 /// A run whose method fails part-way (here PI² with a single sample per iteration) does not end
