@@ -10,14 +10,15 @@
 //! there; the door can only turn while an arm geom presses on the handle or slab (frictionless
 //! contacts), so the hinge stays exactly at 0 until the first contact.
 
+use crate::support::state_at;
 use cost::CostFunction;
 use faer::Mat;
 use nalgebra::{DMatrix, DVector, Isometry3, Point3};
 use physics::conformance::inertia_error;
-use physics::{Engine, JointState, Model, World};
+use physics::{Engine, Model, World};
 use tasks::door::{self, DoorConfig, ABOVE_HANDLE, HANDLE, HINGE, HOOK_BOTTOM, HOOK_TOP};
 use tasks::InitLayout;
-use tasks::{StateLayout, Task, Trajectory};
+use tasks::{Task, Trajectory};
 
 macro_rules! on_engine {
     ($name:ident, $engine:expr) => {
@@ -493,15 +494,6 @@ fn initial_controller_has_the_quoted_gains() {
     // The reference's layout takes x[6..12] (hinge angle and five arm velocities).
     assert!(pol.gain(0)[(0, HINGE)] < 0.0);
     assert_eq!(pol.gain(0)[(0, 7)], 0.0);
-}
-
-/// A state consistent with the kinematics at `q`, all velocities zero.
-fn state_at(model: &Model, q: &[f64]) -> Vec<f64> {
-    let layout = StateLayout::of(model);
-    let mut x = vec![0.0; layout.dx()];
-    let sites = model.site_positions(q).unwrap();
-    layout.write(&JointState::at_rest(q.to_vec()), &sites, None, 0.05, &mut x);
-    x
 }
 
 #[test]

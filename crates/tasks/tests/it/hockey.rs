@@ -8,18 +8,19 @@
 //! stays too; after the strike the puck slides on the floor with μ = 0.15 and decelerates by
 //! `μ g` until it stops or meets a wall.
 
+use crate::support::{assert_real_pr2_controller, state_at};
 use cost::CostFunction;
 use faer::Mat;
 use nalgebra::{DVector, Vector3};
 use physics::conformance::inertia_error;
 use physics::puck::HOCKEY_PUCK;
-use physics::{Engine, JointState, Model, World};
+use physics::{Engine, World};
 use tasks::hockey::{
     self, HockeyConfig, GOAL_OFFSETS, GOAL_TARGET, HEEL, NQ, PUCK_CENTRE, PUCK_JOINT, Q_STRIKE,
     SHAFT_TOP, TOE,
 };
 use tasks::pr2_arm::PR2_GAINS;
-use tasks::{StateLayout, Task, Trajectory};
+use tasks::{Task, Trajectory};
 
 macro_rules! on_engine {
     ($name:ident, $engine:expr) => {
@@ -566,38 +567,7 @@ fn the_goal_walls_enclose_the_interior_for_every_offset() {
 
 #[test]
 fn initial_controller_follows_the_real_pr2_settings() {
-    let task = task();
-    assert_eq!(
-        (
-            task.init.init_var,
-            task.init.stiffness,
-            task.init.stiffness_vel,
-            task.init.final_weight
-        ),
-        (1.0, 0.5, 0.25, 50.0)
-    );
-    let pol = task.init_policy(0).unwrap();
-    let last = task.horizon - 1;
-    for i in 0..7 {
-        assert_eq!(task.init.init_gains[i], 1.0 / PR2_GAINS[i]);
-        // Hold position: negative gains on the arm joint's own angle and velocity, nothing on
-        // the puck's joints or the sites.
-        assert!(pol.gain(0)[(i, i)] < 0.0, "K[{i},{i}]");
-        assert!(pol.gain(0)[(i, NQ + i)] < 0.0);
-        let elsewhere = (7..NQ).chain(NQ + 7..2 * NQ).chain(2 * NQ..52);
-        assert!(elsewhere.into_iter().all(|j| pol.gain(0)[(i, j)] == 0.0));
-        assert!(pol.covar(0)[(i, i)] <= 1.0 && pol.covar(0)[(i, i)] > 0.0);
-        assert!((pol.covar(last)[(i, i)] - 1.0 / 50.0).abs() < 1e-12);
-    }
-}
-
-/// A state consistent with the kinematics at `q` (all 11 joints), all velocities zero.
-fn state_at(model: &Model, q: &[f64]) -> Vec<f64> {
-    let layout = StateLayout::of(model);
-    let mut x = vec![0.0; layout.dx()];
-    let sites = model.site_positions(q).unwrap();
-    layout.write(&JointState::at_rest(q.to_vec()), &sites, None, 0.05, &mut x);
-    x
+    assert_real_pr2_controller(&task(), NQ);
 }
 
 #[test]

@@ -9,3 +9,4 @@ mod model;
 mod mujoco_yardstick;
 mod ode;
 mod plug;
+mod support;

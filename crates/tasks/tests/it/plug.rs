@@ -8,17 +8,18 @@
 //! half a metre from the socket, so nothing touches); the socket is static, and only the plug
 //! collides with it, so a prong that misses its slot rests on the face.
 
+use crate::support::{assert_real_pr2_controller, state_at};
 use cost::CostFunction;
 use faer::Mat;
 use nalgebra::{DMatrix, DVector, Point3, Vector3};
 use physics::conformance::inertia_error;
-use physics::{Engine, JointState, Model, World};
+use physics::{Engine, Model, World};
 use tasks::plug::{
     self, PlugConditions, PlugConfig, BASE_OFFSETS, HOUSING_TOP, SEATED_WITHIN, SOCKET_TOP,
     TARGETS, TIP_LEFT, TIP_RIGHT,
 };
 use tasks::pr2_arm::PR2_GAINS;
-use tasks::{StateLayout, Task, Trajectory};
+use tasks::{Task, Trajectory};
 
 macro_rules! on_engine {
     ($name:ident, $engine:expr) => {
@@ -442,39 +443,7 @@ fn initial_sites_are_about_half_a_metre_from_their_targets() {
 
 #[test]
 fn initial_controller_follows_the_real_pr2_settings() {
-    let task = task();
-    assert_eq!(
-        (
-            task.init.init_var,
-            task.init.stiffness,
-            task.init.stiffness_vel,
-            task.init.final_weight
-        ),
-        (1.0, 0.5, 0.25, 50.0)
-    );
-    let pol = task.init_policy(0).unwrap();
-    let last = task.horizon - 1;
-    for i in 0..7 {
-        assert_eq!(task.init.init_gains[i], 1.0 / PR2_GAINS[i]);
-        // A hold-position controller: negative position and velocity gains on the arm's own
-        // joint, nothing on the site entries.
-        assert!(pol.gain(0)[(i, i)] < 0.0, "K[{i},{i}]");
-        assert!(pol.gain(0)[(i, 7 + i)] < 0.0);
-        assert!((14..32).all(|j| pol.gain(0)[(i, j)] == 0.0));
-        // Σ_t = Q_uu⁻¹ ≤ init_var; at the last step the cost is 50 × heavier and nothing
-        // follows: Q_uu = 50 / init_var.
-        assert!(pol.covar(0)[(i, i)] <= 1.0 && pol.covar(0)[(i, i)] > 0.0);
-        assert!((pol.covar(last)[(i, i)] - 1.0 / 50.0).abs() < 1e-12);
-    }
-}
-
-/// A state consistent with the kinematics at `q`, all velocities zero.
-fn state_at(model: &Model, q: &[f64]) -> Vec<f64> {
-    let layout = StateLayout::of(model);
-    let mut x = vec![0.0; layout.dx()];
-    let sites = model.site_positions(q).unwrap();
-    layout.write(&JointState::at_rest(q.to_vec()), &sites, None, 0.05, &mut x);
-    x
+    assert_real_pr2_controller(&task(), 7);
 }
 
 #[test]
