@@ -631,9 +631,53 @@ fn task_section(r: &TaskResult) -> String {
         ],
         &rows,
     ));
+    md.push_str(&per_condition_table(r));
     md.push_str(&stopped_runs(&r.runs));
     let _ = writeln!(md, "\n![{name}](results/{name}.svg)\n");
     md
+}
+
+/// Tasks with up to this many conditions get a table per condition.
+const PER_CONDITION_MAX: usize = 4;
+
+/// Per algorithm and condition: the final metric's mean ± std over seeds and the seeds that
+/// solved it (for tasks of 2 to [`PER_CONDITION_MAX`] conditions; empty otherwise).
+fn per_condition_table(r: &TaskResult) -> String {
+    let Some(first) = r.runs.first() else {
+        return String::new();
+    };
+    let conditions: Vec<usize> = first
+        .summary
+        .conditions
+        .iter()
+        .map(|c| c.condition)
+        .collect();
+    if !(2..=PER_CONDITION_MAX).contains(&conditions.len()) {
+        return String::new();
+    }
+    let mut rows = Vec::new();
+    for algo in algorithms(r.task) {
+        let mine: Vec<&Finished> = r.runs.iter().filter(|f| f.algo == algo).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let mut row = vec![algo.as_str().to_owned()];
+        for &c in &conditions {
+            let of_c: Vec<_> = mine
+                .iter()
+                .filter_map(|f| f.summary.conditions.iter().find(|s| s.condition == c))
+                .collect();
+            let metrics: Vec<f64> = of_c.iter().map(|s| s.final_metric).collect();
+            let (m, sd) = mean_std(&metrics);
+            let solved = of_c.iter().filter(|s| s.solved).count();
+            row.push(format!("{m:.3} ± {sd:.3} ({solved}/{})", of_c.len()));
+        }
+        rows.push(row);
+    }
+    let mut headers = vec!["per condition: mean ± std (seeds solved)".to_owned()];
+    headers.extend(conditions.iter().map(|c| format!("condition {c}")));
+    let headers: Vec<&str> = headers.iter().map(String::as_str).collect();
+    format!("\n{}", plot::markdown_table(&headers, &rows))
 }
 
 #[cfg(test)]

@@ -93,6 +93,24 @@ fn a_quick_reproduction_writes_results_and_resumes() {
         let toml = std::fs::read_to_string(runs.join(format!("results/{task}.toml"))).unwrap();
         assert!(toml.contains(&format!("[{task}]")), "{toml}");
     }
+    // The door's four conditions get a table of their own: each condition's metric and whether
+    // the seed solved it.
+    let door = md.split("### door on ode").nth(1).unwrap();
+    let per_condition = door
+        .lines()
+        .skip_while(|l| !l.starts_with("| per condition"))
+        .find(|l| l.starts_with("| pilqr "))
+        .unwrap_or_else(|| panic!("no per-condition row:\n{door}"));
+    let s = json(&runs.join("door-ode/pilqr-seed0/summary.json"));
+    for c in s["conditions"].as_array().unwrap() {
+        let m = c["final_metric"].as_f64().unwrap();
+        let solved = usize::from(c["solved"].as_bool().unwrap());
+        let cell = format!("{m:.3} ± 0.000 ({solved}/1)");
+        assert!(
+            per_condition.contains(&cell),
+            "{per_condition} lacks {cell}"
+        );
+    }
     let mdgps = std::fs::read_to_string(runs.join("results/reacher-mdgps.toml")).unwrap();
     assert!(mdgps.contains("[mdgps]"), "{mdgps}");
     // The MDGPS rows carry the network's test metric; every claim of both tasks has a verdict.
