@@ -9,7 +9,12 @@
 //!   with phases per condition), and
 //!   `push`, the shoulder swung through the block and past it (the elbows and the roll held
 //!   straight) so that the arm strikes and carries it; 100 control steps (5 s) each. Both are
-//!   planned by PD control on a contact-free joint-space model and stored open loop.
+//!   planned by PD control on a contact-free joint-space model and stored open loop;
+//! * door (condition 0): `free`, seeded smooth torques (sums of sines, each joint's amplitude
+//!   scaled by its diagonal of `M(x₀)`) that keep the hook well away from the door, and `hook`,
+//!   the scripted hook-and-pull ([`tasks::door::opening::ScriptedOpening`]) run closed loop on
+//!   ODE with its torques clamped and rounded to 10 significant digits (as the script rounds)
+//!   and stored open loop; 100 control steps (5 s) and 64 (3.2 s, see [`HOOK_STEPS`]).
 //!
 //! ```text
 //! cargo run -p tasks --example export_mjcf -- OUT_DIR [euler|rk4]
@@ -24,15 +29,25 @@ use std::path::PathBuf;
 
 use nalgebra::{DMatrix, DVector};
 use physics::mjcf::{to_mjcf, MjcfIntegrator};
-use physics::{conformance, JointState, Model};
+use physics::{conformance, Engine, JointState, Model, World};
+use physics_ode::OdeEngine;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
+use tasks::door::opening::ScriptedOpening;
+use tasks::door::{self, DoorConfig};
 use tasks::pusher::{self, PusherConfig};
 use tasks::reacher::{self, ReacherConfig};
 
-/// Control steps of every sequence.
+/// Control steps of every sequence but the door's hook.
 const STEPS: usize = 100;
+/// Control steps of the door's hook (3.2 s): the hook is in the gap by 1.5 s, the pull catches
+/// the handle at 1.8 s on MuJoCo and on both engines and drags the door open, which then coasts
+/// until the hook catches it again (after 2.7 s on Bullet, 2.9 s on ODE, 3.2 s on MuJoCo), to
+/// about −0.3 rad. Later, with the arm wrapped round the opening door, the open-loop torques
+/// lose the handle on MuJoCo (3.4 s) and drive its wrist flex into the limit (3.5 s), which the
+/// script refuses.
+const HOOK_STEPS: usize = 64;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -51,7 +66,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cond = &task.conditions[0];
     let sequences = (0..3)
         .map(|seed| {
-            let ctrl = smooth_torques(seed, 2, 0.03);
+            let ctrl = smooth_torques(seed, &[0.03; 2], reacher::CONTROL_PERIOD);
             sequence(
                 &format!("torques-seed{seed}"),
                 "contact-free",
@@ -107,6 +122,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ],
         )?;
     }
+    let task = door::task(&DoorConfig::default())?;
+    let cond = &task.conditions[0];
+    let m0 = cond.model.mass_matrix(&cond.initial.q)?;
+    // ≈ 1.5 rad/s² per joint and sine: excursions of 0.13 to 0.52 rad; the wrist roll (±0.04
+    // rad, damping 10) gets a fixed 0.3 N·m, 8 mrad.
+    let amplitudes: Vec<f64> = (0..6)
+        .map(|j| if j == 5 { 0.3 } else { 1.5 * m0[(j, j)] })
+        .collect();
+    let free = smooth_torques(7, &amplitudes, door::CONTROL_PERIOD);
+    let hook = scripted_opening_on_ode(cond.model.clone(), &cond.initial)?;
+    write_case(
+        &out,
+        "door",
+        0,
+        &cond.model,
+        integrator,
+        &[
+            cond.initial.q.clone(),
+            vec![-0.6, 0.3, -1.0, -1.2, -0.8, 0.02, -0.3],
+            vec![0.8, 1.0, -2.5, -0.3, -1.5, -0.03, -1.2],
+        ],
+        vec![
+            sequence("free", "contact-free", &cond.initial, &free),
+            sequence("hook", "contact", &cond.initial, &hook),
+        ],
+    )?;
     // Mass matrices only: physics' conformance scenes, for rotated bodies and joints, welded
     // bodies, non-diagonal inertia and slides on rotating parents.
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -137,7 +178,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         )?;
     }
     eprintln!(
-        "wrote the reacher, 4 pusher conditions and 4 conformance scenes to {}",
+        "wrote the reacher, 4 pusher conditions, the door and 4 conformance scenes to {}",
         out.display()
     );
     Ok(())
@@ -175,6 +216,7 @@ fn write_case(
         "substeps": scene.substeps,
         "joints": joints,
         "block_body": scene.body_index("block").map(|b| scene.bodies[b].name.clone()),
+        "hinge_joint": joints.iter().find(|&&n| n == "door_hinge"),
         "mjcf": mjcf,
         "mass_matrices": mass,
         "sequences": sequences,
@@ -191,12 +233,14 @@ fn sequence(name: &str, kind: &str, initial: &JointState, ctrl: &[Vec<f64>]) -> 
     json!({ "name": name, "kind": kind, "q0": initial.q, "qd0": initial.qd, "ctrl": ctrl })
 }
 
-/// `STEPS` controls of `du` smooth torques: per actuator a sum of three sines with seeded
-/// amplitudes (up to `amplitude` each), frequencies (0.5–2 Hz) and phases.
-fn smooth_torques(seed: u64, du: usize, amplitude: f64) -> Vec<Vec<f64>> {
+/// `STEPS` controls of smooth torques, one per entry of `amplitudes`, at control period `dt`:
+/// per actuator a sum of three sines with seeded amplitudes (up to its entry each),
+/// frequencies (0.5–2 Hz) and phases.
+fn smooth_torques(seed: u64, amplitudes: &[f64], dt: f64) -> Vec<Vec<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let waves: Vec<Vec<(f64, f64, f64)>> = (0..du)
-        .map(|_| {
+    let waves: Vec<Vec<(f64, f64, f64)>> = amplitudes
+        .iter()
+        .map(|&amplitude| {
             (0..3)
                 .map(|_| {
                     (
@@ -208,7 +252,6 @@ fn smooth_torques(seed: u64, du: usize, amplitude: f64) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect();
-    let dt = reacher::CONTROL_PERIOD;
     (0..STEPS)
         .map(|t| {
             let t = t as f64 * dt;
@@ -218,6 +261,37 @@ fn smooth_torques(seed: u64, du: usize, amplitude: f64) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect()
+}
+
+/// [`HOOK_STEPS`] controls of the door's scripted hook-and-pull, closed loop on ODE: each control
+/// clamped to the actuators' range and rounded to 10 significant digits before it is applied,
+/// so that replaying the stored sequence repeats the run exactly.
+fn scripted_opening_on_ode(
+    model: std::sync::Arc<Model>,
+    initial: &JointState,
+) -> Result<Vec<Vec<f64>>, Box<dyn std::error::Error>> {
+    let mut world = OdeEngine::default().build(model.scene())?;
+    // The IK keeps the joint targets 0.1 rad inside their ranges: the PD's overshoot then
+    // stays clear of the limits, where MuJoCo's soft ones and our engines' hard ones differ.
+    let mut script = ScriptedOpening::new(model.clone(), initial)?.with_joint_margin(0.1)?;
+    world.reset(initial)?;
+    let mut raw = vec![0.0; model.nu()];
+    let mut ctrl = Vec::with_capacity(HOOK_STEPS);
+    let mut min_hinge = initial.q[door::HINGE];
+    for t in 0..HOOK_STEPS {
+        let s = world.joint_state().clone();
+        script.control(t, &s.q, &s.qd, &mut raw)?;
+        let u: Vec<f64> = model
+            .applied_controls(&raw)?
+            .iter()
+            .map(|v| format!("{v:.9e}").parse::<f64>())
+            .collect::<Result<_, _>>()?;
+        world.step(&u)?;
+        min_hinge = min_hinge.min(world.joint_state().q[door::HINGE]);
+        ctrl.push(u);
+    }
+    eprintln!("door hook: the scripted opening on ODE reaches a hinge angle of {min_hinge:.3} rad");
+    Ok(ctrl)
 }
 
 /// The minimum-jerk profile `10s³ − 15s⁴ + 6s⁵` on `s ∈ [0, 1]`.

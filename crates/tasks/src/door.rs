@@ -43,6 +43,8 @@ use crate::layout::StateLayout;
 use crate::pr2_arm;
 use crate::task::{Condition, CostTerm, Metric, MetricKind, Task, TaskCost};
 
+pub mod opening;
+
 /// The control period `dt`, s.
 pub const CONTROL_PERIOD: f64 = 0.05;
 /// Default physics steps per control step ([`DoorConfig::substeps`]): h = 0.002 s.

@@ -9,7 +9,7 @@
 //! against MuJoCo over the largest excursion of MuJoCo's from the start,
 //! `max_t |q_t − q̂_t| / (rel · max_t |q̂_t − q̂_0| + abs)`; a contact outcome compares the
 //! block's final planar displacement (length and direction) and the first control step that
-//! moves it.
+//! moves it (pusher), or the minimum hinge angle over the sequence ([`joint_minimum`], door).
 
 use std::path::Path;
 
@@ -31,6 +31,11 @@ pub const DISPLACEMENT: f64 = 0.30;
 pub const DIRECTION_DEG: f64 = 20.0;
 /// …and the first control step that moves it within this time, s.
 pub const FIRST_CONTACT_S: f64 = 0.1;
+/// The door's hook: the minimum hinge angle over the sequence within this share of MuJoCo's…
+pub const HINGE_MINIMUM: f64 = 0.30;
+/// …and both below this angle (rad), so that the door has been opened and the comparison
+/// means something.
+pub const OPENED_BEYOND: f64 = -0.2;
 
 /// One reference file: MuJoCo's trajectories of fixed control sequences on one task condition.
 #[derive(Clone, Debug, Deserialize)]
@@ -45,7 +50,7 @@ pub struct MujocoReference {
     pub substeps: usize,
     /// SHA-256 (hex) of the MJCF text MuJoCo loaded.
     pub mjcf_sha256: String,
-    /// `reacher` or `pusher`.
+    /// `reacher`, `pusher` or `door`.
     pub task: String,
     /// The task condition.
     pub condition: usize,
@@ -202,6 +207,20 @@ pub fn worst_joint(
         .unwrap_or((0, 0.0, tol.1))
 }
 
+/// The smallest value of joint `joint` over the states `q` and the control step after which it
+/// is reached (`None` for the initial state); `None` when `q` is empty or a state lacks the
+/// joint.
+pub fn joint_minimum(q: &[Vec<f64>], joint: usize) -> Option<(Option<usize>, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    for (t, row) in q.iter().enumerate() {
+        let v = *row.get(joint)?;
+        if best.is_none_or(|(_, b)| v < b) {
+            best = Some((t, v));
+        }
+    }
+    best.map(|(t, v)| (t.checked_sub(1), v))
+}
+
 /// The control step after which the block first moved (by more than [`BLOCK_MOVED`]), and its
 /// final planar (x–z) displacement.
 pub fn block_outcome(block: &[Point3<f64>]) -> (Option<usize>, Vector3<f64>) {
@@ -214,4 +233,27 @@ pub fn block_outcome(block: &[Point3<f64>]) -> (Option<usize>, Vector3<f64>) {
         .map(|t| t - 1);
     let d = block[block.len() - 1] - first;
     (moved, Vector3::new(d.x, 0.0, d.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn joint_minimum_finds_the_smallest_state_and_its_step() {
+        let q = vec![
+            vec![0.0, 0.0],
+            vec![0.1, -0.2],
+            vec![0.2, -0.5],
+            vec![0.3, -0.4],
+        ];
+        assert_eq!(joint_minimum(&q, 1), Some((Some(1), -0.5)));
+        // The initial state is the minimum: no control step reached it.
+        assert_eq!(joint_minimum(&q, 0), Some((None, 0.0)));
+        // The first of equal minima.
+        let flat = vec![vec![1.0], vec![-1.0], vec![-1.0]];
+        assert_eq!(joint_minimum(&flat, 0), Some((Some(0), -1.0)));
+        assert_eq!(joint_minimum(&q, 2), None);
+        assert_eq!(joint_minimum(&[], 0), None);
+    }
 }

@@ -13,9 +13,10 @@
 use crate::support::state_at;
 use cost::CostFunction;
 use faer::Mat;
-use nalgebra::{DMatrix, DVector, Isometry3, Point3};
+use nalgebra::Point3;
 use physics::conformance::inertia_error;
-use physics::{Engine, Model, World};
+use physics::{Engine, World};
+use tasks::door::opening::{door_frame, ScriptedOpening, PULL};
 use tasks::door::{self, DoorConfig, ABOVE_HANDLE, HANDLE, HINGE, HOOK_BOTTOM, HOOK_TOP};
 use tasks::InitLayout;
 use tasks::{Task, Trajectory};
@@ -231,112 +232,18 @@ fn closing_door_stops_at_the_limit<E: Engine>(engine: &E) {
 // The PD-driven opening
 // ---------------------------------------------------------------------------------------------
 
-/// Centre of the handle gap in the door frame (x, y; docs/tasks.md §3.1: x 0.25…0.40, y
-/// −0.105…−0.02, the bar and stand-offs spanning z −0.07…−0.03).
-const GAP: [f64; 2] = [0.325, -0.0625];
-/// Hook-point targets in the door frame: (bottom, top) above the gap, lowered into it, and
-/// pulled towards the robot (4.5 cm behind the bar's inner face).
-const ABOVE: ([f64; 3], [f64; 3]) = ([GAP[0], GAP[1], 0.02], [GAP[0] - 0.02, GAP[1] - 0.02, 0.17]);
-const LOWERED: ([f64; 3], [f64; 3]) = ([GAP[0], GAP[1], -0.13], [GAP[0], GAP[1], 0.02]);
-const PULLED: ([f64; 3], [f64; 3]) = ([GAP[0], -0.15, -0.13], [GAP[0], -0.10, 0.02]);
-/// Phase times, s: reach above the gap by 0.8, lower until 1.5 (done at 1.325), then pull
-/// (ramped over 0.5 s).
-const REACHED: f64 = 0.8;
-const PULL: f64 = 1.5;
-/// Natural frequency of the joint-space PD, rad/s (ω·dt = 0.6 at the 0.05 s control period).
-const OMEGA: f64 = 12.0;
-
-fn lerp(a: [f64; 3], b: [f64; 3], s: f64) -> [f64; 3] {
-    let s = s.clamp(0.0, 1.0);
-    [0, 1, 2].map(|k| a[k] + s * (b[k] - a[k]))
-}
-
-fn door_frame(model: &Model, q: &[f64]) -> Isometry3<f64> {
-    let door = model.scene().body_index("door").unwrap();
-    let mut poses = Vec::new();
-    model.body_poses(q, &mut poses).unwrap();
-    poses[door]
-}
-
-/// Damped least-squares IK of the arm for door-frame targets `(site, point, per-axis weight)`
-/// with the hinge at `q[6]`, warm-started at `q`, joints kept inside their ranges.
-fn ik(model: &Model, q: &mut [f64], targets: &[(usize, [f64; 3], [f64; 3])]) {
-    let ranges: Vec<(f64, f64)> = model.joints().map(|(_, j)| j.range.unwrap()).collect();
-    let door = door_frame(model, q);
-    let to_door = door.rotation.inverse().to_rotation_matrix();
-    for _ in 0..20 {
-        let k = model.site_jacobians(q).unwrap();
-        let mut e = DVector::zeros(3 * targets.len());
-        let mut jac = DMatrix::zeros(3 * targets.len(), 6);
-        for (r, (s, p, w)) in targets.iter().enumerate() {
-            let d = Point3::from(*p) - door.inverse() * k.positions[*s];
-            let j_door = to_door.matrix() * &k.jacobians[*s];
-            for a in 0..3 {
-                e[3 * r + a] = w[a] * d[a];
-                for j in 0..6 {
-                    jac[(3 * r + a, j)] = w[a] * j_door[(a, j)];
-                }
-            }
-        }
-        let lhs = jac.transpose() * &jac + DMatrix::identity(6, 6) * 1e-2;
-        let dq = lhs.lu().solve(&(jac.transpose() * e)).unwrap();
-        let shrink = (dq.amax() / 0.1).max(1.0);
-        for j in 0..6 {
-            q[j] = (q[j] + dq[j] / shrink).clamp(ranges[j].0 + 0.01, ranges[j].1 - 0.01);
-        }
-    }
-}
-
-/// Drives condition 0 for one episode: at every control step, IK puts the joint target where
-/// the phase's hook points are (in the door's current frame), and a joint-space PD through the
-/// model's mass matrix, `u = M(q)(ω²(q* − q) − 2ω q̇)`, tracks it. Returns the trajectory and
-/// the contact count after every step.
+/// Drives condition 0 for one episode with the scripted opening
+/// ([`door::opening::ScriptedOpening`]). Returns the trajectory and the contact count after
+/// every step.
 fn drive<W: World + ?Sized>(world: &mut W, task: &Task) -> (Trajectory, Vec<usize>) {
     let cond = &task.conditions[0];
-    let model = cond.model.clone();
-    let start = door_frame(&model, &cond.initial.q).inverse();
-    let sites = model.site_positions(&cond.initial.q).unwrap();
-    let from: ([f64; 3], [f64; 3]) = (
-        (start * sites[HOOK_BOTTOM]).coords.into(),
-        (start * sites[HOOK_TOP]).coords.into(),
-    );
-    let mut q_target = cond.initial.q.clone();
+    let mut script = ScriptedOpening::new(cond.model.clone(), &cond.initial).unwrap();
     let mut contacts = Vec::new();
-    let dt = task.dt();
     let traj = tasks::run_observed(
         world,
         &cond.initial,
         task.horizon,
-        |t, x, u| {
-            let time = t as f64 * dt;
-            let (a, b, s) = if time < REACHED {
-                (from, ABOVE, time / REACHED)
-            } else if time < PULL {
-                (ABOVE, LOWERED, (time - REACHED) / (0.75 * (PULL - REACHED)))
-            } else {
-                (LOWERED, PULLED, (time - PULL) / 0.5)
-            };
-            let (bottom, top) = (lerp(a.0, b.0, s), lerp(a.1, b.1, s));
-            q_target[HINGE] = x[HINGE];
-            ik(
-                &model,
-                &mut q_target,
-                &[
-                    (HOOK_BOTTOM, bottom, [1.0, 1.0, 3.0]),
-                    (HOOK_TOP, top, [0.1, 0.5, 1.0]),
-                ],
-            );
-            let m = model.mass_matrix(&x[..7]).unwrap();
-            let acc = DVector::from_fn(7, |j, _| {
-                if j < 6 {
-                    OMEGA * OMEGA * (q_target[j] - x[j]) - 2.0 * OMEGA * x[7 + j]
-                } else {
-                    0.0
-                }
-            });
-            let tau = m * acc;
-            u.copy_from_slice(&tau.as_slice()[..6]);
-        },
+        |t, x, u| script.control(t, &x[..7], &x[7..14], u).unwrap(),
         |_, w: &W| contacts.push(w.contact_count()),
     )
     .unwrap();
@@ -371,8 +278,8 @@ fn scripted_opening<E: Engine>(engine: &E) {
     let t_pull = (PULL / task.dt()).round() as usize;
     let l = task.layout();
     let row: Vec<f64> = (0..task.dx()).map(|j| traj.x[(t_pull, j)]).collect();
-    let hook =
-        door_frame(&model, &row[..7]).inverse() * Point3::from_slice(&row[l.site(HOOK_BOTTOM)]);
+    let hook = door_frame(&model, &row[..7]).unwrap().inverse()
+        * Point3::from_slice(&row[l.site(HOOK_BOTTOM)]);
     println!(
         "{}: hook bottom in the door frame at the pull: {hook:.3}",
         engine.name()
@@ -394,6 +301,79 @@ fn scripted_opening<E: Engine>(engine: &E) {
         engine.name()
     );
     assert!(drift < 1e-3, "{drift}");
+}
+
+#[test]
+fn the_scripted_opening_rejects_what_is_not_a_door() {
+    let task = task();
+    let cond = &task.conditions[0];
+    let reacher = tasks::reacher::task(&tasks::reacher::ReacherConfig::default()).unwrap();
+    let other = &reacher.conditions[0];
+    assert!(ScriptedOpening::new(other.model.clone(), &other.initial).is_err());
+    let mut short = cond.initial.clone();
+    short.q.pop();
+    assert!(ScriptedOpening::new(cond.model.clone(), &short).is_err());
+    let script = ScriptedOpening::new(cond.model.clone(), &cond.initial).unwrap();
+    for margin in [0.0, f64::NAN, f64::INFINITY] {
+        assert!(
+            script.clone().with_joint_margin(margin).is_err(),
+            "{margin}"
+        );
+    }
+    let mut script = script.with_joint_margin(0.1).unwrap();
+    let (q, qd) = (&cond.initial.q, &cond.initial.qd);
+    assert!(script.control(0, &q[..6], qd, &mut [0.0; 6]).is_err());
+    assert!(script.control(0, q, qd, &mut [0.0; 7]).is_err());
+    // At the start the target is where the hook is: no torque. Half-way to the gap (0.4 s)
+    // the arm is pulled towards it.
+    let mut u = [1.0; 6];
+    script.control(0, q, qd, &mut u).unwrap();
+    assert!(u.iter().all(|&v| v.abs() < 1e-9), "{u:?}");
+    script.control(8, q, qd, &mut u).unwrap();
+    assert!(
+        u.iter().all(|v| v.is_finite()) && u.iter().any(|&v| v.abs() > 1.0),
+        "{u:?}"
+    );
+}
+
+/// A wider joint margin keeps the script's joint targets (hence, with the PD's small
+/// overshoot, the joints) clear of the limits; the yardstick's hook sequence uses 0.1 rad.
+#[test]
+fn a_joint_margin_keeps_the_script_clear_of_the_limits() {
+    let task = task();
+    let cond = &task.conditions[0];
+    let model = cond.model.clone();
+    let ranges: Vec<(f64, f64)> = model.joints().map(|(_, j)| j.range.unwrap()).collect();
+    let engine = physics_ode::OdeEngine::default();
+    let closest = |margin: f64| {
+        let mut script = ScriptedOpening::new(model.clone(), &cond.initial)
+            .unwrap()
+            .with_joint_margin(margin)
+            .unwrap();
+        let mut world = engine.build(model.scene()).unwrap();
+        let mut closest = f64::INFINITY;
+        tasks::run_observed(
+            &mut world,
+            &cond.initial,
+            20,
+            |t, x, u| script.control(t, &x[..7], &x[7..14], u).unwrap(),
+            |_, w: &physics_ode::OdeWorld| {
+                let q = &w.joint_state().q;
+                for j in 0..5 {
+                    closest = closest.min(q[j] - ranges[j].0).min(ranges[j].1 - q[j]);
+                }
+            },
+        )
+        .unwrap();
+        closest
+    };
+    let (tight, wide) = (closest(door::opening::JOINT_MARGIN), closest(0.1));
+    println!("reach phase, closest approach to a limit: margin 0.01 → {tight:.3}, 0.1 → {wide:.3}");
+    assert!(
+        tight < 0.05,
+        "the default script reaches near the wrist-flex limit: {tight}"
+    );
+    assert!(wide > 0.05, "{wide}");
 }
 
 fn bits(t: &Trajectory) -> Vec<u64> {

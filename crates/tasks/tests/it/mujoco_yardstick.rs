@@ -7,17 +7,25 @@
 //!
 //! * the MJCF of every task scene still hashes to what MuJoCo simulated (a changed scene
 //!   fails until the data are regenerated);
-//! * **contact-free** sequences (the reacher's seeded torques, the pusher's small motions):
-//!   every joint within `2 % of its excursion + 0.002` (rad or m) of MuJoCo's over the first
+//! * **contact-free** sequences (the reacher's and the door's seeded torques, the pusher's small
+//!   motions): every joint within `2 % of its excursion + 0.002` (rad or m) of MuJoCo's over the first
 //!   second and within `5 % + 0.005` over the whole sequence (the largest error over the
 //!   window, against the largest excursion from the start over the window);
 //! * **contact outcomes** (the pusher's strike per condition): the block's final planar
 //!   displacement within 30 % of MuJoCo's in length and 20° in direction, and the first control
-//!   step that moves the block within 0.1 s of MuJoCo's.
+//!   step that moves the block within 0.1 s of MuJoCo's;
+//! * **the door's hook** (condition 0, issue 17): the scripted hook-and-pull
+//!   ([`tasks::door::opening::ScriptedOpening`], its IK targets 0.1 rad inside the joint
+//!   ranges) recorded closed loop on ODE and replayed open loop by MuJoCo and both engines for
+//!   3.2 s (the pull catches the handle at step 36 on all three and drags the door open; later
+//!   the open-loop torques lose it on MuJoCo and push the wrist flex into its limit): the
+//!   minimum hinge angle over the sequence within 30 % of MuJoCo's, and below −0.2 rad on both
+//!   sides so that the door was opened.
 //!
 //! Each figure is printed (`--nocapture`) per engine, task, condition and sequence, as the share
 //! of its tolerance used; `step_sizes_against_mujoco` prints the worst shares at h = 0.002,
-//! 0.005 and 0.01 and the largest of these steps within every tolerance. A backend joins with
+//! 0.005 and 0.01 and the largest of these steps within every tolerance, per task (the door's
+//! contact-free joints leave their tolerance at h = 0.01). A backend joins with
 //! one line, `yardstick!(bullet, physics_bullet::BulletEngine::default());` (and the crate as a
 //! dev-dependency).
 //!
@@ -30,11 +38,13 @@ use std::path::{Path, PathBuf};
 use physics::mjcf::{to_mjcf, MjcfIntegrator};
 use physics::{Engine, Scene};
 use sha2::{Digest, Sha256};
+use tasks::door::{self, DoorConfig};
 use tasks::pusher::{self, PusherConfig};
 use tasks::reacher::{self, ReacherConfig};
 use tasks::yardstick::{
-    self, block_outcome, worst_joint, MujocoReference, ReferenceSequence, Replay, DIRECTION_DEG,
-    DISPLACEMENT, FIRST_CONTACT_S, FREE_AT_1S, FREE_AT_END,
+    self, block_outcome, joint_minimum, worst_joint, MujocoReference, ReferenceSequence, Replay,
+    DIRECTION_DEG, DISPLACEMENT, FIRST_CONTACT_S, FREE_AT_1S, FREE_AT_END, HINGE_MINIMUM,
+    OPENED_BEYOND,
 };
 
 macro_rules! yardstick {
@@ -53,6 +63,16 @@ macro_rules! yardstick {
             #[test]
             fn pusher_contact_outcomes_follow_mujoco() {
                 super::contact_outcomes(&$engine);
+            }
+
+            #[test]
+            fn door_contact_free_joints_follow_mujoco() {
+                super::contact_free(&$engine, "door");
+            }
+
+            #[test]
+            fn door_hook_opens_the_door_as_far_as_on_mujoco() {
+                super::door_opening(&$engine);
             }
 
             #[test]
@@ -111,6 +131,7 @@ fn task_scene(task: &str, condition: usize) -> Scene {
     let task = match task {
         "reacher" => reacher::task(&ReacherConfig::default()).unwrap(),
         "pusher" => pusher::task(&PusherConfig::default()).unwrap(),
+        "door" => door::task(&DoorConfig::default()).unwrap(),
         other => panic!("unknown task {other}"),
     };
     task.conditions[condition].model.scene().clone()
@@ -234,22 +255,89 @@ fn contact_outcomes<E: Engine>(engine: &E) {
     }
 }
 
+/// The door's figures of a contact sequence: `(share of the hinge tolerance used, MuJoCo's
+/// minimum, ours, line)`, the share `|θ_min − θ̂_min| / (HINGE_MINIMUM · |θ̂_min|)`.
+fn hinge_figures(seq: &ReferenceSequence, ours: &Replay) -> (f64, f64, f64, String) {
+    let (mj_t, mj_min) = joint_minimum(&seq.q, door::HINGE).expect("the door's reference");
+    let (t, min) = joint_minimum(&ours.q, door::HINGE).expect("the door's replay");
+    let share = (min - mj_min).abs() / (HINGE_MINIMUM * mj_min.abs());
+    let step = |t: Option<usize>| t.map_or("the start".into(), |t| format!("step {t}"));
+    let line = format!(
+        "minimum hinge angle {min:.4} rad (after {}) vs MuJoCo's {mj_min:.4} (after {}): {:+.1} %, \
+         {:.1} % of the tolerance; first contact at step {} vs MuJoCo's {}",
+        step(t),
+        step(mj_t),
+        100.0 * (min - mj_min) / mj_min.abs(),
+        100.0 * share,
+        ours.contacts
+            .iter()
+            .position(|&c| c > 0)
+            .map_or("none".into(), |t| t.saturating_sub(1).to_string()),
+        seq.first_contact_step
+            .map_or("none".into(), |t| t.to_string())
+    );
+    (share, mj_min, min, line)
+}
+
+/// The door's hook-and-pull: the minimum hinge angle within [`HINGE_MINIMUM`] of MuJoCo's, both
+/// beyond [`OPENED_BEYOND`].
+fn door_opening<E: Engine>(engine: &E) {
+    let mut checked = 0;
+    for r in references("door") {
+        let scene = task_scene(&r.data.task, r.data.condition);
+        for seq in r.data.sequences.iter().filter(|s| s.is_contact()) {
+            let ours = replay(engine, &scene, seq);
+            let (share, mj_min, min, line) = hinge_figures(seq, &ours);
+            eprintln!(
+                "{} {}-{} {} vs MuJoCo {} {:?}: {line}",
+                engine.name(),
+                r.data.task,
+                r.data.condition,
+                seq.name,
+                r.data.mujoco_version,
+                r.integrator
+            );
+            assert!(
+                mj_min < OPENED_BEYOND && min < OPENED_BEYOND,
+                "{} {}: {}: the door must open beyond {OPENED_BEYOND} rad on both: {line}",
+                engine.name(),
+                r.file,
+                seq.name
+            );
+            assert!(
+                share <= 1.0,
+                "{} {}: {} beyond the hinge tolerance (30 %): {line}",
+                engine.name(),
+                r.file,
+                seq.name
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "no door contact sequence");
+}
+
 /// The measurement of the issue's step-size question: every sequence replayed at h = 0.002,
 /// 0.005 and 0.01 (the control period kept), the worst share of each tolerance printed per
 /// task, and the largest h within all of them. Nothing is asserted beyond the replays running:
 /// the tests above hold the scenes' own step.
 fn step_sizes<E: Engine>(engine: &E) {
-    for task in ["reacher", "pusher"] {
+    for task in ["reacher", "pusher", "door"] {
         let refs = references(task);
         let mut largest = None;
         for h in [0.002, 0.005, 0.01] {
             let (mut free, mut disp, mut dir, mut first) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            let mut hinge = 0.0f64;
             for r in &refs {
                 let scene = with_step(&task_scene(&r.data.task, r.data.condition), h);
                 let dt = scene.control_period();
                 for seq in &r.data.sequences {
                     let ours = replay(engine, &scene, seq);
-                    if seq.is_contact() {
+                    if seq.is_contact() && task == "door" {
+                        let (share, mj_min, min, _) = hinge_figures(seq, &ours);
+                        let opened = mj_min < OPENED_BEYOND && min < OPENED_BEYOND;
+                        hinge = hinge.max(if opened { share } else { f64::INFINITY });
+                    } else if seq.is_contact() {
                         let (a, b, c, _) = contact_figures(seq, &ours, dt);
                         disp = disp.max(a);
                         dir = dir.max(b);
@@ -261,19 +349,23 @@ fn step_sizes<E: Engine>(engine: &E) {
                 }
             }
             let within = free <= 1.0
+                && hinge <= 1.0
                 && disp <= DISPLACEMENT
                 && dir <= DIRECTION_DEG
                 && first <= FIRST_CONTACT_S + 1e-9;
             if within {
                 largest = Some(h);
             }
-            let contact = if task == "pusher" {
-                format!(
+            let contact = match task {
+                "pusher" => format!(
                     "; contacts: displacement {:.1} %, direction {dir:.2}°, first contact {first:.2} s",
                     100.0 * disp
-                )
-            } else {
-                String::new()
+                ),
+                "door" => format!(
+                    "; hook: minimum hinge angle {:.1} % of the tolerance",
+                    100.0 * hinge
+                ),
+                _ => String::new(),
             };
             eprintln!(
                 "{} {task} at h = {h}: contact-free {:.1} % of the tolerance{contact}{}",
@@ -292,7 +384,7 @@ fn step_sizes<E: Engine>(engine: &E) {
 #[test]
 fn the_mujoco_data_were_made_from_the_task_scenes_as_they_are() {
     let mut checked = 0;
-    for task in ["reacher", "pusher"] {
+    for task in ["reacher", "pusher", "door"] {
         for r in references(task) {
             let scene = task_scene(&r.data.task, r.data.condition);
             let mjcf = to_mjcf(&scene, r.integrator).unwrap();
@@ -323,7 +415,10 @@ fn the_mujoco_data_were_made_from_the_task_scenes_as_they_are() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 5, "the reacher and four pusher conditions");
+    assert_eq!(
+        checked, 6,
+        "the reacher, four pusher conditions and the door"
+    );
 }
 
 /// SHA-256 of `data`, lower-case hex: the scripts' `hashlib.sha256`.
