@@ -571,12 +571,16 @@ fn task_section(r: &TaskResult) -> String {
     };
     let _ = writeln!(
         md,
-        "### {} on {}\n\nMetric: {}, of the final controllers' evaluation rollouts (success below {}); {} training episodes per condition.\n",
+        "### {} on {}\n\nMetric: {}, of the final controllers' evaluation rollouts (success below {}); {} training episodes per condition (fewer for a run that stopped early).\n",
         task_name(r.task),
         value_name(r.backend),
         first.summary.metric,
         first.summary.success_below,
-        first.summary.episodes_per_condition
+        r.runs
+            .iter()
+            .map(|f| f.summary.episodes_per_condition)
+            .max()
+            .unwrap_or(0)
     );
     if r.missing > 0 {
         let _ = writeln!(
