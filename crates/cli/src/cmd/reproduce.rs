@@ -500,12 +500,19 @@ fn results_markdown(plan: &Plan, done: &[TaskResult], elapsed: f64) -> Result<St
             "  - commit `{commit}` on {cpu}: {n} run(s) or parts of runs"
         );
     }
+    let invocation = if plan.report_only {
+        "this file was written with `--report-only`, from runs trained earlier".to_owned()
+    } else {
+        format!(
+            "this invocation {:.1} min wall (runs an earlier invocation finished are reused)",
+            elapsed / 60.0
+        )
+    };
     let _ = writeln!(
         md,
-        "- compute: {} runs, {:.1} min of training (each run's simulation, cost, fit and update, summed; evaluation excluded); this invocation {:.1} min wall (runs an earlier invocation finished are reused)",
+        "- compute: {} runs, {:.1} min of training (each run's simulation, cost, fit and update, summed; evaluation excluded); {invocation}",
         runs.len(),
         compute / 60.0,
-        elapsed / 60.0
     );
     let _ = writeln!(
         md,
