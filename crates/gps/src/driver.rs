@@ -691,101 +691,19 @@ impl Mdgps {
             nn_lin.push(lin);
         }
 
-        // 4–5. MDGPS-PILQR: the res_percent rule and the PILQR update per condition;
-        // MDGPS-PI²: PI² per condition.
-        let local_steps = match &cfg.local_update {
-            LocalUpdate::LqrFlm => None,
-            LocalUpdate::Pilqr(p) => Some(pilqr_c_step(st, p, batches, &models, &nn_lin)?),
-            LocalUpdate::Pi2(p) => Some(pi2_c_step(st, p, batches, &models, &nn_lin)?),
+        // 4–5. The local update: MDGPS-LQR-FLM's step rule and C-step, MDGPS-PILQR's
+        // res_percent rule and PILQR update, or MDGPS-PI²'s PI² per condition.
+        let (new_local, reports, step_adjust_info) = match &cfg.local_update {
+            LocalUpdate::LqrFlm => lqr_flm_c_step(cfg, st, &models, &nn_lin)?,
+            LocalUpdate::Pilqr(p) => {
+                let (local, reports) = pilqr_c_step(st, p, batches, &models, &nn_lin)?;
+                (local, reports, None)
+            }
+            LocalUpdate::Pi2(p) => {
+                let (local, reports) = pi2_c_step(st, p, batches, &models, &nn_lin)?;
+                (local, reports, None)
+            }
         };
-        if let Some((new_local, reports)) = local_steps {
-            return self.finish_iteration(
-                st,
-                IterationParts {
-                    new_local,
-                    reports,
-                    step_adjust_info: None,
-                    models,
-                    nn_lin,
-                    states,
-                    pol_wt,
-                    catch_up_loss,
-                    fit_seconds,
-                    train_seconds,
-                },
-                batches,
-            );
-        }
-
-        // 4. The step rule.
-        let step_adjust_info = if st.iteration > 0 {
-            let prev_cs: Vec<Mat<f64>> = st
-                .previous
-                .iter()
-                .map(|p| {
-                    let n = p.cs.len();
-                    let t = p.cs.first().map_or(0, Vec::len);
-                    lingauss::linalg::mat_from_rows("MDGPS: previous cs", &p.cs, n, t)
-                })
-                .collect::<std::result::Result<_, _>>()?;
-            let conditions: Vec<StepAdjustCondition<'_>> = (0..m)
-                .map(|i| StepAdjustCondition {
-                    prev_nn: &st.previous[i].nn,
-                    prev_lg: &st.local[i],
-                    prev_dynamics: &st.previous[i].dynamics,
-                    prev_cost: &st.previous[i].cost,
-                    prev_cs: prev_cs[i].as_ref(),
-                    cur_nn: &nn_lin[i],
-                    cur_dynamics: &models[i].0,
-                    cur_cost: &models[i].1.cost,
-                    cur_cs: models[i].1.cs.as_ref(),
-                })
-                .collect();
-            let info = step_adjust(&conditions, st.step_mult, &cfg.step_adjust)?;
-            st.step_mult = info.step_mult;
-            Some(info)
-        } else {
-            None
-        };
-
-        // 5. The C-step per condition.
-        let mut new_local = Vec::with_capacity(m);
-        let mut reports = Vec::with_capacity(m);
-        for i in 0..m {
-            let cond = |stage| {
-                move |source| GpsError::Condition {
-                    stage,
-                    condition: i,
-                    source: Box::new(source),
-                }
-            };
-            let (dynamics, expansion) = &models[i];
-            let sol = c_step(
-                dynamics,
-                &expansion.cost,
-                &nn_lin[i],
-                st.eta[i],
-                st.step_mult,
-                &cfg.c_step,
-            )
-            .map_err(cond("C-step"))?;
-            let (predicted_cost, nn_cost) =
-                laplace_costs("C-step", i, &sol.policy, &nn_lin[i], &models[i])?;
-            let (mean, std) = cost_stats(expansion.cs.as_ref());
-            reports.push(ConditionReport {
-                sampled_cost_mean: mean,
-                sampled_cost_std: std,
-                predicted_cost,
-                nn_cost,
-                kl: sol.kl_per_t.iter().sum(),
-                epsilon: cfg.c_step.kl_step * st.step_mult * t_len as f64,
-                eta: sol.eta,
-                step_mult: st.step_mult,
-                residual_ratio: None,
-            });
-            st.eta[i] = sol.eta;
-            new_local.push(sol.policy);
-        }
 
         self.finish_iteration(
             st,
@@ -974,6 +892,92 @@ struct IterationParts {
 /// `T` of the first policy (0 for none).
 fn du_t(policies: &[LinGaussPolicy]) -> usize {
     policies.first().map_or(0, LinGaussPolicy::horizon)
+}
+
+/// MDGPS-LQR-FLM's steps 4–5: the step rule (iterations ≥ 1) on the previous and current
+/// linearisations, models and sampled costs, then the trajectory-level C-step per condition;
+/// the duals and the step multiplier are updated in `st`.
+fn lqr_flm_c_step(
+    cfg: &MdgpsConfig,
+    st: &mut MdgpsState,
+    models: &[(LinGaussDynamics, lingauss::CostExpansion)],
+    nn_lin: &[LinGaussPolicy],
+) -> Result<(
+    Vec<LinGaussPolicy>,
+    Vec<ConditionReport>,
+    Option<StepAdjustInfo>,
+)> {
+    let (m, t_len) = (models.len(), st.local[0].horizon());
+    // 4. The step rule.
+    let step_adjust_info = if st.iteration > 0 {
+        let prev_cs: Vec<Mat<f64>> = st
+            .previous
+            .iter()
+            .map(|p| {
+                let n = p.cs.len();
+                let t = p.cs.first().map_or(0, Vec::len);
+                lingauss::linalg::mat_from_rows("MDGPS: previous cs", &p.cs, n, t)
+            })
+            .collect::<std::result::Result<_, _>>()?;
+        let conditions: Vec<StepAdjustCondition<'_>> = (0..m)
+            .map(|i| StepAdjustCondition {
+                prev_nn: &st.previous[i].nn,
+                prev_lg: &st.local[i],
+                prev_dynamics: &st.previous[i].dynamics,
+                prev_cost: &st.previous[i].cost,
+                prev_cs: prev_cs[i].as_ref(),
+                cur_nn: &nn_lin[i],
+                cur_dynamics: &models[i].0,
+                cur_cost: &models[i].1.cost,
+                cur_cs: models[i].1.cs.as_ref(),
+            })
+            .collect();
+        let info = step_adjust(&conditions, st.step_mult, &cfg.step_adjust)?;
+        st.step_mult = info.step_mult;
+        Some(info)
+    } else {
+        None
+    };
+
+    // 5. The C-step per condition.
+    let mut new_local = Vec::with_capacity(m);
+    let mut reports = Vec::with_capacity(m);
+    for i in 0..m {
+        let cond = |stage| {
+            move |source| GpsError::Condition {
+                stage,
+                condition: i,
+                source: Box::new(source),
+            }
+        };
+        let (dynamics, expansion) = &models[i];
+        let sol = c_step(
+            dynamics,
+            &expansion.cost,
+            &nn_lin[i],
+            st.eta[i],
+            st.step_mult,
+            &cfg.c_step,
+        )
+        .map_err(cond("C-step"))?;
+        let (predicted_cost, nn_cost) =
+            laplace_costs("C-step", i, &sol.policy, &nn_lin[i], &models[i])?;
+        let (mean, std) = cost_stats(expansion.cs.as_ref());
+        reports.push(ConditionReport {
+            sampled_cost_mean: mean,
+            sampled_cost_std: std,
+            predicted_cost,
+            nn_cost,
+            kl: sol.kl_per_t.iter().sum(),
+            epsilon: cfg.c_step.kl_step * st.step_mult * t_len as f64,
+            eta: sol.eta,
+            step_mult: st.step_mult,
+            residual_ratio: None,
+        });
+        st.eta[i] = sol.eta;
+        new_local.push(sol.policy);
+    }
+    Ok((new_local, reports, step_adjust_info))
 }
 
 /// MDGPS-PILQR's steps 4–5 per condition: the `res_percent` rule (iterations ≥ 1, with a rule)
