@@ -122,7 +122,9 @@ pub fn run_configs(
     quiet: bool,
     train: bool,
 ) -> Result<Vec<Finished>> {
-    std::fs::create_dir_all(out)?;
+    if train {
+        std::fs::create_dir_all(out)?;
+    }
     let mut finished = Vec::new();
     for (i, config) in configs.iter().enumerate() {
         let algo = config.algo;

@@ -400,6 +400,9 @@ pub fn run(args: Args) -> Result<()> {
             write_atomic(&plan.docs.join("RESULTS.md"), text.as_bytes())?;
         }
     }
+    // Also when nothing ran (`--report-only` before any run finished): every task "not run yet".
+    let text = results_markdown(&plan, &done, started.elapsed().as_secs_f64())?;
+    write_atomic(&plan.docs.join("RESULTS.md"), text.as_bytes())?;
     println!("wrote {}", plan.docs.join("RESULTS.md").display());
     Ok(())
 }

@@ -204,3 +204,27 @@ fn a_run_that_fails_is_reported_and_not_retried() {
     compare();
     assert_eq!(stints(&dir), vec![(0, 0)], "the failed run was retried");
 }
+
+/// `--report-only` before any run has finished still writes the file, every task "not run yet".
+#[test]
+fn a_report_before_any_run_names_every_task_as_not_run() {
+    let runs = temp_dir("reproduce-empty");
+    run_ok(
+        pilqr()
+            .args(["reproduce", "--quick", "--report-only", "--quiet", "--runs"])
+            .arg(&runs),
+    );
+    let md = std::fs::read_to_string(runs.join("RESULTS.md")).unwrap();
+    for task in ["reacher", "pusher", "door", "plug", "hockey"] {
+        let section = md
+            .split(&format!("## {task}\n"))
+            .nth(1)
+            .unwrap_or_else(|| panic!("no {task} section:\n{md}"));
+        assert!(section.trim_start().starts_with("Not run yet."), "{md}");
+    }
+    assert!(std::fs::read_dir(&runs).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .contains("-ode")));
+}
