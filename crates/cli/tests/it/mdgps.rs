@@ -227,51 +227,37 @@ fn mdgps_variant_trains_and_resumes(algo: &str) {
 #[test]
 fn mdgps_user_errors() {
     let dir = temp_dir("mdgps-errors");
-    // An [mdgps] table in a config of another algorithm.
-    let bad = dir.join("bad.toml");
-    std::fs::write(
-        &bad,
-        "task = \"reacher\"\nalgo = \"pilqr\"\n[mdgps]\nhidden = [4]\n",
-    )
-    .unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--quiet", "--config"])
-            .arg(&bad)
-            .arg("--out")
-            .arg(dir.join("x")),
-        "[mdgps] table",
-    );
-    // A test set for a task without one.
-    let pusher = dir.join("pusher.toml");
-    std::fs::write(
-        &pusher,
-        "task = \"pusher\"\nalgo = \"mdgps-lqr-flm\"\n[mdgps]\ntest_episodes = 5\n",
-    )
-    .unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--quiet", "--config"])
-            .arg(&pusher)
-            .arg("--out")
-            .arg(dir.join("z")),
-        "only the reacher has a test set",
-    );
-    // Settings out of their domain.
-    let zero = dir.join("zero.toml");
-    std::fs::write(
-        &zero,
-        "task = \"reacher\"\nalgo = \"mdgps-lqr-flm\"\n[mdgps]\nhidden = [0]\n",
-    )
-    .unwrap();
-    run_err(
-        pilqr()
-            .args(["train", "--quiet", "--config"])
-            .arg(&zero)
-            .arg("--out")
-            .arg(dir.join("y")),
-        "hidden layer widths",
-    );
+    for (name, text, needle) in [
+        // An [mdgps] table in a config of another algorithm.
+        (
+            "bad",
+            "task = \"reacher\"\nalgo = \"pilqr\"\n[mdgps]\nhidden = [4]\n",
+            "[mdgps] table",
+        ),
+        // A test set for a task without one.
+        (
+            "pusher",
+            "task = \"pusher\"\nalgo = \"mdgps-lqr-flm\"\n[mdgps]\ntest_episodes = 5\n",
+            "only the reacher has a test set",
+        ),
+        // Settings out of their domain.
+        (
+            "zero",
+            "task = \"reacher\"\nalgo = \"mdgps-lqr-flm\"\n[mdgps]\nhidden = [0]\n",
+            "hidden layer widths",
+        ),
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        run_err(
+            pilqr()
+                .args(["train", "--quiet", "--config"])
+                .arg(&path)
+                .arg("--out")
+                .arg(dir.join(format!("{name}-run"))),
+            needle,
+        );
+    }
     // A network that does not fit the task.
     let out = dir.join("run");
     train(&tiny_config(&dir, false), &out, 1, 1);

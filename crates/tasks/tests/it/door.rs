@@ -10,7 +10,7 @@
 //! there; the door can only turn while an arm geom presses on the handle or slab (frictionless
 //! contacts), so the hinge stays exactly at 0 until the first contact.
 
-use crate::support::state_at;
+use crate::support::{assert_repeats_bit_identical, state_at};
 use cost::CostFunction;
 use faer::Mat;
 use nalgebra::Point3;
@@ -376,31 +376,9 @@ fn a_joint_margin_keeps_the_script_clear_of_the_limits() {
     assert!(wide > 0.05, "{wide}");
 }
 
-fn bits(t: &Trajectory) -> Vec<u64> {
-    let (x, u) = (&t.x, &t.u);
-    (0..x.nrows())
-        .flat_map(|i| (0..x.ncols()).map(move |j| x[(i, j)].to_bits()))
-        .chain((0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |j| u[(i, j)].to_bits())))
-        .collect()
-}
-
 fn repeats_are_bit_identical<E: Engine>(engine: &E) {
     let task = task();
-    let scene = task.conditions[0].model.scene().clone();
-    let mut world = engine.build(&scene).unwrap();
-    let first = bits(&drive(&mut world, &task).0);
-    let reused = bits(&drive(&mut world, &task).0);
-    let fresh = bits(&drive(&mut engine.build(&scene).unwrap(), &task).0);
-    assert!(
-        first == reused,
-        "{}: a reused world repeats the rollout",
-        engine.name()
-    );
-    assert!(
-        first == fresh,
-        "{}: a fresh world repeats the rollout",
-        engine.name()
-    );
+    assert_repeats_bit_identical(engine, &task, |w| drive(w, &task).0);
 }
 
 // ---------------------------------------------------------------------------------------------

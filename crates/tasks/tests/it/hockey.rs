@@ -8,7 +8,7 @@
 //! stays too; after the strike the puck slides on the floor with μ = 0.15 and decelerates by
 //! `μ g` until it stops or meets a wall.
 
-use crate::support::{assert_real_pr2_controller, state_at};
+use crate::support::{assert_real_pr2_controller, assert_repeats_bit_identical, state_at};
 use cost::CostFunction;
 use faer::Mat;
 use nalgebra::{DVector, Vector3};
@@ -399,23 +399,9 @@ fn sliding_puck<E: Engine>(engine: &E) {
     assert!(world.joint_state().qd[PUCK_JOINT + 2].abs() < 1e-6);
 }
 
-fn bits(t: &Trajectory) -> Vec<u64> {
-    let (x, u) = (&t.x, &t.u);
-    (0..x.nrows())
-        .flat_map(|i| (0..x.ncols()).map(move |j| x[(i, j)].to_bits()))
-        .chain((0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |j| u[(i, j)].to_bits())))
-        .collect()
-}
-
 fn repeats_are_bit_identical<E: Engine>(engine: &E) {
     let task = task();
-    let scene = task.conditions[0].model.scene().clone();
-    let mut world = engine.build(&scene).unwrap();
-    let first = bits(&drive(&mut world, &task, SWING));
-    let reused = bits(&drive(&mut world, &task, SWING));
-    let fresh = bits(&drive(&mut engine.build(&scene).unwrap(), &task, SWING));
-    assert!(first == reused, "{}: a reused world repeats", engine.name());
-    assert!(first == fresh, "{}: a fresh world repeats", engine.name());
+    assert_repeats_bit_identical(engine, &task, |w| drive(w, &task, SWING));
 }
 
 // ---------------------------------------------------------------------------------------------

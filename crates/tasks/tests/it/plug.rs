@@ -8,7 +8,7 @@
 //! half a metre from the socket, so nothing touches); the socket is static, and only the plug
 //! collides with it, so a prong that misses its slot rests on the face.
 
-use crate::support::{assert_real_pr2_controller, state_at};
+use crate::support::{assert_real_pr2_controller, assert_repeats_bit_identical, state_at};
 use cost::CostFunction;
 use faer::Mat;
 use nalgebra::{DMatrix, DVector, Point3, Vector3};
@@ -294,23 +294,9 @@ fn misaligned_push<E: Engine>(engine: &E) {
     }
 }
 
-fn bits(t: &Trajectory) -> Vec<u64> {
-    let (x, u) = (&t.x, &t.u);
-    (0..x.nrows())
-        .flat_map(|i| (0..x.ncols()).map(move |j| x[(i, j)].to_bits()))
-        .chain((0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |j| u[(i, j)].to_bits())))
-        .collect()
-}
-
 fn repeats_are_bit_identical<E: Engine>(engine: &E) {
     let task = task();
-    let scene = task.conditions[0].model.scene().clone();
-    let mut world = engine.build(&scene).unwrap();
-    let first = bits(&drive(&mut world, &task, TARGETS).0);
-    let reused = bits(&drive(&mut world, &task, TARGETS).0);
-    let fresh = bits(&drive(&mut engine.build(&scene).unwrap(), &task, TARGETS).0);
-    assert!(first == reused, "{}: a reused world repeats", engine.name());
-    assert!(first == fresh, "{}: a fresh world repeats", engine.name());
+    assert_repeats_bit_identical(engine, &task, |w| drive(w, &task, TARGETS).0);
 }
 
 // ---------------------------------------------------------------------------------------------

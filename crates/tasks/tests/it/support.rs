@@ -1,8 +1,8 @@
 //! Helpers the task test modules share.
 
-use physics::{JointState, Model};
+use physics::{Engine, JointState, Model};
 use tasks::pr2_arm::PR2_GAINS;
-use tasks::{StateLayout, Task};
+use tasks::{StateLayout, Task, Trajectory};
 
 /// A state consistent with the kinematics at `q` (every joint), all velocities zero.
 pub fn state_at(model: &Model, q: &[f64]) -> Vec<f64> {
@@ -41,4 +41,29 @@ pub fn assert_real_pr2_controller(task: &Task, velocities: usize) {
         assert!(pol.covar(0)[(i, i)] <= 1.0 && pol.covar(0)[(i, i)] > 0.0);
         assert!((pol.covar(last)[(i, i)] - 1.0 / 50.0).abs() < 1e-12);
     }
+}
+
+/// Every bit of a trajectory's states and actions.
+fn bits(t: &Trajectory) -> Vec<u64> {
+    let (x, u) = (&t.x, &t.u);
+    (0..x.nrows())
+        .flat_map(|i| (0..x.ncols()).map(move |j| x[(i, j)].to_bits()))
+        .chain((0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |j| u[(i, j)].to_bits())))
+        .collect()
+}
+
+/// `run` on condition 0's world repeats bit for bit in the same world (after its reset) and in
+/// a freshly built one.
+pub fn assert_repeats_bit_identical<E: Engine>(
+    engine: &E,
+    task: &Task,
+    mut run: impl FnMut(&mut E::World) -> Trajectory,
+) {
+    let scene = task.conditions[0].model.scene().clone();
+    let mut world = engine.build(&scene).unwrap();
+    let first = bits(&run(&mut world));
+    let reused = bits(&run(&mut world));
+    let fresh = bits(&run(&mut engine.build(&scene).unwrap()));
+    assert!(first == reused, "{}: a reused world repeats", engine.name());
+    assert!(first == fresh, "{}: a fresh world repeats", engine.name());
 }
